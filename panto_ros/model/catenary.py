@@ -1,0 +1,49 @@
+"""Catenary stiffness seen by a pantograph moving at speed v (Eq. 23)."""
+from __future__ import annotations
+
+import math
+
+from panto_ros.errors import ParameterError
+from panto_ros.model.params import CatenaryParams
+
+
+def kmh_to_ms(v_kmh: float) -> float:
+    """Speed in km/h to m/s."""
+    return v_kmh / 3.6
+
+
+class Catenary:
+    """k_c(v, t) of Eq. 23, as a function of time at a constant speed, or of position.
+
+    Parameters
+    ----------
+    params : CatenaryParams
+    v : float
+        Train speed [m/s] (0: stationary, k_c constant at its support value).
+    x0 : float
+        Position along the line at t = 0 [m]; 0 is a support (Eq. 23 has its maximum there).
+    """
+
+    def __init__(self, params: CatenaryParams, v: float = 0.0, x0: float = 0.0) -> None:
+        if not math.isfinite(v) or v < 0.0:
+            raise ParameterError('speed', v, 'must be finite and >= 0 m/s')
+        self.p, self.v, self.x0 = params, v, x0
+        self._wc = 2.0 * math.pi / params.L_c
+        self._wd = 2.0 * math.pi / params.L_d
+
+    def k_at(self, x: float) -> float:
+        """k_c [N/m] at position x [m] along the line (Eq. 23 with x = v t)."""
+        p = self.p
+        cc = math.cos(self._wc * x)
+        ch = math.cos(0.5 * self._wc * x)
+        chd = math.cos(0.5 * self._wd * x)
+        return p.k0 * (1.0 + p.a1 * cc + p.a2 * math.cos(self._wd * x) + p.a3 * cc * cc
+                       + p.a4 * ch * ch + p.a5 * chd * chd)
+
+    def k_c(self, t: float) -> float:
+        """k_c [N/m] at time t [s]."""
+        return self.k_at(self.x0 + self.v * t)
+
+    def span_frequencies(self) -> dict[str, float]:
+        """Span and dropper passing frequencies v/L_c and v/L_d [Hz]."""
+        return {'span': self.v / self.p.L_c, 'dropper': self.v / self.p.L_d}

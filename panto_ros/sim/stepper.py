@@ -1,0 +1,159 @@
+"""The coupled step: one home for how the pantograph advances, whoever supplies the inputs.
+
+The same :class:`CoupledStepper` runs in the embedded runner (everything in one process), in
+sim_node (damper and catenary on topics) and in sweeps, so in lockstep all three give the same
+numbers to the last bit.
+
+Contract of a host (driver) at every step n, t_n = t0 + n h:
+
+1. read :meth:`CoupledStepper.damper_kinematics` (s, s_dot, x, x_dot at t_n) and pass it to the
+   damper -- a model in process, a damper node, or the bench bridge;
+2. obtain the damper force F_d(t_n) [N] and the catenary stiffness k_c(t_n) [N/m];
+3. call :meth:`CoupledStepper.step` (F_d, k_c): the state advances to t_(n+1) with both inputs
+   held over the step (zero-order hold), the co-simulation semantics of a real bench, which
+   delivers one force per cycle.  :attr:`CoupledStepper.sample` then holds the outputs at t_n.
+
+``coupling='internal'`` instead evaluates an in-process damper and catenary at every stage of
+the integrator (the monolithic model of the paper's Simulink diagram); it exists to measure the
+sampling error against the reference solver and for order-of-convergence checks.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, NamedTuple
+
+from panto_ros.errors import ModelError
+from panto_ros.model.pantograph import Pantograph
+from panto_ros.sim.integrators import METHODS
+
+
+class Sample(NamedTuple):
+    """Outputs at one time t [s] (the start of a step)."""
+
+    t: float
+    alpha: float
+    alpha_dot: float
+    alpha_ddot: float
+    y_e: float
+    y_e_dot: float
+    y_e_ddot: float
+    y_h: float
+    y_h_dot: float
+    y_h_ddot: float
+    F_c: float
+    F_d: float
+    k_c: float
+    s: float
+    s_dot: float
+
+
+SAMPLE_FIELDS = Sample._fields
+
+
+class CoupledStepper:
+    """Fixed-step integration of :class:`~panto_ros.model.pantograph.Pantograph`.
+
+    Parameters
+    ----------
+    model : Pantograph
+    y0 : tuple
+        Initial state (alpha, alpha_dot, y_h, y_h_dot).
+    h : float
+        Step [s], 1e-3 by default (the paper's 1 kHz).
+    method : str
+        'ode3' (default, as the paper), 'rk4' or 'euler'.
+    t0 : float
+        Initial time [s].
+    """
+
+    def __init__(self, model: Pantograph, y0: tuple, h: float = 1e-3, method: str = 'ode3',
+                 t0: float = 0.0) -> None:
+        if method not in METHODS:
+            raise ValueError(f'unknown integrator {method!r}; valid: {", ".join(METHODS)}')
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f'step h = {h!r} must be finite and > 0')
+        self.model = model
+        self.h = h
+        self.method = method
+        self.t0 = t0
+        self.n = 0
+        self.y = tuple(float(v) for v in y0)
+        self.sample: Sample | None = None
+
+    @property
+    def t(self) -> float:
+        """Current time [s] (t0 + n h, no accumulated rounding)."""
+        return self.t0 + self.n * self.h
+
+    def damper_kinematics(self) -> tuple[float, float, float, float]:
+        """(s [m], s_dot [m/s], x [m], x_dot [m/s]) at the current state (Eqs. 10, 43)."""
+        s, s_dot = self.model.damper_kinematics(self.y)
+        return s, s_dot, s - self.model.params.damper.s0, s_dot
+
+    def step(self, F_d: float, k_c: float) -> Sample:
+        """Advance one step with F_d [N] and k_c [N/m] held; return the outputs at its start.
+
+        Raises
+        ------
+        ModelError
+            If an input or the new state is not finite (the state is left unchanged).
+        """
+        if not (math.isfinite(F_d) and math.isfinite(k_c)):
+            raise ModelError(f'non-finite input at t = {self.t:.4f} s: F_d = {F_d!r}, k_c = {k_c!r}')
+        m = self.model
+        t, y, h = self.t, self.y, self.h
+
+        def f(tt: float, yy: tuple) -> tuple:
+            return m.rhs(tt, yy, F_d, k_c)
+
+        k1 = f(t, y)
+        if self.method == 'ode3':
+            k2 = f(t + 0.5 * h, (y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1],
+                                 y[2] + 0.5 * h * k1[2], y[3] + 0.5 * h * k1[3]))
+            k3 = f(t + 0.75 * h, (y[0] + 0.75 * h * k2[0], y[1] + 0.75 * h * k2[1],
+                                  y[2] + 0.75 * h * k2[2], y[3] + 0.75 * h * k2[3]))
+            h9 = h / 9.0
+            y_new = (y[0] + h9 * (2.0 * k1[0] + 3.0 * k2[0] + 4.0 * k3[0]),
+                     y[1] + h9 * (2.0 * k1[1] + 3.0 * k2[1] + 4.0 * k3[1]),
+                     y[2] + h9 * (2.0 * k1[2] + 3.0 * k2[2] + 4.0 * k3[2]),
+                     y[3] + h9 * (2.0 * k1[3] + 3.0 * k2[3] + 4.0 * k3[3]))
+        else:
+            y_new = METHODS[self.method](f, t, y, h)
+        if not all(math.isfinite(v) for v in y_new):
+            raise ModelError(f'state became non-finite at t = {t:.4f} s (F_d = {F_d}, k_c = {k_c})')
+        self.sample = self._sample(t, y, k1, F_d, k_c)
+        self.y = y_new
+        self.n += 1
+        return self.sample
+
+    def _sample(self, t: float, y: tuple, dy: tuple, F_d: float, k_c: float) -> Sample:
+        m = self.model
+        alpha, w, y_h, v_h = y
+        y_e, k4, s, k5, _, _, _ = m.lookup(alpha)
+        a_e = k4 * dy[1] + m.dk4(alpha) * w * w
+        return Sample(t, alpha, w, dy[1], y_e, k4 * w, a_e, y_h, v_h, dy[3],
+                      m.contact_force(t, y_h, k_c), F_d, k_c, s, k5 * w)
+
+    def step_internal(self, damper: Any, k_c_of_t: Callable[[float], float],
+                      temperature_c: float | None = None) -> Sample:
+        """Advance one step evaluating the (stateless) damper and k_c at every stage."""
+        m = self.model
+        s0 = m.params.damper.s0
+        integ = METHODS[self.method]
+        force = damper.force
+
+        def f(tt: float, yy: tuple) -> tuple:
+            s, s_dot = m.damper_kinematics(yy)
+            return m.rhs(tt, yy, force(s - s0, s_dot, temperature_c), k_c_of_t(tt))
+
+        t, y = self.t, self.y
+        s, s_dot = m.damper_kinematics(y)
+        F_d, k_c = force(s - s0, s_dot, temperature_c), k_c_of_t(t)
+        k1 = m.rhs(t, y, F_d, k_c)
+        y_new = integ(f, t, y, self.h)
+        if not all(math.isfinite(v) for v in y_new):
+            raise ModelError(f'state became non-finite at t = {t:.4f} s')
+        self.sample = self._sample(t, y, k1, F_d, k_c)
+        self.y = y_new
+        self.n += 1
+        return self.sample
