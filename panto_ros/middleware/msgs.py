@@ -28,16 +28,20 @@ Usage
 3. ``msg.serialize()`` gives the CDR bytes with their 4-byte encapsulation header, the same bytes
    ``rosbags`` ``serialize_cdr`` and a rosbag2 recording contain.
 """
+import struct
+import sys
 from dataclasses import dataclass, field
-
+from typing import Any, Callable
 
 from cyclonedds.idl import IdlStruct
+from cyclonedds.idl._support import Endianness
 import cyclonedds.idl.types as types
 
 __all__ = [
     'Time', 'Header', 'Float64', 'Bool', 'String', 'JointState', 'Temperature', 'Vector3',
     'Wrench', 'WrenchStamped', 'Clock', 'KeyValue', 'DiagnosticStatus', 'DiagnosticArray',
-    'MESSAGE_TYPES', 'TYPE_HASHES', 'get_message_class', 'dds_type_name', 'ros_type_name',
+    'MESSAGE_TYPES', 'TYPE_HASHES', 'FAST_CODEC_TYPES', 'get_message_class', 'dds_type_name',
+    'ros_type_name', 'normalize_type_name',
 ]
 
 
@@ -330,3 +334,212 @@ def ros_type_name(dds_name: str) -> str:
 def _fields(cls: type[IdlStruct]) -> list[str]:
     """Field names of an IdlStruct class, in declaration (wire) order (for tests)."""
     return list(cls.__dataclass_fields__)
+
+
+# --- fast codecs for the 1 kHz types ------------------------------------------------------------
+# cyclonedds-python's generic (interpreted) serializer costs 25-35 us per JointState or
+# WrenchStamped, half of a sim -> damper -> sim round trip.  For the types on the 1 kHz path the
+# classes get hand-written little-endian XCDR1 codecs built on ``struct``; anything else (other
+# endianness, XCDR2, a caller-supplied buffer) falls back to the generic machinery.  The tests
+# check both paths byte for byte against each other and against rosbags.
+
+_LE_XCDR1 = b'\x00\x01\x00\x00'
+_U32 = struct.Struct('<I')
+_TIME = struct.Struct('<iI')
+_F64 = struct.Struct('<d')
+_F64X2 = struct.Struct('<dd')
+_F64X6 = struct.Struct('<6d')
+_NATIVE_LITTLE = sys.byteorder == 'little'
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    rem = len(buf) % align
+    if rem:
+        buf += b'\x00' * (align - rem)
+
+
+def _put_string(buf: bytearray, text: str) -> None:
+    data = text.encode('utf-8')
+    _pad(buf, 4)
+    buf += _U32.pack(len(data) + 1)
+    buf += data
+    buf += b'\x00'
+
+
+def _put_header(buf: bytearray, header: Header) -> None:
+    # Header starts 4-aligned in every type below (it is the first field).
+    _pad(buf, 4)
+    buf += _TIME.pack(header.stamp.sec, header.stamp.nanosec)
+    _put_string(buf, header.frame_id)
+
+
+def _put_f64_seq(buf: bytearray, values: Any) -> None:
+    _pad(buf, 4)
+    n = len(values)
+    buf += _U32.pack(n)
+    if n:
+        _pad(buf, 8)
+        buf += struct.pack(f'<{n}d', *values)
+
+
+def _get_string(data: memoryview, pos: int) -> tuple[str, int]:
+    pos += (-pos) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if n == 0 or pos + n > len(data):
+        raise ValueError('bad CDR string length')
+    text = bytes(data[pos:pos + n - 1]).decode('utf-8')
+    return text, pos + n
+
+
+def _get_header(data: memoryview, pos: int) -> tuple[Header, int]:
+    pos += (-pos) % 4
+    sec, nanosec = _TIME.unpack_from(data, pos)
+    frame_id, pos = _get_string(data, pos + 8)
+    return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id), pos
+
+
+def _get_f64_seq(data: memoryview, pos: int) -> tuple[list, int]:
+    pos += (-pos) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if not n:
+        return [], pos
+    pos += (-pos) % 8
+    end = pos + 8 * n
+    if end > len(data):
+        raise ValueError('bad CDR sequence length')
+    return list(struct.unpack_from(f'<{n}d', data, pos)), end
+
+
+def _enc_joint_state(msg: JointState, buf: bytearray) -> None:
+    _put_header(buf, msg.header)
+    _pad(buf, 4)
+    buf += _U32.pack(len(msg.name))
+    for name in msg.name:
+        _put_string(buf, name)
+    _put_f64_seq(buf, msg.position)
+    _put_f64_seq(buf, msg.velocity)
+    _put_f64_seq(buf, msg.effort)
+
+
+def _dec_joint_state(data: memoryview, pos: int) -> tuple[JointState, int]:
+    header, pos = _get_header(data, pos)
+    pos += (-pos) % 4
+    (count,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if count > len(data):
+        raise ValueError('bad CDR sequence length')
+    names = []
+    for _ in range(count):
+        name, pos = _get_string(data, pos)
+        names.append(name)
+    position, pos = _get_f64_seq(data, pos)
+    velocity, pos = _get_f64_seq(data, pos)
+    effort, pos = _get_f64_seq(data, pos)
+    return JointState(header=header, name=names, position=position, velocity=velocity,
+                      effort=effort), pos
+
+
+def _enc_wrench_stamped(msg: WrenchStamped, buf: bytearray) -> None:
+    _put_header(buf, msg.header)
+    _pad(buf, 8)
+    f, t = msg.wrench.force, msg.wrench.torque
+    buf += _F64X6.pack(f.x, f.y, f.z, t.x, t.y, t.z)
+
+
+def _dec_wrench_stamped(data: memoryview, pos: int) -> tuple[WrenchStamped, int]:
+    header, pos = _get_header(data, pos)
+    pos += (-pos) % 8
+    fx, fy, fz, tx, ty, tz = _F64X6.unpack_from(data, pos)
+    wrench = Wrench(force=Vector3(fx, fy, fz), torque=Vector3(tx, ty, tz))
+    return WrenchStamped(header=header, wrench=wrench), pos + 48
+
+
+def _enc_float64(msg: Float64, buf: bytearray) -> None:
+    buf += _F64.pack(msg.data)
+
+
+def _dec_float64(data: memoryview, pos: int) -> tuple[Float64, int]:
+    return Float64(data=_F64.unpack_from(data, pos)[0]), pos + 8
+
+
+def _enc_bool(msg: Bool, buf: bytearray) -> None:
+    buf += b'\x01' if msg.data else b'\x00'
+
+
+def _dec_bool(data: memoryview, pos: int) -> tuple[Bool, int]:
+    if pos >= len(data):
+        raise ValueError('short CDR data')
+    return Bool(data=data[pos] != 0), pos + 1
+
+
+def _enc_clock(msg: Clock, buf: bytearray) -> None:
+    buf += _TIME.pack(msg.clock.sec, msg.clock.nanosec)
+
+
+def _dec_clock(data: memoryview, pos: int) -> tuple[Clock, int]:
+    sec, nanosec = _TIME.unpack_from(data, pos)
+    return Clock(clock=Time(sec=sec, nanosec=nanosec)), pos + 8
+
+
+def _enc_temperature(msg: Temperature, buf: bytearray) -> None:
+    _put_header(buf, msg.header)
+    _pad(buf, 8)
+    buf += _F64X2.pack(msg.temperature, msg.variance)
+
+
+def _dec_temperature(data: memoryview, pos: int) -> tuple[Temperature, int]:
+    header, pos = _get_header(data, pos)
+    pos += (-pos) % 8
+    temperature, variance = _F64X2.unpack_from(data, pos)
+    return Temperature(header=header, temperature=temperature, variance=variance), pos + 16
+
+
+def _install_fast_codec(cls: type[IdlStruct], encode: Callable, decode: Callable) -> None:
+    generic_serialize = cls.serialize
+    generic_deserialize = cls.deserialize.__func__  # classmethod -> function
+
+    def serialize(self: Any, buffer: Any = None, endianness: Any = None,
+                  use_version_2: Any = None) -> bytes:
+        if buffer is None and not use_version_2 and _NATIVE_LITTLE and (
+                endianness is None or endianness == Endianness.Little):
+            buf = bytearray(_LE_XCDR1)
+            body = bytearray()
+            encode(self, body)
+            buf += body
+            return bytes(buf)
+        return generic_serialize(self, buffer=buffer, endianness=endianness,
+                                 use_version_2=use_version_2)
+
+    def deserialize(klass: Any, data: Any, has_header: bool = True,
+                    use_version_2: Any = None) -> Any:
+        if has_header and use_version_2 is None and len(data) >= 4 \
+                and bytes(data[:4]) == _LE_XCDR1:
+            try:
+                return decode(memoryview(data)[4:], 0)[0]
+            except (struct.error, ValueError, UnicodeDecodeError):
+                pass  # let the generic machinery raise its own error
+        return generic_deserialize(klass, data, has_header=has_header,
+                                   use_version_2=use_version_2)
+
+    serialize.__doc__ = (f'Serialize to CDR (fast little-endian XCDR1 path for '
+                         f'{cls.__name__}; generic otherwise).')
+    deserialize.__doc__ = f'Deserialize CDR (fast path for little-endian XCDR1 {cls.__name__}).'
+    cls.serialize = serialize
+    cls.deserialize = classmethod(deserialize)
+    cls._generic_serialize = generic_serialize
+    cls._generic_deserialize = classmethod(generic_deserialize)
+
+
+#: Types that have a fast codec (the 1 kHz and /clock path).
+FAST_CODEC_TYPES = ('std_msgs/msg/Float64', 'std_msgs/msg/Bool', 'sensor_msgs/msg/JointState',
+                    'sensor_msgs/msg/Temperature', 'geometry_msgs/msg/WrenchStamped',
+                    'rosgraph_msgs/msg/Clock')
+
+_install_fast_codec(Float64, _enc_float64, _dec_float64)
+_install_fast_codec(Bool, _enc_bool, _dec_bool)
+_install_fast_codec(JointState, _enc_joint_state, _dec_joint_state)
+_install_fast_codec(Temperature, _enc_temperature, _dec_temperature)
+_install_fast_codec(WrenchStamped, _enc_wrench_stamped, _dec_wrench_stamped)
+_install_fast_codec(Clock, _enc_clock, _dec_clock)

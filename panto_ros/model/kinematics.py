@@ -237,7 +237,8 @@ class KinematicsTable:
 
     The exact :class:`Kinematics` costs about 10 us per call in CPython; the stepper calls it
     three times per step.  This table (default 40 001 points over the working range) keeps the
-    interpolation error below 1e-8 relative (checked in ``test_kinematics``) at ~1 us.
+    interpolation error below 1e-8 of each quantity's range (checked in ``test_kinematics``) at
+    about 1 us.
     Quantities per row: y_e, k4, s, k5, J_f, U_f, G_f and dk4/dalpha.
     """
 

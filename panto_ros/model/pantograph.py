@@ -96,6 +96,8 @@ class Pantograph:
         self.command = command or ActuatorCommand()
         self.F_ext = F_ext
         self.dy_c = dy_c
+        self._rhs = self._make_rhs()
+        self._out = self._make_out()
 
     # -- inputs -----------------------------------------------------------------------------
     def actuator_level(self, t: float) -> float:
@@ -121,27 +123,95 @@ class Pantograph:
 
     # -- equations --------------------------------------------------------------------------
     def rhs(self, t: float, y: State, F_d: float, k_c: float) -> State:
-        """dy/dt at time t [s] for state y with damper force F_d [N] and stiffness k_c [N/m]."""
-        alpha, w, y_h, v_h = y
-        y_e, k4, s, k5, J, U_f, G_f = self.lookup(alpha)
-        v_e = k4 * w
-        F_s = self.k_h * (y_h - y_e - self.l_h) + self.c_h * (v_h - v_e)
-        y_c = self.y_c if self.dy_c is None else self.y_c + self.dy_c(t)
-        pen = y_h - y_c
-        F_c = k_c * pen if pen > 0.0 else 0.0
-        F_head = -F_s - F_c - self.W_h + self.F_aero
-        if self.F_ext is not None:
-            F_head += self.F_ext(t)
-        lam = self.actuator_level(t)
-        Q = lam * (G_f + k4 * (self.F_u + self.W_h)) - G_f + k4 * F_s - k5 * F_d
-        d = self.y_stop - y_e
-        if d > 0.0:
-            F_st = self.k_stop * d - self.c_stop * v_e
-            if F_st > 0.0:
-                Q += k4 * F_st
-        if self.M_fric > 0.0:
-            Q -= self.M_fric * math.tanh(w / self.w_fric)
-        return (w, (Q - U_f * w * w) / J, v_h, F_head / self.m_h)
+        """dy/dt at time t [s] for state y with damper force F_d [N] and stiffness k_c [N/m].
+
+        The body is built once by :meth:`_make_rhs` as a closure over the constants (and the
+        kinematics table inlined): the 1 kHz loop calls it three times a step.
+        """
+        return self._rhs(t, y, F_d, k_c)
+
+    def _make_rhs(self) -> Callable[[float, State, float, float], State]:
+        k_h, c_h, l_h, m_h, W_h = self.k_h, self.c_h, self.l_h, self.m_h, self.W_h
+        F_up = self.F_u + self.W_h
+        F_aero = self.F_aero
+        y_stop, k_stop, c_stop = self.y_stop, self.k_stop, self.c_stop
+        M_fric, w_fric = self.M_fric, self.w_fric
+        y_c0, dy_c, F_ext = self.y_c, self.dy_c, self.F_ext
+        level = self.actuator_level
+        c = self.command
+        constant_level = c.level0 == c.level1
+        lam0 = c.level0
+        tanh = math.tanh
+        tab = self._table
+        if tab is not None:
+            cells, a0, inv_da, n_last = tab.cells, tab.a0, tab.inv_da, tab.n - 1
+        exact = self.kin.eval
+
+        def rhs(t: float, y: State, F_d: float, k_c: float) -> State:
+            alpha, w, y_h, v_h = y
+            u = (alpha - a0) * inv_da if tab is not None else -1.0
+            i = int(u)
+            if u >= 0.0 and i < n_last:
+                cl = cells[i]
+                r = u - i
+                y_e = cl[0] + r * cl[1]
+                k4 = cl[2] + r * cl[3]
+                k5 = cl[6] + r * cl[7]
+                J = cl[8] + r * cl[9]
+                U_f = cl[10] + r * cl[11]
+                G_f = cl[12] + r * cl[13]
+            else:
+                st = exact(alpha)
+                y_e, k4, k5, J, U_f, G_f = st.y_e, st.k4, st.k5, st.J_f, st.U_f, st.G_f
+            v_e = k4 * w
+            F_s = k_h * (y_h - y_e - l_h) + c_h * (v_h - v_e)
+            pen = y_h - y_c0 if dy_c is None else y_h - y_c0 - dy_c(t)
+            F_head = -F_s - W_h + F_aero
+            if pen > 0.0:
+                F_head -= k_c * pen
+            if F_ext is not None:
+                F_head += F_ext(t)
+            lam = lam0 if constant_level else level(t)
+            Q = lam * (G_f + k4 * F_up) - G_f + k4 * F_s - k5 * F_d
+            d = y_stop - y_e
+            if d > 0.0:
+                F_st = k_stop * d - c_stop * v_e
+                if F_st > 0.0:
+                    Q += k4 * F_st
+            if M_fric > 0.0:
+                Q -= M_fric * tanh(w / w_fric)
+            return (w, (Q - U_f * w * w) / J, v_h, F_head / m_h)
+
+        return rhs
+
+    def _make_out(self) -> Callable[[float, State, State, float, float], tuple]:
+        """Closure building the output row of :class:`~panto_ros.sim.stepper.Sample`."""
+        y_c0, dy_c = self.y_c, self.dy_c
+        tab = self._table
+        lookup, dk4 = self.lookup, self.dk4
+
+        def out(t: float, y: State, dy: State, F_d: float, k_c: float) -> tuple:
+            alpha, w, y_h, v_h = y
+            if tab is not None:
+                u = (alpha - tab.a0) * tab.inv_da
+                i = int(u)
+                if u >= 0.0 and i < tab.n - 1:
+                    cl = tab.cells[i]
+                    r = u - i
+                    y_e, k4, s, k5 = cl[0] + r * cl[1], cl[2] + r * cl[3], cl[4] + r * cl[5], cl[6] + r * cl[7]
+                    d4 = cl[14] + r * cl[15]
+                else:
+                    y_e, k4, s, k5 = lookup(alpha)[:4]
+                    d4 = dk4(alpha)
+            else:
+                y_e, k4, s, k5 = lookup(alpha)[:4]
+                d4 = dk4(alpha)
+            pen = y_h - y_c0 if dy_c is None else y_h - y_c0 - dy_c(t)
+            F_c = k_c * pen if pen > 0.0 else 0.0
+            return (t, alpha, w, dy[1], y_e, k4 * w, k4 * dy[1] + d4 * w * w, y_h, v_h, dy[3],
+                    F_c, F_d, k_c, s, k5 * w)
+
+        return out
 
     def dk4(self, alpha: float) -> float:
         """dk4/dalpha [m/rad^2]."""

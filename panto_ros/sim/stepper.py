@@ -20,6 +20,7 @@ sampling error against the reference solver and for order-of-convergence checks.
 from __future__ import annotations
 
 import math
+from math import isfinite
 from typing import Any, Callable, NamedTuple
 
 from panto_ros.errors import ModelError
@@ -78,7 +79,10 @@ class CoupledStepper:
         self.t0 = t0
         self.n = 0
         self.y = tuple(float(v) for v in y0)
-        self.sample: Sample | None = None
+        self._row: tuple | None = None
+        self._rhs = model._rhs
+        self._out = model._out
+        self._ode3 = method == 'ode3'
 
     @property
     def t(self) -> float:
@@ -90,52 +94,53 @@ class CoupledStepper:
         s, s_dot = self.model.damper_kinematics(self.y)
         return s, s_dot, s - self.model.params.damper.s0, s_dot
 
-    def step(self, F_d: float, k_c: float) -> Sample:
+    def step(self, F_d: float, k_c: float) -> tuple:
         """Advance one step with F_d [N] and k_c [N/m] held; return the outputs at its start.
+
+        Returns the row of :class:`Sample` fields as a plain tuple (fast); :attr:`sample`
+        gives it as a :class:`Sample`.
 
         Raises
         ------
         ModelError
             If an input or the new state is not finite (the state is left unchanged).
         """
-        if not (math.isfinite(F_d) and math.isfinite(k_c)):
+        if not (isfinite(F_d) and isfinite(k_c)):
             raise ModelError(f'non-finite input at t = {self.t:.4f} s: F_d = {F_d!r}, k_c = {k_c!r}')
-        m = self.model
-        t, y, h = self.t, self.y, self.h
-
-        def f(tt: float, yy: tuple) -> tuple:
-            return m.rhs(tt, yy, F_d, k_c)
-
-        k1 = f(t, y)
-        if self.method == 'ode3':
-            k2 = f(t + 0.5 * h, (y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1],
-                                 y[2] + 0.5 * h * k1[2], y[3] + 0.5 * h * k1[3]))
-            k3 = f(t + 0.75 * h, (y[0] + 0.75 * h * k2[0], y[1] + 0.75 * h * k2[1],
-                                  y[2] + 0.75 * h * k2[2], y[3] + 0.75 * h * k2[3]))
+        n, h, y = self.n, self.h, self.y
+        t = self.t0 + n * h
+        rhs = self._rhs
+        k1 = rhs(t, y, F_d, k_c)
+        if self._ode3:
+            hh = 0.5 * h
+            k2 = rhs(t + hh, (y[0] + hh * k1[0], y[1] + hh * k1[1],
+                              y[2] + hh * k1[2], y[3] + hh * k1[3]), F_d, k_c)
+            h3 = 0.75 * h
+            k3 = rhs(t + h3, (y[0] + h3 * k2[0], y[1] + h3 * k2[1],
+                              y[2] + h3 * k2[2], y[3] + h3 * k2[3]), F_d, k_c)
             h9 = h / 9.0
             y_new = (y[0] + h9 * (2.0 * k1[0] + 3.0 * k2[0] + 4.0 * k3[0]),
                      y[1] + h9 * (2.0 * k1[1] + 3.0 * k2[1] + 4.0 * k3[1]),
                      y[2] + h9 * (2.0 * k1[2] + 3.0 * k2[2] + 4.0 * k3[2]),
                      y[3] + h9 * (2.0 * k1[3] + 3.0 * k2[3] + 4.0 * k3[3]))
         else:
-            y_new = METHODS[self.method](f, t, y, h)
-        if not all(math.isfinite(v) for v in y_new):
+            y_new = METHODS[self.method](lambda tt, yy: rhs(tt, yy, F_d, k_c), t, y, h)
+        if not (isfinite(y_new[0]) and isfinite(y_new[1]) and isfinite(y_new[2])
+                and isfinite(y_new[3])):
             raise ModelError(f'state became non-finite at t = {t:.4f} s (F_d = {F_d}, k_c = {k_c})')
-        self.sample = self._sample(t, y, k1, F_d, k_c)
+        row = self._out(t, y, k1, F_d, k_c)
+        self._row = row
         self.y = y_new
-        self.n += 1
-        return self.sample
+        self.n = n + 1
+        return row
 
-    def _sample(self, t: float, y: tuple, dy: tuple, F_d: float, k_c: float) -> Sample:
-        m = self.model
-        alpha, w, y_h, v_h = y
-        y_e, k4, s, k5, _, _, _ = m.lookup(alpha)
-        a_e = k4 * dy[1] + m.dk4(alpha) * w * w
-        return Sample(t, alpha, w, dy[1], y_e, k4 * w, a_e, y_h, v_h, dy[3],
-                      m.contact_force(t, y_h, k_c), F_d, k_c, s, k5 * w)
+    @property
+    def sample(self) -> Sample | None:
+        """Outputs at the start of the last step taken (None before the first)."""
+        return Sample(*self._row) if self._row is not None else None
 
     def step_internal(self, damper: Any, k_c_of_t: Callable[[float], float],
-                      temperature_c: float | None = None) -> Sample:
+                      temperature_c: float | None = None) -> tuple:
         """Advance one step evaluating the (stateless) damper and k_c at every stage."""
         m = self.model
         s0 = m.params.damper.s0
@@ -153,7 +158,7 @@ class CoupledStepper:
         y_new = integ(f, t, y, self.h)
         if not all(math.isfinite(v) for v in y_new):
             raise ModelError(f'state became non-finite at t = {t:.4f} s')
-        self.sample = self._sample(t, y, k1, F_d, k_c)
+        self._row = self._out(t, y, k1, F_d, k_c)
         self.y = y_new
         self.n += 1
-        return self.sample
+        return self._row

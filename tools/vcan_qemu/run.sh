@@ -139,6 +139,28 @@ sys.exit(1)
 PY
 }
 
+# Unpack the kernel package: vmlinux (or the bzImage) to $3, the needed module folders under
+# $2, and the list of module files (dependencies resolved by the host's kmod) to $2/modfiles.
+prepare_kernel() {
+    local kdeb=$1 kdir=$2 kernel=$3 mods=lib/modules/$KVER
+    set -e
+    dpkg-deb --fsys-tarfile "$kdeb" | tar -x -C "$kdir" --wildcards \
+        "./boot/vmlinuz-$KVER" "./$mods/modules.order" "./$mods/modules.builtin*" \
+        "./$mods/kernel/net/can" "./$mods/kernel/drivers/net/can" "./$mods/kernel/drivers/virtio" \
+        "./$mods/kernel/net/9p" "./$mods/kernel/fs/9p" "./$mods/kernel/fs/netfs" \
+        "./$mods/kernel/fs/fscache"
+    if extract_vmlinux "$kdir/boot/vmlinuz-$KVER" "$kernel"; then
+        echo "kernel: plain ELF vmlinux extracted"
+    else
+        echo "kernel: no xz payload found, booting the compressed bzImage"
+        cp "$kdir/boot/vmlinuz-$KVER" "$kernel"
+    fi
+    depmod -b "$kdir" "$KVER"
+    modprobe -a -d "$kdir" -S "$KVER" --show-depends "${GUEST_MODULES[@]}" \
+        | awk '$1 == "insmod" { print $2 }' | sort -u > "$kdir/modfiles"
+    [[ -s $kdir/modfiles ]] || { echo "module resolution found nothing"; return 1; }
+}
+
 build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     local out=$1 debs=$CACHE_ROOT/debs work f
     mkdir -p "$debs"
@@ -160,30 +182,32 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     fi
     for f in "${DEB_FILES[@]}"; do [[ -s $debs/$f ]] || die "download failed: $f"; done
 
-    # 2. kernel: vmlinuz + only the module folders we need
-    local kdir=$work/kernel kdeb mods=lib/modules/$KVER
-    kdeb=$debs/$(printf '%s\n' "${DEB_FILES[@]}" | grep "^${KPKG}_")
-    mkdir -p "$kdir"
-    dpkg-deb --fsys-tarfile "$kdeb" | tar -x -C "$kdir" --wildcards \
-        "./boot/vmlinuz-$KVER" "./$mods/modules.order" "./$mods/modules.builtin*" \
-        "./$mods/kernel/net/can" "./$mods/kernel/drivers/net/can" "./$mods/kernel/drivers/virtio" \
-        "./$mods/kernel/net/9p" "./$mods/kernel/fs/9p" "./$mods/kernel/fs/netfs" \
-        "./$mods/kernel/fs/fscache"
-    mkdir -p "$work/out"
-    if extract_vmlinux "$kdir/boot/vmlinuz-$KVER" "$work/out/kernel"; then
-        log "kernel: plain ELF vmlinux extracted"
-    else
-        log "kernel: no xz payload found, booting the compressed bzImage"
-        cp "$kdir/boot/vmlinuz-$KVER" "$work/out/kernel"
-    fi
-    depmod -b "$kdir" "$KVER"
-    local modfiles
-    modfiles=$(modprobe -a -d "$kdir" -S "$KVER" --show-depends "${GUEST_MODULES[@]}" \
-               | awk '$1 == "insmod" { print $2 }' | sort -u)
-    [[ -n $modfiles ]] || die "module resolution found nothing"
+    # 2. kernel (in the background, it is the slowest unpack): vmlinux + the modules we need
+    local kdir=$work/kernel mods=lib/modules/$KVER kpid
+    mkdir -p "$kdir" "$work/out"
+    prepare_kernel "$debs/$(printf '%s\n' "${DEB_FILES[@]}" | grep "^${KPKG}_")" "$kdir" \
+        "$work/out/kernel" > "$kdir/log" 2>&1 &
+    kpid=$!
+    # shellcheck disable=SC2064
+    trap "kill $kpid 2>/dev/null; wait $kpid 2>/dev/null; umount '$work/root/dev' 2>/dev/null; rm -rf '$work'" EXIT
+    log "  [$((SECONDS - t0))s] debs ready; unpacking the kernel and the userland"
 
-    # 3. userland: unpack every non-kernel .deb into a merged-/usr root
-    local root=$work/root
+    # 3. PyPI packages, in the background too (cp311 wheels only: pure Python or manylinux,
+    #    which Debian's glibc 2.36 runs; old pips do not expand manylinux_2_36 to older tags)
+    local root=$work/root ppid_ plats=() m
+    local site=$root/usr/local/lib/python3.11/dist-packages
+    mkdir -p "$site"
+    for m in $(seq 36 -1 5); do plats+=(--platform "manylinux_2_${m}_x86_64"); done
+    "$HOST_PYTHON" -m pip install -q --no-compile --disable-pip-version-check \
+        --root-user-action=ignore --no-warn-script-location --only-binary=:all: \
+        "${plats[@]}" --implementation cp --python-version 3.11 --abi cp311 \
+        --target "$site" -r "$HERE/requirements.txt" >"$work/pip.log" 2>&1 &
+    ppid_=$!
+    # shellcheck disable=SC2064
+    trap "kill $kpid $ppid_ 2>/dev/null; wait 2>/dev/null; umount '$work/root/dev' 2>/dev/null; rm -rf '$work'" EXIT
+    log "  [$((SECONDS - t0))s] pip: installing $(read_list "$HERE/requirements.txt" | tr '\n' ' ')"
+
+    # 4. userland: unpack every non-kernel .deb into a merged-/usr root
     mkdir -p "$root"/usr/{bin,sbin,lib,lib64} "$root"/{dev,proc,sys,tmp,src,job,run,etc}
     for d in bin sbin lib lib64; do ln -s "usr/$d" "$root/$d"; done
     for f in "${DEB_FILES[@]}"; do
@@ -193,13 +217,6 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
             --exclude='./usr/share/locale/*' --exclude='./usr/share/lintian/*' \
             --exclude='./usr/lib/x86_64-linux-gnu/gconv/*'
     done
-    local mod rel
-    for mod in $modfiles; do
-        rel=${mod#"$kdir/$mods/"}
-        install -D -m 0644 "$mod" "$root/$mods/$rel"
-    done
-    cp "$kdir/$mods"/modules.order "$kdir/$mods"/modules.builtin* "$root/$mods/"
-    depmod -b "$root" "$KVER"
     # busybox applet links (never over a file a package shipped)
     local applet
     while read -r applet; do
@@ -213,19 +230,9 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     printf '127.0.0.1 localhost\n::1 localhost\n' > "$root/etc/hosts"
     rm -rf "$root"/usr/lib/python3.11/{ensurepip,idlelib,tkinter,turtledemo,test}
 
-    # 4. PyPI packages (cp311 wheels only; pure Python or manylinux, which Debian's glibc runs)
-    local site=$root/usr/local/lib/python3.11/dist-packages
-    log "pip: installing $(read_list "$HERE/requirements.txt" | tr '\n' ' ')"
-    # Debian 12 has glibc 2.36; old pips do not expand manylinux_2_36 to the older tags.
-    local plats=() m
-    for m in $(seq 36 -1 5); do plats+=(--platform "manylinux_2_${m}_x86_64"); done
-    "$HOST_PYTHON" -m pip install -q --no-compile --disable-pip-version-check \
-        --root-user-action=ignore --no-warn-script-location --only-binary=:all: \
-        "${plats[@]}" --implementation cp --python-version 3.11 --abi cp311 \
-        --target "$site" -r "$HERE/requirements.txt" >"$work/pip.log" 2>&1 \
-        || { cat "$work/pip.log" >&2; die "pip install into the guest failed"; }
+    wait "$ppid_" || { cat "$work/pip.log" >&2; die "pip install into the guest failed"; }
     rm -rf "$site/bin"
-
+    log "  [$((SECONDS - t0))s] pip done; precompiling .pyc in a chroot"
     # 5. precompile .pyc with the guest's own interpreter (compiling under TCG is slow)
     # a throw-away /dev with null and shm (compileall -j uses multiprocessing semaphores)
     mount -t tmpfs tmpfs "$root/dev" || die "cannot mount a tmpfs in the chroot"
@@ -240,6 +247,17 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     chroot "$root" /usr/bin/python3 -c 'import can, cantools, pytest, sqlite3, ssl' \
         || die "the guest interpreter cannot import can/cantools/pytest"
 
+    wait "$kpid" || { cat "$kdir/log" >&2; die "unpacking the kernel failed"; }
+    log "  [$((SECONDS - t0))s] .pyc done, kernel ready; $(cat "$kdir/log")"
+    local mod rel modfiles
+    modfiles=$(cat "$kdir/modfiles")
+    for mod in $modfiles; do
+        rel=${mod#"$kdir/$mods/"}
+        install -D -m 0644 "$mod" "$root/$mods/$rel"
+    done
+    cp "$kdir/$mods"/modules.order "$kdir/$mods"/modules.builtin* "$root/$mods/"
+    depmod -b "$root" "$KVER"
+    log "  [$((SECONDS - t0))s] packing the initramfs"
     # 6. /init + initramfs
     install -m 0755 "$HERE/init.sh" "$root/init"
     mknod -m 600 "$root/dev/console" c 5 1
@@ -276,7 +294,7 @@ ensure_guest() {
     key=$( {
         echo "$KPKG"; printf '%s\n' "${DEB_FILES[@]}" "${GUEST_MODULES[@]}"
         cat "$HERE/packages.txt" "$HERE/requirements.txt" "$HERE/init.sh"
-        declare -f build_guest extract_vmlinux
+        declare -f build_guest prepare_kernel extract_vmlinux
     } | sha256sum | cut -c1-16)
     GUEST=$CACHE_ROOT/guest-$KVER-$key
     if [[ $REBUILD -eq 0 && -s $GUEST/kernel && -s $GUEST/initrd.cpio.zst ]]; then
@@ -329,7 +347,7 @@ run_qemu() {
     nonce=$(od -An -N8 -tx8 /dev/urandom | tr -d ' \n')
     echo "$nonce" > "$job/nonce"
     {
-        echo "export COLUMNS=120"
+        echo "export COLUMNS=120 PY_COLORS=0"
         for arg in "${GUEST_ENV[@]}" "${EXTRA_ENV[@]}"; do
             echo "export ${arg%%=*}=$(sq "${arg#*=}")"
         done
@@ -352,7 +370,7 @@ run_qemu() {
         -device virtio-9p-pci,fsdev=src,mount_tag=src \
         -fsdev "local,id=job,path=$job,security_model=none,readonly=on" \
         -device virtio-9p-pci,fsdev=job,mount_tag=job \
-        </dev/null 2>&1 | tr -d '\r' | tee "$console"
+        </dev/null 2>&1 | sed -u 's/\r$//' | tee "$console"
     rc=${PIPESTATUS[0]}
     set -e
     local secs=$((SECONDS - t0))

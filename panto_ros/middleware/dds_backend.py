@@ -1,0 +1,528 @@
+"""Cyclone DDS implementation of the node interface, speaking ROS 2 Jazzy's wire conventions.
+
+A process using this backend is a bare DDS application that ROS 2 nodes see as ordinary
+publishers and subscriptions (``ros2 topic list/echo``, ``ros2 bag record`` work):
+
+* ROS topic ``/a/b`` is DDS topic ``rt/a/b``; type ``pkg/msg/Name`` is DDS type
+  ``pkg::msg::dds_::Name_`` (:mod:`panto_ros.middleware.msgs`), keyless, final, XCDR1.
+* QoS follow the ROS profiles (``reliable``: RELIABLE/VOLATILE/KEEP_LAST 10, ...) and every
+  endpoint carries ``typehash=RIHS01_<hex>;`` in its USER_DATA, as Jazzy's rmw does.
+* The domain is ``ROS_DOMAIN_ID`` (default 0), and the participant is always created under the
+  loopback-only configuration of :mod:`panto_ros.middleware.loopback` (unless the user set
+  ``PANTO_DDS_ALLOW_NETWORK=1``).
+
+Execution model
+---------------
+There are no Python listener threads.  The thread that calls :meth:`DdsNode.spin_once` (or
+``spin``/``wait_for``) blocks in a Cyclone ``WaitSet`` -- in C, without the GIL -- on one
+read condition per reader plus a guard condition; when it wakes it takes every available sample
+from the triggered readers, orders the batch by source timestamp (arrival order across topics),
+skips invalid samples (a writer going away), and runs the callbacks, then the due timers.  So
+callbacks run only in the spinning thread and node code is single-threaded unless it starts
+its own threads (publishing from any thread is safe).  Waits are cut into slices of
+``_WAIT_SLICE_NS`` so Python signal handlers run promptly.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from panto_ros.errors import MiddlewareError
+from panto_ros.middleware import loopback
+from panto_ros.middleware.base import (
+    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, Timer, resolve_qos,
+)
+from panto_ros.middleware.params import ParamValue, RosArgs
+
+try:  # cyclonedds is optional for the package as a whole, required for this backend
+    from cyclonedds.core import (
+        DDSException, GuardCondition, InstanceState, Policy, Qos, ReadCondition, SampleState,
+        ViewState, WaitSet,
+    )
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.internal import InvalidSample
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from cyclonedds.util import duration
+except ImportError as _err:  # pragma: no cover - exercised only without cyclonedds
+    raise MiddlewareError(f'the DDS backend needs the cyclonedds package ({_err})') from _err
+
+try:  # the raw (serialized) take of the binding; falls back to re-serializing
+    from cyclonedds._clayer import ddspy_take as _ddspy_take
+except ImportError:  # pragma: no cover
+    _ddspy_take = None
+
+from panto_ros.middleware import msgs as _msgs
+
+__all__ = ['DdsNode', 'ros_topic_to_dds', 'dds_qos', 'domain_id_from_env']
+
+#: Longest uninterrupted wait in the WaitSet [ns]: bounds the reaction time to signals.
+_WAIT_SLICE_NS = 50_000_000
+#: Maximum samples taken from one reader per wake-up.
+_TAKE_BATCH = 256
+#: Writer blocking bound when a reliable history is full [ns] (KEEP_LAST rarely blocks).
+_MAX_BLOCKING_NS = duration(milliseconds=100)
+_ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
+
+_LOG_LEVELS = {'debug': logging.DEBUG, 'info': logging.INFO, 'warn': logging.WARNING,
+               'warning': logging.WARNING, 'error': logging.ERROR, 'fatal': logging.CRITICAL,
+               'unset': logging.INFO}
+
+
+def ros_topic_to_dds(topic: str) -> str:
+    """Return the DDS topic name of a fully qualified ROS topic: ``/a/b`` -> ``rt/a/b``.
+
+    Parameters
+    ----------
+    topic : str
+        Fully qualified ROS topic name.
+
+    Returns
+    -------
+    str
+        DDS topic name.
+    """
+    if not topic.startswith('/'):
+        raise ValueError(f'not a fully qualified ROS topic name: {topic!r}')
+    return f'rt{topic}'
+
+
+def domain_id_from_env() -> int:
+    """Return ``ROS_DOMAIN_ID`` (default 0).
+
+    Returns
+    -------
+    int
+        Domain id in 0..232.
+
+    Raises
+    ------
+    MiddlewareError
+        A malformed or out-of-range value.
+    """
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return 0
+    try:
+        value = int(text)
+    except ValueError:
+        raise MiddlewareError(f'ROS_DOMAIN_ID={text!r} is not an integer') from None
+    if not 0 <= value <= 232:
+        raise MiddlewareError(f'ROS_DOMAIN_ID={value} outside 0..232')
+    return value
+
+
+def dds_qos(profile: QosProfile, ros_type: str) -> Qos:
+    """Translate a profile into Cyclone DDS QoS as rmw_cyclonedds does, plus the type hash.
+
+    Parameters
+    ----------
+    profile : QosProfile
+        Reliability, durability, depth.
+    ros_type : str
+        ROS type name (for the ``typehash=`` USER_DATA).
+
+    Returns
+    -------
+    cyclonedds.core.Qos
+        QoS for a reader or writer.
+    """
+    policies = [
+        Policy.Reliability.Reliable(max_blocking_time=_MAX_BLOCKING_NS) if profile.reliable
+        else Policy.Reliability.BestEffort,
+        Policy.Durability.TransientLocal if profile.transient_local
+        else Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth=profile.depth),
+        # Jazzy's rmw accepts plain CDR (XCDR1) only.
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    ]
+    type_hash = _msgs.TYPE_HASHES.get(ros_type)
+    if type_hash:
+        policies.append(Policy.Userdata(data=f'typehash={type_hash};'.encode('ascii')))
+    return Qos(*policies)
+
+
+class _Logger(NodeLogger):
+    """ROS-console-like logger on :mod:`logging` (``[LEVEL] [time] [node]: message``)."""
+
+    def __init__(self, node_name: str, level: str | None) -> None:
+        self._logger = logging.getLogger(f'panto_ros.node.{node_name}')
+        if level:
+            self._logger.setLevel(_LOG_LEVELS[level])
+        elif self._logger.level == logging.NOTSET:
+            self._logger.setLevel(logging.INFO)
+        parent = logging.getLogger('panto_ros.node')
+        if not parent.handlers:
+            handler = logging.StreamHandler()
+            handler.setFormatter(_RosFormatter())
+            parent.addHandler(handler)
+            parent.propagate = False
+        self._node_name = node_name
+
+    def _log(self, level: int, message: str) -> None:
+        self._logger.log(level, message, extra={'ros_node': self._node_name})
+
+    def debug(self, message: str) -> None:
+        self._log(logging.DEBUG, message)
+
+    def info(self, message: str) -> None:
+        self._log(logging.INFO, message)
+
+    def warning(self, message: str) -> None:
+        self._log(logging.WARNING, message)
+
+    def error(self, message: str) -> None:
+        self._log(logging.ERROR, message)
+
+    def fatal(self, message: str) -> None:
+        self._log(logging.CRITICAL, message)
+
+
+class _RosFormatter(logging.Formatter):
+    _NAMES = {logging.DEBUG: 'DEBUG', logging.INFO: 'INFO', logging.WARNING: 'WARN',
+              logging.ERROR: 'ERROR', logging.CRITICAL: 'FATAL'}
+
+    def format(self, record: logging.LogRecord) -> str:
+        level = self._NAMES.get(record.levelno, record.levelname)
+        node = getattr(record, 'ros_node', record.name)
+        text = f'[{level}] [{record.created:.9f}] [{node}]: {record.getMessage()}'
+        if record.exc_info:
+            text += '\n' + self.formatException(record.exc_info)
+        return text
+
+
+class _DdsPublisher(Publisher):
+    def __init__(self, writer: DataWriter, cls: type, topic: str, ros_type: str) -> None:
+        self._writer = writer
+        self._cls = cls
+        self.topic = topic
+        self.msg_type_name = ros_type
+
+    def publish(self, msg: Any) -> None:
+        if not isinstance(msg, self._cls):
+            raise TypeError(f'{self.topic} publishes {self.msg_type_name}, got '
+                            f'{type(msg).__name__}')
+        try:
+            self._writer.write(msg)
+        except DDSException as err:
+            raise MiddlewareError(f'write on {self.topic} failed: {err}') from err
+
+    def matched_count(self) -> int:
+        return int(self._writer.get_publication_matched_status().current_count)
+
+    def _wait_for_acks(self, timeout_ns: int) -> bool:
+        try:
+            return bool(self._writer.wait_for_acks(timeout_ns))
+        except DDSException:
+            return False
+
+
+class _DdsSubscription(Subscription):
+    def __init__(self, reader: DataReader, condition: ReadCondition, cls: type, topic: str,
+                 ros_type: str, callback: Callable[..., None], raw: bool,
+                 with_info: bool) -> None:
+        self._reader = reader
+        self._condition = condition
+        self._cls = cls
+        self.topic = topic
+        self.msg_type_name = ros_type
+        self._callback = callback
+        self._raw = raw
+        self._with_info = with_info
+
+    def matched_count(self) -> int:
+        return int(self._reader.get_subscription_matched_status().current_count)
+
+    def _take(self, received_ns: int, out: list) -> None:
+        """Append (source_ts, received_ns, payload, self) for every valid available sample."""
+        if self._raw and _ddspy_take is not None:
+            result = _ddspy_take(self._reader._ref, _ANY_STATE, _TAKE_BATCH)
+            if isinstance(result, int):
+                raise MiddlewareError(f'take on {self.topic} failed (code {result})')
+            for data, info in result:
+                if info.valid_data:
+                    out.append((info.source_timestamp, received_ns, data, self))
+            return
+        for sample in self._reader.take(N=_TAKE_BATCH):
+            if isinstance(sample, InvalidSample):
+                continue
+            info = sample.sample_info
+            payload = sample.serialize() if self._raw else sample
+            out.append((info.source_timestamp, received_ns, payload, self))
+
+    def _deliver(self, payload: Any, source_ns: int, received_ns: int) -> None:
+        if self._with_info:
+            self._callback(payload, MessageInfo(source_ns, received_ns))
+        else:
+            self._callback(payload)
+
+
+class _DdsTimer(Timer):
+    def __init__(self, period_s: float, callback: Callable[[], None]) -> None:
+        if not period_s > 0.0:
+            raise ValueError(f'timer period must be > 0 s, got {period_s}')
+        self.period_s = float(period_s)
+        self._period_ns = max(1, int(round(period_s * 1e9)))
+        self._callback = callback
+        self._next_ns = time.monotonic_ns() + self._period_ns
+        self._canceled = False
+        self.skipped = 0
+
+    def cancel(self) -> None:
+        self._canceled = True
+
+    def is_canceled(self) -> bool:
+        return self._canceled
+
+    def _fire_if_due(self, now_ns: int) -> bool:
+        if self._canceled or now_ns < self._next_ns:
+            return False
+        self._next_ns += self._period_ns
+        if self._next_ns <= now_ns:  # fell behind: skip the missed periods, keep the phase
+            missed = (now_ns - self._next_ns) // self._period_ns + 1
+            self.skipped += missed
+            self._next_ns += missed * self._period_ns
+        self._callback()
+        return True
+
+
+class DdsNode(Node):
+    """A node on Cyclone DDS (see the module docstring for the execution model).
+
+    Parameters
+    ----------
+    ros_args : RosArgs
+        Parsed command line.
+    parameters : mapping
+        Resolved parameter values.
+
+    Raises
+    ------
+    MiddlewareError
+        The loopback configuration cannot be applied or the participant cannot be created.
+    """
+
+    backend = 'dds'
+
+    def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue]) -> None:
+        super().__init__(ros_args, parameters)
+        self._logger = _Logger(ros_args.node_name, ros_args.log_level)
+        loopback.ensure_loopback_before_participant()
+        try:
+            self._participant = DomainParticipant(domain_id_from_env())
+            self._waitset = WaitSet(self._participant)
+            self._guard = GuardCondition(self._participant)
+            self._waitset.attach(self._guard)
+        except DDSException as err:
+            raise MiddlewareError(f'cannot create the DDS participant: {err}') from err
+        self._topics: dict[str, Topic] = {}
+        self._publishers: list[_DdsPublisher] = []
+        self._subscriptions: list[_DdsSubscription] = []
+        self._timers: list[_DdsTimer] = []
+        self._stop = threading.Event()
+        self._closed = False
+        self._close_pending = False
+        self._spin_lock = threading.Lock()
+        self._spin_owner: int | None = None
+        self._entity_lock = threading.Lock()
+        self._sim_time_ns: int | None = None
+        self._use_sim_time = bool(self._parameters.get('use_sim_time', False))
+        if self._use_sim_time:
+            self._sim_time_ns = 0
+            self.create_subscription('rosgraph_msgs/msg/Clock', '/clock', self._on_clock)
+
+    # -- identity / logging ----------------------------------------------------------------------
+    @property
+    def logger(self) -> NodeLogger:
+        return self._logger
+
+    # -- endpoints -------------------------------------------------------------------------------
+    def msg_type(self, ros_type: str) -> type:
+        try:
+            return _msgs.get_message_class(ros_type)
+        except (KeyError, ValueError) as err:
+            raise MiddlewareError(str(err).strip('"')) from None
+
+    def _topic(self, topic: str, ros_type: str) -> tuple[Topic, type]:
+        cls = self.msg_type(ros_type)
+        dds_name = ros_topic_to_dds(topic)
+        existing = self._topics.get(dds_name)
+        if existing is not None:
+            if existing.data_type is not cls:
+                raise MiddlewareError(f'{topic} already used with type '
+                                      f'{existing.data_type.__idl_typename__}')
+            return existing, cls
+        try:
+            created = Topic(self._participant, dds_name, cls)
+        except DDSException as err:
+            raise MiddlewareError(f'cannot create DDS topic {dds_name}: {err}') from err
+        self._topics[dds_name] = created
+        return created, cls
+
+    def _check_open(self) -> None:
+        if self._closed or self._close_pending:
+            raise MiddlewareError(f'node {self.name} is shut down')
+
+    def create_publisher(self, ros_type: str, topic: str,
+                         qos: str | QosProfile = 'reliable') -> Publisher:
+        full = self.resolve_topic_name(topic)
+        profile = resolve_qos(qos)
+        with self._entity_lock:
+            self._check_open()
+            dds_topic, cls = self._topic(full, _msgs.normalize_type_name(ros_type))
+            try:
+                writer = DataWriter(self._participant, dds_topic,
+                                    qos=dds_qos(profile, _msgs.normalize_type_name(ros_type)))
+            except DDSException as err:
+                raise MiddlewareError(f'cannot create a writer on {full}: {err}') from err
+            publisher = _DdsPublisher(writer, cls, full, _msgs.normalize_type_name(ros_type))
+            self._publishers.append(publisher)
+        return publisher
+
+    def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
+                            qos: str | QosProfile = 'reliable', *, raw: bool = False,
+                            with_info: bool = False) -> Subscription:
+        full = self.resolve_topic_name(topic)
+        profile = resolve_qos(qos)
+        name = _msgs.normalize_type_name(ros_type)
+        with self._entity_lock:
+            self._check_open()
+            dds_topic, cls = self._topic(full, name)
+            try:
+                reader = DataReader(self._participant, dds_topic, qos=dds_qos(profile, name))
+                condition = ReadCondition(reader, _ANY_STATE)
+                self._waitset.attach(condition)
+            except DDSException as err:
+                raise MiddlewareError(f'cannot create a reader on {full}: {err}') from err
+            subscription = _DdsSubscription(reader, condition, cls, full, name, callback, raw,
+                                            with_info)
+            self._subscriptions.append(subscription)
+        self._guard.set(True)  # let a blocked spinner pick the new reader up
+        return subscription
+
+    def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
+        timer = _DdsTimer(period_s, callback)
+        with self._entity_lock:
+            self._check_open()
+            self._timers.append(timer)
+        self._guard.set(True)
+        return timer
+
+    # -- execution -------------------------------------------------------------------------------
+    def ok(self) -> bool:
+        return not self._stop.is_set()
+
+    def request_shutdown(self) -> None:
+        self._stop.set()
+        try:
+            self._guard.set(True)
+        except (DDSException, AttributeError):
+            pass
+
+    def spin(self) -> None:
+        while self.ok():
+            self.spin_once(None)
+
+    def spin_once(self, timeout_s: float | None = None) -> None:
+        me = threading.get_ident()
+        if self._spin_owner == me:
+            raise MiddlewareError('spin_once()/wait_for() called from inside a callback')
+        if self._closed:
+            return
+        with self._spin_lock:
+            self._spin_owner = me
+            try:
+                self._spin_once_locked(timeout_s)
+            finally:
+                self._spin_owner = None
+                if self._close_pending:
+                    self._close()
+
+    def _spin_once_locked(self, timeout_s: float | None) -> None:
+        start = time.monotonic_ns()
+        deadline = None if timeout_s is None else start + max(0, int(timeout_s * 1e9))
+        while self.ok() and not self._closed:
+            if self._execute_ready():
+                return
+            now = time.monotonic_ns()
+            if deadline is not None and now >= deadline:
+                return
+            wake = now + _WAIT_SLICE_NS
+            if deadline is not None:
+                wake = min(wake, deadline)
+            for timer in self._timers:
+                if not timer._canceled:
+                    wake = min(wake, timer._next_ns)
+            if wake > now:
+                self._waitset.wait(wake - now)
+            if timeout_s is None and not self.ok():
+                return
+
+    def _execute_ready(self) -> bool:
+        """Take all available samples, run their callbacks in arrival order, then due timers."""
+        self._guard.take()
+        received_ns = time.time_ns()
+        batch: list[tuple[int, int, Any, _DdsSubscription]] = []
+        for subscription in list(self._subscriptions):
+            if subscription._condition.triggered:
+                subscription._take(received_ns, batch)
+        if len(batch) > 1:
+            batch.sort(key=lambda item: item[0])
+        for source_ns, recv_ns, payload, subscription in batch:
+            subscription._deliver(payload, source_ns, recv_ns)
+        fired = False
+        now = time.monotonic_ns()
+        for timer in list(self._timers):
+            if timer._fire_if_due(now):
+                fired = True
+        self._timers = [t for t in self._timers if not t._canceled]
+        return bool(batch) or fired
+
+    # -- time ------------------------------------------------------------------------------------
+    def _on_clock(self, msg: Any) -> None:
+        self._sim_time_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+
+    def now_ns(self) -> int:
+        if self._use_sim_time:
+            return int(self._sim_time_ns or 0)
+        return time.time_ns()
+
+    # -- shutdown --------------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        if self._closed:
+            return
+        self.request_shutdown()
+        if self._spin_owner == threading.get_ident():
+            self._close_pending = True  # called from a callback: close when the spin returns
+            return
+        with self._spin_lock:
+            self._close()
+
+    def _close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._close_pending = False
+        self._run_shutdown_hooks()
+        for publisher in self._publishers:  # let reliable readers get the last samples
+            publisher._wait_for_acks(duration(milliseconds=200))
+        with self._entity_lock:
+            for subscription in self._subscriptions:
+                try:
+                    self._waitset.detach(subscription._condition)
+                except DDSException:
+                    pass
+            self._subscriptions.clear()
+            self._publishers.clear()
+            self._timers.clear()
+            self._topics.clear()
+            # Entities are deleted when their Python objects go; drop children before parents.
+            self._waitset = None  # type: ignore[assignment]
+            self._guard = None  # type: ignore[assignment]
+            self._participant = None  # type: ignore[assignment]
+        self._logger.debug('DDS node shut down')

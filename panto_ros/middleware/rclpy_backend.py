@@ -1,0 +1,290 @@
+"""rclpy implementation of the node interface (ROS 2 Jazzy).
+
+Thin by design: it mirrors :mod:`panto_ros.middleware.dds_backend` method for method and maps
+each call onto the rclpy API; every rclpy call used here is listed with the documentation it was
+checked against in ``docs/middleware.md``.  rclpy is imported lazily, inside
+:class:`RclpyNode`, so importing this module works without ROS.
+
+Lifecycle (the Jazzy idiom)
+---------------------------
+``rclpy.init(args=..., context=own_context, signal_handler_options=...)``, a ``Node`` with
+``declare_parameter(name, default)`` for every declared parameter, a ``SingleThreadedExecutor``;
+:meth:`RclpyNode.spin` runs the executor and treats ``KeyboardInterrupt`` and
+``ExternalShutdownException`` (SIGINT / SIGTERM through rclpy's signal handlers) as a normal end;
+:meth:`RclpyNode.shutdown` does ``destroy_node()`` then ``try_shutdown()`` of the context, once.
+
+Parameters are validated by :mod:`panto_ros.middleware.params` *before* rclpy sees them (same
+unknown-name and type rules as the DDS backend); rclpy then applies the same overrides itself.
+"""
+from __future__ import annotations
+
+import importlib
+import threading
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from panto_ros.errors import MiddlewareError, ParameterError
+from panto_ros.middleware.base import (
+    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, Timer, resolve_qos,
+)
+from panto_ros.middleware.params import ParamValue, RosArgs
+
+__all__ = ['RclpyNode', 'import_message_class']
+
+
+def import_message_class(ros_type: str) -> type:
+    """Import the generated Python class of a ROS message type.
+
+    Parameters
+    ----------
+    ros_type : str
+        ``'pkg/msg/Name'``.
+
+    Returns
+    -------
+    type
+        E.g. ``sensor_msgs.msg.JointState``.
+
+    Raises
+    ------
+    MiddlewareError
+        The package is not installed or has no such message.
+    """
+    parts = ros_type.strip('/').split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3:
+        raise MiddlewareError(f'not a ROS message type name: {ros_type!r}')
+    pkg, sub, name = parts
+    try:
+        module = importlib.import_module(f'{pkg}.{sub}')
+        return getattr(module, name)
+    except (ImportError, AttributeError) as err:
+        raise MiddlewareError(f'message type {ros_type} is not available: {err}') from None
+
+
+class _Logger(NodeLogger):
+    """Adapter over rclpy's RcutilsLogger (same method names)."""
+
+    def __init__(self, logger: Any) -> None:
+        self._logger = logger
+
+    def debug(self, message: str) -> Any:
+        return self._logger.debug(message)
+
+    def info(self, message: str) -> Any:
+        return self._logger.info(message)
+
+    def warning(self, message: str) -> Any:
+        return self._logger.warning(message)
+
+    def error(self, message: str) -> Any:
+        return self._logger.error(message)
+
+    def fatal(self, message: str) -> Any:
+        return self._logger.fatal(message)
+
+
+class _RclpyPublisher(Publisher):
+    def __init__(self, publisher: Any, topic: str, ros_type: str) -> None:
+        self._publisher = publisher
+        self.topic = topic
+        self.msg_type_name = ros_type
+
+    def publish(self, msg: Any) -> None:
+        self._publisher.publish(msg)  # raises TypeError for a wrong type, as documented
+
+    def matched_count(self) -> int:
+        return int(self._publisher.get_subscription_count())
+
+
+class _RclpySubscription(Subscription):
+    def __init__(self, subscription: Any, topic: str, ros_type: str) -> None:
+        self._subscription = subscription
+        self.topic = topic
+        self.msg_type_name = ros_type
+
+    def matched_count(self) -> int:
+        return int(self._subscription.get_publisher_count())
+
+
+class _RclpyTimer(Timer):
+    def __init__(self, timer: Any, period_s: float) -> None:
+        self._timer = timer
+        self.period_s = float(period_s)
+
+    def cancel(self) -> None:
+        self._timer.cancel()
+
+    def is_canceled(self) -> bool:
+        return bool(self._timer.is_canceled())
+
+
+class RclpyNode(Node):
+    """A node on rclpy.
+
+    Parameters
+    ----------
+    ros_args : RosArgs
+        Parsed command line (its ``ros_args`` are handed to ``rclpy.init``).
+    parameters : mapping
+        Resolved values (already validated; used for checking rclpy's result).
+    declared : mapping
+        Declared defaults (what is passed to ``declare_parameter``).
+    install_signal_handlers : bool, optional
+        Let rclpy install its SIGINT/SIGTERM handlers (``SignalHandlerOptions.ALL``); else NO.
+
+    Raises
+    ------
+    MiddlewareError
+        rclpy cannot be initialised.
+    ParameterError
+        rclpy rejected a parameter override (type mismatch).
+    """
+
+    backend = 'rclpy'
+
+    def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue],
+                 declared: Mapping[str, ParamValue], *,
+                 install_signal_handlers: bool = True) -> None:
+        super().__init__(ros_args, parameters)
+        import rclpy
+        from rclpy.clock import Clock, ClockType
+        from rclpy.context import Context
+        from rclpy.exceptions import InvalidParameterTypeException
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+        from rclpy.node import Node as _RosNode
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        self._shutdown_errors: tuple[type[BaseException], ...] = (
+            KeyboardInterrupt, ExternalShutdownException)
+        self._stop = threading.Event()
+        self._closed = False
+        self._context = Context()
+        options = SignalHandlerOptions.ALL if install_signal_handlers else SignalHandlerOptions.NO
+        try:
+            rclpy.init(args=['panto_ros'] + list(ros_args.ros_args), context=self._context,
+                       signal_handler_options=options)
+            # Node name and namespace come from the ROS arguments (-r __node / __ns), which
+            # rclpy applies itself from the init arguments.
+            self._node = _RosNode(ros_args.node_name, context=self._context)
+        except Exception as err:  # rclpy raises RCLError/RuntimeError/ValueError here
+            self._context.try_shutdown()
+            raise MiddlewareError(f'rclpy could not start node {ros_args.node_name}: {err}') \
+                from err
+        try:
+            for name, default in declared.items():
+                if not self._node.has_parameter(name):  # use_sim_time is declared by rclpy
+                    self._node.declare_parameter(name, default)
+        except InvalidParameterTypeException as err:
+            self.shutdown()
+            raise ParameterError(str(getattr(err, 'parameter', '?')), None,
+                                 f'rejected by rclpy: {err}') from None
+        self._parameters = {name: self._node.get_parameter(name).value
+                            for name in self._parameters}
+        self._logger = _Logger(self._node.get_logger())
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self._wake = self._node.create_guard_condition(lambda: None)
+
+    # -- identity / parameters -------------------------------------------------------------------
+    @property
+    def logger(self) -> NodeLogger:
+        return self._logger
+
+    def get_parameter(self, name: str) -> ParamValue:
+        if name not in self._parameters:
+            return super().get_parameter(name)  # raises ParameterError
+        value = self._node.get_parameter(name).value  # may have been set at run time
+        return list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') \
+            else value
+
+    # -- endpoints -------------------------------------------------------------------------------
+    def msg_type(self, ros_type: str) -> type:
+        return import_message_class(ros_type)
+
+    def _qos(self, profile: QosProfile) -> Any:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=profile.depth,
+            reliability=ReliabilityPolicy.RELIABLE if profile.reliable
+            else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if profile.transient_local
+            else DurabilityPolicy.VOLATILE)
+
+    def create_publisher(self, ros_type: str, topic: str,
+                         qos: str | QosProfile = 'reliable') -> Publisher:
+        full = self.resolve_topic_name(topic)
+        publisher = self._node.create_publisher(self.msg_type(ros_type), full,
+                                                self._qos(resolve_qos(qos)))
+        return _RclpyPublisher(publisher, full, ros_type)
+
+    def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
+                            qos: str | QosProfile = 'reliable', *, raw: bool = False,
+                            with_info: bool = False) -> Subscription:
+        full = self.resolve_topic_name(topic)
+        if with_info:
+            def deliver(msg: Any, info: Any) -> None:  # two parameters: rclpy passes MessageInfo
+                callback(msg, MessageInfo(int(info['source_timestamp']),
+                                          int(info['received_timestamp'])))
+        else:
+            def deliver(msg: Any) -> None:  # type: ignore[misc]
+                callback(msg)
+        subscription = self._node.create_subscription(
+            self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
+        return _RclpySubscription(subscription, full, ros_type)
+
+    def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
+        if not period_s > 0.0:
+            raise ValueError(f'timer period must be > 0 s, got {period_s}')
+        timer = self._node.create_timer(period_s, callback, clock=self._steady)
+        return _RclpyTimer(timer, period_s)
+
+    # -- execution -------------------------------------------------------------------------------
+    def ok(self) -> bool:
+        return not self._stop.is_set() and not self._closed and self._context.ok()
+
+    def request_shutdown(self) -> None:
+        self._stop.set()
+        try:
+            self._wake.trigger()
+        except Exception:  # noqa: BLE001 - already destroyed: nothing to wake
+            pass
+
+    def spin(self) -> None:
+        try:
+            while self.ok():
+                self._executor.spin_once(timeout_sec=0.1)
+        except self._shutdown_errors:
+            self._stop.set()
+
+    def spin_once(self, timeout_s: float | None = None) -> None:
+        if not self.ok():
+            return
+        try:
+            self._executor.spin_once(timeout_sec=timeout_s)
+        except self._shutdown_errors:
+            self._stop.set()
+
+    # -- time ------------------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        return int(self._node.get_clock().now().nanoseconds)
+
+    # -- shutdown --------------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._run_shutdown_hooks()
+        try:
+            executor = getattr(self, '_executor', None)
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            node = getattr(self, '_node', None)
+            if node is not None:
+                node.destroy_node()
+        finally:
+            self._context.try_shutdown()
