@@ -722,6 +722,19 @@ class TxCounters:
         self._lock = threading.Lock()
 
     def next(self, name: str) -> int:
-        """Counter for the next frame of ``name``."""
+        """Advance and return the counter for the next frame of ``name``."""
         with self._lock:
             return self._counters[name].next()
+
+    def peek(self, name: str) -> int:
+        """The counter the next frame of ``name`` will carry (not consumed)."""
+        with self._lock:
+            return (self._counters[name].value + 1) % COUNTER_MODULO
+
+    def commit(self, name: str, value: int) -> None:
+        """Consume ``value`` (from :meth:`peek`) once the frame was encoded."""
+        with self._lock:
+            counter = self._counters[name]
+            if (counter.value + 1) % COUNTER_MODULO != value:
+                raise ValueError(f'{name}: counter {value} is not the next one')
+            counter.next()

@@ -1,11 +1,11 @@
 """The "true" damper inside the bench emulator: the project model or a pure-Python stand-in.
 
 The emulator needs any object with ``force(x, xdot, temperature_c=None) -> float`` [N] (stroke
-``x`` from mid-stroke [m], extension positive; ``xdot`` [m/s]; tension positive), the contract of
-:func:`panto_ros.model.damper.make_damper`.  :func:`resolve_damper` picks:
+``x`` from mid-stroke [m], extension positive; ``xdot`` [m/s]; tension positive), the contract
+of the models built by :func:`panto_ros.model.damper.make_damper`.  :func:`resolve_damper` picks:
 
-* ``backend='model'``: ``panto_ros.model.damper.make_damper(name, params)`` (imported lazily; the
-  model package may need numpy);
+* ``backend='model'``: ``panto_ros.model.damper.make_damper(name, load_params(file), case)``
+  (imported lazily: the model package may need numpy, and it needs PyYAML to read its file);
 * ``backend='builtin'``: a pure-Python model from :data:`BUILTIN_DAMPERS` (no numpy), so the
   bench tests also run on a minimal target (e.g. a qemu guest with python-can and cantools only);
 * ``backend='auto'``: the model if it can be imported, else the builtin one, with a warning.
@@ -165,7 +165,39 @@ def make_builtin_damper(name: str, params: Mapping[str, Any]) -> DamperLike:
     return factory(params)
 
 
-def resolve_damper(backend: str, name: str, params: Mapping[str, Any]) -> DamperLike:
+def make_model_damper(name: str, params_file: str = '', case: int = 0,
+                      overrides: Mapping[str, Any] | None = None) -> DamperLike:
+    """A damper of the project model: ``make_damper(name, load_params(...), case)``.
+
+    Parameters
+    ----------
+    name : str
+        Model name of ``panto_ros.model.damper.DAMPERS`` (or a model file path).
+    params_file : str
+        Pantograph parameter file; ``''``: the packaged ``config/pantograph.yaml``.
+    case : int
+        Damper case; 0: the file's ``damper.case``.
+    overrides : mapping, optional
+        Dotted parameter overrides, e.g. ``{'damper.cases.2.C0': 9000.0}``.
+
+    Raises
+    ------
+    ImportError
+        The model package (or PyYAML, which it needs to read the file) is not importable.
+    ParameterError, ValueError
+        From the model: bad parameters, unknown model or case.
+    """
+    model = importlib.import_module(MODEL_MODULE)
+    mparams = importlib.import_module('panto_ros.model.params')
+    importlib.import_module('yaml')
+    pant = mparams.load_params(params_file or None, case=case or None,
+                               overrides=dict(overrides or {}))
+    return model.make_damper(name, pant, case or None)
+
+
+def resolve_damper(backend: str, name: str, params: Mapping[str, Any], *,
+                   params_file: str = '', case: int = 0,
+                   overrides: Mapping[str, Any] | None = None) -> DamperLike:
     """Create the emulator's damper (see module docstring).
 
     Parameters
@@ -175,7 +207,9 @@ def resolve_damper(backend: str, name: str, params: Mapping[str, Any]) -> Damper
     name : str
         Model name.
     params : mapping
-        Model coefficients (nested mapping).
+        Builtin model coefficients.
+    params_file, case, overrides
+        For the project model, see :func:`make_model_damper`.
 
     Returns
     -------
@@ -185,7 +219,8 @@ def resolve_damper(backend: str, name: str, params: Mapping[str, Any]) -> Damper
     Raises
     ------
     BenchInitializationError
-        ``backend='model'`` and the model package cannot be imported.
+        The project model is required (``backend='model'``) or needed (``'auto'`` with a name
+        that has no builtin) but cannot be imported.
     ParameterError
         Unknown model or bad coefficients.
     """
@@ -194,19 +229,24 @@ def resolve_damper(backend: str, name: str, params: Mapping[str, Any]) -> Damper
         damper = make_builtin_damper(name, params)
     else:
         try:
-            module = importlib.import_module(MODEL_MODULE)
+            damper = make_model_damper(name, params_file, case, overrides)
         except ImportError as err:
-            if backend == 'model':
+            if backend == 'model' or name not in BUILTIN_DAMPERS:
                 raise BenchInitializationError(
-                    f'damper.backend = model but {MODEL_MODULE} cannot be imported: {err}'
-                ) from err
+                    f'damper model {name!r} needs {MODEL_MODULE}, which cannot be imported '
+                    f'({err}); builtin pure-Python models: {sorted(BUILTIN_DAMPERS)}') from err
             _log.warning('%s not importable (%s); using the builtin pure-Python %r damper',
                          MODEL_MODULE, err, name)
             damper = make_builtin_damper(name, params)
-        else:
-            damper = module.make_damper(name, dict(params))
     check_damper(damper)
     return damper
+
+
+def damper_force(damper: Any, t: float, x: float, xdot: float, temperature_c: float) -> float:
+    """Evaluate a damper once per step: ``step()`` for stateful models, else ``force()``."""
+    if getattr(damper, 'stateful', False):
+        return float(damper.step(t, x, xdot, temperature_c=temperature_c))
+    return float(damper.force(x, xdot, temperature_c=temperature_c))
 
 
 def check_damper(damper: Any) -> None:

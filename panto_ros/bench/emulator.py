@@ -48,7 +48,7 @@ from panto_ros.bench.codec import (
     FAULT_SIGNALS, PROTOCOL_VERSION, BenchCodec, BenchState, CmdMode, DecodedFrame, EstopReason,
     RxMonitor, TxCounters,
 )
-from panto_ros.bench.dampers import DamperLike, check_damper, resolve_damper
+from panto_ros.bench.dampers import DamperLike, check_damper, damper_force, resolve_damper
 from panto_ros.bench.params import Spec, free, require, resolve, unflatten
 from panto_ros.errors import BenchOperationError
 
@@ -67,15 +67,18 @@ EMULATOR_SCHEMA: dict[str, Spec | object] = {
     'actuator.damping_ratio': Spec(0.7, lo=0.1, hi=5.0),
     'actuator.transport_delay_s': Spec(0.003, lo=0.0, hi=0.1, doc='s'),
     'actuator.max_velocity_m_s': Spec(1.6, lo=0.0, hi=1.6, lo_open=True, doc='m/s'),
-    'actuator.end_stop_m': Spec(0.060, lo=0.0, hi=0.065, lo_open=True, doc='m'),
-    'actuator.initial_stroke_m': Spec(0.0, lo=-0.065, hi=0.065, doc='m'),
+    'actuator.end_stop_m': Spec(0.070, lo=0.0, hi=0.08, lo_open=True, doc='m'),
+    'actuator.initial_stroke_m': Spec(0.0, lo=-0.08, hi=0.08, doc='m'),
     'actuator.activation_window_m': Spec(0.001, lo=0.0, hi=0.01, lo_open=True, doc='m'),
     'actuator.safe_stop_decel_m_s2': Spec(20.0, lo=0.0, hi=1e4, lo_open=True, doc='m/s^2'),
     'actuator.estop_decel_m_s2': Spec(50.0, lo=0.0, hi=1e4, lo_open=True, doc='m/s^2'),
     'actuator.max_following_error_m': Spec(0.01, lo=0.0, hi=0.13, lo_open=True, doc='m'),
     'damper.backend': Spec('auto', choices=('auto', 'model', 'builtin')),
-    'damper.model': Spec('bilinear'),
+    'damper.model': Spec('simplified', doc='model name (project model or builtin)'),
     'damper.params': free(),
+    'damper.params_file': Spec('', doc="project model parameter file; '' = pantograph.yaml"),
+    'damper.case': Spec(0, lo=0, hi=100, doc='project model damper case; 0 = file default'),
+    'damper.overrides': free(),
     'sensor.force_noise_std_n': Spec(5.0, lo=0.0, hi=1000.0, doc='N'),
     'sensor.force_resolution_n': Spec(0.5, lo=0.0, hi=100.0, doc='N'),
     'sensor.force_range_n': Spec(20000.0, lo=0.0, hi=20000.0, lo_open=True, doc='N'),
@@ -104,7 +107,7 @@ EMULATOR_SCHEMA: dict[str, Spec | object] = {
 
 #: Builtin damper coefficients used when ``damper.params`` is empty.
 DEFAULT_DAMPER_PARAMS: dict[str, dict[str, float]] = {
-    'linear': {'damping_n_s_m': 3000.0},
+    'linear': {'damping_n_s_m': 9500.0},
     'bilinear': {'c_low_n_s_m': 8000.0, 'c_high_n_s_m': 2000.0, 'v_knee_m_s': 0.1},
 }
 
@@ -229,9 +232,13 @@ class BenchEmulator:
             model = p['damper.model']
             dparams = unflatten({k[len('damper.params.'):]: v for k, v in p.items()
                                  if k.startswith('damper.params.')})
-            if not dparams and p['damper.backend'] != 'model':
+            if not dparams:
                 dparams = dict(DEFAULT_DAMPER_PARAMS.get(model, {}))
-            damper = resolve_damper(p['damper.backend'], model, dparams)
+            overrides = {k[len('damper.overrides.'):]: v for k, v in p.items()
+                         if k.startswith('damper.overrides.')}
+            damper = resolve_damper(p['damper.backend'], model, dparams,
+                                    params_file=p['damper.params_file'], case=p['damper.case'],
+                                    overrides=overrides)
         else:
             check_damper(damper)
         self.close()
@@ -283,6 +290,8 @@ class BenchEmulator:
                          'tx_counter_jump': 0}
         self._tx = TxCounters(('BENCH_FB1', 'BENCH_FB2', 'BENCH_HEARTBEAT', 'BENCH_ESTOP'))
         self._cmd_id = self.codec.frame_id('HOST_CMD')
+        self._stroke_range = self.codec.signal_range('BENCH_FB1', 'MeasStroke')
+        self._velocity_range = self.codec.signal_range('BENCH_FB1', 'MeasVelocity')
         self.monitor = RxMonitor(self.codec, ('HOST_CMD', 'HOST_HEARTBEAT', 'HOST_ESTOP'),
                                  self.p['watchdog.max_counter_delta'])
 
@@ -398,7 +407,7 @@ class BenchEmulator:
                 self._safe_stop('FltEndStop', f'end stop at {act.x * 1e3:+.1f} mm')
 
         # damper, thermal, sensors
-        force = float(self.damper.force(act.x, act.v, temperature_c=self.temperature_c))
+        force = damper_force(self.damper, self.t, act.x, act.v, self.temperature_c)
         if not math.isfinite(force):
             force = 0.0
             self._safe_stop('FltForceSensor', 'damper model returned a non-finite force')
@@ -579,8 +588,10 @@ class BenchEmulator:
         res = p['sensor.stroke_resolution_m']
         if res > 0:
             stroke = round(stroke / res) * res
-        stroke = min(max(stroke, -0.065), 0.065)
-        velocity = min(max(act.v, -1.6), 1.6)
+        lo, hi = self._stroke_range
+        stroke = min(max(stroke, lo), hi)
+        lo, hi = self._velocity_range
+        velocity = min(max(act.v, lo), hi)
         self._send_cyclic(endpoint, 'BENCH_FB1', {
             'MeasForce': self.measured_force_n, 'MeasStroke': stroke, 'MeasVelocity': velocity,
             'BenchState': int(self.state), 'FaultActive': int(bool(self.faults))})

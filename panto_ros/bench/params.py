@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 from panto_ros.errors import ParameterError
 
@@ -55,10 +55,13 @@ class Spec:
 
 
 def flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Flatten nested mappings into dotted keys (``{'a': {'b': 1}}`` -> ``{'a.b': 1}``)."""
+    """Flatten nested mappings into dotted keys (``{'a': {'b': 1}}`` -> ``{'a.b': 1}``).
+
+    Integer keys (YAML ``2:``) become strings.
+    """
     flat: dict[str, Any] = {}
     for key, value in params.items():
-        if not isinstance(key, str):
+        if isinstance(key, bool) or not isinstance(key, (str, int)):
             raise ParameterError(f'{prefix}{key!r}', value, 'parameter names must be strings')
         name = f'{prefix}{key}'
         if isinstance(value, Mapping):
@@ -197,5 +200,3 @@ def load_params_file(path: str, node: str) -> dict[str, Any]:
         raise ParameterError(path, sorted(doc), f'no "{node}: ros__parameters:" section')
     return merged
 
-
-Validator = Callable[[dict[str, Any]], None]

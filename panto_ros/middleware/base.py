@@ -208,6 +208,21 @@ class Publisher(abc.ABC):
     def matched_count(self) -> int:
         """Return the number of subscriptions currently matched with this publisher."""
 
+    @abc.abstractmethod
+    def wait_for_acked(self, timeout_s: float) -> bool:
+        """Block until every reliable subscriber acknowledged all samples sent so far.
+
+        Parameters
+        ----------
+        timeout_s : float
+            Maximum wait [s].
+
+        Returns
+        -------
+        bool
+            True if everything was acknowledged in time (also when nothing is matched).
+        """
+
 
 class Subscription(abc.ABC):
     """A subscription returned by :meth:`Node.create_subscription`."""
@@ -474,6 +489,19 @@ class Node(abc.ABC):
             if remaining <= 0.0 or not self.ok():
                 return bool(predicate())
             self.spin_once(min(remaining, 0.05))
+
+    @abc.abstractmethod
+    def drain(self) -> int:
+        """Run the callbacks of every sample already received, without waiting.
+
+        Unlike :meth:`spin_once` this also works after shutdown was requested (until
+        :meth:`shutdown`), so a recorder can write what arrived before the signal.
+
+        Returns
+        -------
+        int
+            Number of callbacks executed.
+        """
 
     @abc.abstractmethod
     def ok(self) -> bool:

@@ -215,6 +215,9 @@ class _DdsPublisher(Publisher):
     def matched_count(self) -> int:
         return int(self._writer.get_publication_matched_status().current_count)
 
+    def wait_for_acked(self, timeout_s: float) -> bool:
+        return self._wait_for_acks(max(0, int(timeout_s * 1e9)))
+
     def _wait_for_acks(self, timeout_ns: int) -> bool:
         try:
             return bool(self._writer.wait_for_acks(timeout_ns))
@@ -234,6 +237,8 @@ class _DdsSubscription(Subscription):
         self._callback = callback
         self._raw = raw
         self._with_info = with_info
+        #: Invalid samples skipped (a writer disposing or going away); for diagnostics.
+        self.invalid_skipped = 0
 
     def matched_count(self) -> int:
         return int(self._reader.get_subscription_matched_status().current_count)
@@ -247,9 +252,12 @@ class _DdsSubscription(Subscription):
             for data, info in result:
                 if info.valid_data:
                     out.append((info.source_timestamp, received_ns, data, self))
+                else:
+                    self.invalid_skipped += 1
             return
         for sample in self._reader.take(N=_TAKE_BATCH):
             if isinstance(sample, InvalidSample):
+                self.invalid_skipped += 1
                 continue
             info = sample.sample_info
             payload = sample.serialize() if self._raw else sample
@@ -463,9 +471,29 @@ class DdsNode(Node):
             if timeout_s is None and not self.ok():
                 return
 
-    def _execute_ready(self) -> bool:
-        """Take all available samples, run their callbacks in arrival order, then due timers."""
-        self._guard.take()
+    def drain(self) -> int:
+        me = threading.get_ident()
+        if self._spin_owner == me:
+            raise MiddlewareError('drain() called from inside a callback')
+        if self._closed:
+            return 0
+        executed = 0
+        with self._spin_lock:
+            self._spin_owner = me
+            try:
+                for _ in range(10_000):  # bounded: a fast publisher cannot keep us here forever
+                    count = self._deliver_samples()
+                    if not count:
+                        break
+                    executed += count
+            finally:
+                self._spin_owner = None
+                if self._close_pending:
+                    self._close()
+        return executed
+
+    def _deliver_samples(self) -> int:
+        """Take all available samples and run their callbacks in arrival order."""
         received_ns = time.time_ns()
         batch: list[tuple[int, int, Any, _DdsSubscription]] = []
         for subscription in list(self._subscriptions):
@@ -475,13 +503,19 @@ class DdsNode(Node):
             batch.sort(key=lambda item: item[0])
         for source_ns, recv_ns, payload, subscription in batch:
             subscription._deliver(payload, source_ns, recv_ns)
+        return len(batch)
+
+    def _execute_ready(self) -> bool:
+        """Take all available samples, run their callbacks in arrival order, then due timers."""
+        self._guard.take()
+        delivered = self._deliver_samples()
         fired = False
         now = time.monotonic_ns()
         for timer in list(self._timers):
             if timer._fire_if_due(now):
                 fired = True
         self._timers = [t for t in self._timers if not t._canceled]
-        return bool(batch) or fired
+        return bool(delivered) or fired
 
     # -- time ------------------------------------------------------------------------------------
     def _on_clock(self, msg: Any) -> None:

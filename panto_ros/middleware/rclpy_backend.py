@@ -97,6 +97,11 @@ class _RclpyPublisher(Publisher):
     def matched_count(self) -> int:
         return int(self._publisher.get_subscription_count())
 
+    def wait_for_acked(self, timeout_s: float) -> bool:
+        from rclpy.duration import Duration
+        return bool(self._publisher.wait_for_all_acked(timeout=Duration(
+            nanoseconds=max(0, int(timeout_s * 1e9)))))
+
 
 class _RclpySubscription(Subscription):
     def __init__(self, subscription: Any, topic: str, ros_type: str) -> None:
@@ -161,6 +166,7 @@ class RclpyNode(Node):
             KeyboardInterrupt, ExternalShutdownException)
         self._stop = threading.Event()
         self._closed = False
+        self._dispatched = 0
         self._context = Context()
         options = SignalHandlerOptions.ALL if install_signal_handlers else SignalHandlerOptions.NO
         try:
@@ -227,10 +233,12 @@ class RclpyNode(Node):
         full = self.resolve_topic_name(topic)
         if with_info:
             def deliver(msg: Any, info: Any) -> None:  # two parameters: rclpy passes MessageInfo
+                self._dispatched += 1
                 callback(msg, MessageInfo(int(info['source_timestamp']),
                                           int(info['received_timestamp'])))
         else:
             def deliver(msg: Any) -> None:  # type: ignore[misc]
+                self._dispatched += 1
                 callback(msg)
         subscription = self._node.create_subscription(
             self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
@@ -239,7 +247,11 @@ class RclpyNode(Node):
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         if not period_s > 0.0:
             raise ValueError(f'timer period must be > 0 s, got {period_s}')
-        timer = self._node.create_timer(period_s, callback, clock=self._steady)
+        def tick() -> None:
+            self._dispatched += 1
+            callback()
+
+        timer = self._node.create_timer(period_s, tick, clock=self._steady)
         return _RclpyTimer(timer, period_s)
 
     # -- execution -------------------------------------------------------------------------------
@@ -259,6 +271,21 @@ class RclpyNode(Node):
                 self._executor.spin_once(timeout_sec=0.1)
         except self._shutdown_errors:
             self._stop.set()
+
+    def drain(self) -> int:
+        executed = 0
+        if self._closed or not self._context.ok():
+            return 0  # after an rclpy-level shutdown the middleware queues are gone
+        try:
+            for _ in range(10_000):
+                before = self._dispatched
+                self._executor.spin_once(timeout_sec=0.0)
+                if self._dispatched == before:
+                    break
+                executed += self._dispatched - before
+        except self._shutdown_errors:
+            pass
+        return executed
 
     def spin_once(self, timeout_s: float | None = None) -> None:
         if not self.ok():

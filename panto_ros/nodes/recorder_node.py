@@ -295,6 +295,7 @@ def _run(args: Sequence[str] | None) -> int:
             Path(ready_file).touch()
         node.logger.info(f'{READY_MESSAGE}: {len(recorded)} topics -> {recorder.path}')
         node.spin()
+        node.drain()  # what arrived before the signal but was not taken yet
     finally:
         if recorder is not None:
             with _signals_deferred():

@@ -111,10 +111,11 @@ resolve_packages() {
            | awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9]/ { print $2; exit }')
     [[ -n $KPKG ]] || return 1
     KVER=${KPKG#linux-image-}
-    local empty uris
+    local empty uris pkgs
+    mapfile -t pkgs < <(read_list "$HERE/packages.txt")
     empty=$(mktemp -d)     # --print-uris skips files already present in the current folder
     uris=$(cd "$empty" && apt-get -q -o APT::Sandbox::User=root download --print-uris \
-           "$KPKG" $(read_list "$HERE/packages.txt") 2>&1) || { rmdir "$empty"; echo "$uris" >&2; return 1; }
+           "$KPKG" "${pkgs[@]}" 2>&1) || { rmdir "$empty"; echo "$uris" >&2; return 1; }
     rmdir "$empty"
     mapfile -t DEB_FILES < <(awk '/^.http/ || /^.file/ { print $2 }' <<<"$uris" | sort)
     [[ ${#DEB_FILES[@]} -gt 1 ]]
@@ -161,12 +162,21 @@ prepare_kernel() {
     [[ -s $kdir/modfiles ]] || { echo "module resolution found nothing"; return 1; }
 }
 
+BUILD_WORK='' BUILD_PIDS=()
+build_cleanup() {  # on error: stop the background jobs, drop the half-built folder
+    set +e
+    [[ ${#BUILD_PIDS[@]} -gt 0 ]] && { kill "${BUILD_PIDS[@]}" 2>/dev/null; wait 2>/dev/null; }
+    [[ -n $BUILD_WORK ]] || return 0
+    umount "$BUILD_WORK/root/dev" 2>/dev/null || true
+    rm -rf "$BUILD_WORK"
+}
+
 build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     local out=$1 debs=$CACHE_ROOT/debs work f
     mkdir -p "$debs"
     work=$(mktemp -d "$CACHE_ROOT/build.XXXXXX")
-    # shellcheck disable=SC2064
-    trap "umount '$work/root/dev' 2>/dev/null; rm -rf '$work'" EXIT
+    BUILD_WORK=$work
+    trap build_cleanup EXIT
     local t0=$SECONDS
 
     # 1. download the .debs that are not in the deb cache yet
@@ -188,8 +198,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     prepare_kernel "$debs/$(printf '%s\n' "${DEB_FILES[@]}" | grep "^${KPKG}_")" "$kdir" \
         "$work/out/kernel" > "$kdir/log" 2>&1 &
     kpid=$!
-    # shellcheck disable=SC2064
-    trap "kill $kpid 2>/dev/null; wait $kpid 2>/dev/null; umount '$work/root/dev' 2>/dev/null; rm -rf '$work'" EXIT
+    BUILD_PIDS+=("$kpid")
     log "  [$((SECONDS - t0))s] debs ready; unpacking the kernel and the userland"
 
     # 3. PyPI packages, in the background too (cp311 wheels only: pure Python or manylinux,
@@ -203,8 +212,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
         "${plats[@]}" --implementation cp --python-version 3.11 --abi cp311 \
         --target "$site" -r "$HERE/requirements.txt" >"$work/pip.log" 2>&1 &
     ppid_=$!
-    # shellcheck disable=SC2064
-    trap "kill $kpid $ppid_ 2>/dev/null; wait 2>/dev/null; umount '$work/root/dev' 2>/dev/null; rm -rf '$work'" EXIT
+    BUILD_PIDS+=("$ppid_")
     log "  [$((SECONDS - t0))s] pip: installing $(read_list "$HERE/requirements.txt" | tr '\n' ' ')"
 
     # 4. userland: unpack every non-kernel .deb into a merged-/usr root
@@ -231,7 +239,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     rm -rf "$root"/usr/lib/python3.11/{ensurepip,idlelib,tkinter,turtledemo,test}
 
     wait "$ppid_" || { cat "$work/pip.log" >&2; die "pip install into the guest failed"; }
-    rm -rf "$site/bin"
+    rm -rf "${site:?}/bin"
     log "  [$((SECONDS - t0))s] pip done; precompiling .pyc in a chroot"
     # 5. precompile .pyc with the guest's own interpreter (compiling under TCG is slow)
     # a throw-away /dev with null and shm (compileall -j uses multiprocessing semaphores)
@@ -239,12 +247,14 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     mknod -m 666 "$root/dev/null" c 1 3
     mkdir -m 1777 "$root/dev/shm"
     local crc=0
-    chroot "$root" /usr/bin/python3.11 -m compileall -q -j 0 -x '/(lib2to3|test)/' \
-        /usr/lib/python3.11 /usr/lib/python3/dist-packages /usr/local/lib/python3.11/dist-packages \
+    env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 chroot "$root" \
+        /usr/bin/python3.11 -m compileall -q -j 0 -x '/(lib2to3|test)/' /usr/lib/python3.11 \
+        /usr/lib/python3/dist-packages /usr/local/lib/python3.11/dist-packages \
         >"$work/compileall.log" 2>&1 || crc=$?
     umount "$root/dev"
     [[ $crc -eq 0 ]] || { cat "$work/compileall.log" >&2; die "compileall failed in the chroot"; }
-    chroot "$root" /usr/bin/python3 -c 'import can, cantools, pytest, sqlite3, ssl' \
+    env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 chroot "$root" \
+        /usr/bin/python3 -c 'import can, cantools, pytest, sqlite3, ssl' \
         || die "the guest interpreter cannot import can/cantools/pytest"
 
     wait "$kpid" || { cat "$kdir/log" >&2; die "unpacking the kernel failed"; }
@@ -267,7 +277,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
         echo "kernel package: $KPKG"
         echo "modules:"; for mod in $modfiles; do echo "  ${mod#"$kdir/$mods/"}"; done
         echo "debs:"; printf '  %s\n' "${DEB_FILES[@]}"
-        echo "pip:"; ls "$site" | grep dist-info | sed 's/^/  /'
+        echo "pip:"; for f in "$site"/*.dist-info; do echo "  ${f##*/}"; done
         echo "built: $(date -u +%FT%TZ) in $((SECONDS - t0)) s"
     } > "$work/out/manifest.txt"
     rm -rf "$out"
@@ -306,6 +316,7 @@ ensure_guest() {
     exec 9>"$CACHE_ROOT/.lock"
     flock 9
     if [[ $REBUILD -eq 1 || ! -s $GUEST/initrd.cpio.zst ]]; then
+        rm -rf "$CACHE_ROOT"/build.* 2>/dev/null || true  # left by a killed build
         log "building guest ($KPKG, key $key)"
         build_guest "$GUEST"
         # drop other guests and .debs no longer listed

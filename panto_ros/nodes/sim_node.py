@@ -1,0 +1,337 @@
+"""sim_node: framework and pan-head dynamics at 1 kHz, damper and catenary on topics.
+
+Publishes, per step n at sim time t_n (stamps are sim time): ``/clock``, the damper kinematics
+the damper needs (``/panto/damper/kinematics``), and the outputs of the step
+(``/panto/framework/state``, ``/panto/head/state``, ``/panto/contact/force``); at 10 Hz
+``/panto/sim/status`` (and ``/panto/sim/timing`` in realtime mode). Subscribes
+``/panto/damper/force`` (from damper_node or damper_bridge_node: the same topic and type) and
+``/panto/catenary/stiffness``.
+
+Loop modes (parameter ``mode``):
+
+``lockstep`` (deterministic)
+    Step n is taken only when F_d and k_c stamped t_n have arrived; the result equals the
+    embedded runner's (the same :class:`~panto_ros.sim.stepper.CoupledStepper`). A request that
+    gets no answer within ``resend_s`` is sent again (the damper answers a repeated stamp from
+    its cache).
+``realtime``
+    A dedicated thread steps at 1 kHz of wall time with absolute deadlines, using the latest
+    F_d and k_c; it counts overruns, measures the sim -> damper -> sim round trip and publishes
+    timing diagnostics.
+
+Safe state: when the damper force stops arriving for ``lockstep_timeout_s`` (lockstep, default
+1.0 s) or ``realtime_timeout_s`` (realtime, default 0.02 s = 20 cycles), sim_node freezes the
+simulation, publishes the frozen kinematics with zero velocity (a hold command for a bench) at
+10 Hz, sets ``/panto/sim/status`` to ERROR with the reason and logs it once. It stays in that
+state until shut down. A node started with a bad parameter exits with code 2 and a message
+that names the parameter.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from typing import Any, Sequence
+
+from panto_ros.errors import ModelError, ParameterError
+from panto_ros.middleware import create_node, run_main, set_stamp, topics
+from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, joint_state, model_params,
+                                    speed_or_none, stamp_ns, wrench_z)
+from panto_ros.sim.realtime import PeriodicLoop
+from panto_ros.sim.scenarios import build
+from panto_ros.sim.stepper import CoupledStepper
+
+MODES = ('lockstep', 'realtime')
+
+PARAMETERS = dict(MODEL_PARAMETERS)
+PARAMETERS.update({
+    'mode': 'lockstep',            # lockstep | realtime
+    'duration': -1.0,              # simulated time [s]; negative = the scenario's; 0 = until stopped
+    'rate_hz': 1000.0,             # step rate [Hz] (the paper's 1 ms)
+    'method': 'ode3',              # ode3 | rk4 | euler
+    'lockstep_timeout_s': 1.0,     # no damper force for this long in lockstep -> safe state [s]
+    'realtime_timeout_s': 0.02,    # ... in realtime mode [s]
+    'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
+    'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
+    'wait_for_subscribers': 0,     # also wait until the contact-force topic has N readers (recorder)
+    'publish_clock': True,         # sim_node owns sim time
+    'timing_log': '',              # realtime: write timing samples as JSON here at exit
+    'exit_when_done': True,        # leave after `duration`
+})
+
+
+class SimState:
+    """States of the node, reported on /panto/sim/status."""
+
+    STARTING, RUNNING, DONE, SAFE = 'STARTING', 'RUNNING', 'DONE', 'SAFE_STATE'
+
+
+def body(args: Sequence[str] | None) -> int:
+    node = create_node('sim_node', args=args, parameters=PARAMETERS)
+    try:
+        return _run(node)
+    finally:
+        node.shutdown()
+
+
+def _run(node: Any) -> int:
+    mode = node.get_parameter('mode')
+    if mode not in MODES:
+        raise ParameterError('mode', mode, f'valid modes: {", ".join(MODES)}')
+    rate = float(node.get_parameter('rate_hz'))
+    if not (math.isfinite(rate) and 1.0 <= rate <= 20000.0):
+        raise ParameterError('rate_hz', rate, 'must be within 1..20000 Hz')
+    h = 1.0 / rate
+    params = model_params(node)
+    duration = float(node.get_parameter('duration'))
+    setup = build(node.get_parameter('scenario'), params, speed_kmh=speed_or_none(node),
+                  duration=None if duration < 0 else (duration or 1e9))
+    try:
+        stepper = CoupledStepper(setup.model, setup.y0, h=h, method=node.get_parameter('method'))
+    except ValueError as err:
+        raise ParameterError('method', node.get_parameter('method'), str(err)) from None
+    n_steps = int(round(setup.duration / h))
+
+    T = {k: node.msg_type(t.type) for k, t in (('js', topics.FRAMEWORK_STATE), ('w', topics.CONTACT_FORCE),
+                                                 ('clock', topics.CLOCK))}
+    pubs = {t.name: node.create_publisher(t.type, t.name, qos=t.qos) for t in (
+        topics.DAMPER_KINEMATICS, topics.FRAMEWORK_STATE, topics.HEAD_STATE, topics.CONTACT_FORCE,
+        topics.SIM_STATUS, topics.SIM_TIMING, topics.CLOCK)}
+    publish_clock = bool(node.get_parameter('publish_clock'))
+
+    forces: dict[int, float] = {}
+    stiffness: dict[int, float] = {}
+    latest = {'F_d': None, 'k_c': None, 'F_wall': 0.0}
+    sent_wall: dict[int, float] = {}
+    rtt: list[float] = []
+    lock = threading.Lock()
+
+    def on_force(msg: Any) -> None:
+        t_ns = header_ns(msg)
+        F = msg.wrench.force.z
+        now = time.perf_counter()
+        with lock:
+            forces[t_ns] = F
+            latest['F_d'] = F
+            latest['F_wall'] = now
+            w = sent_wall.pop(t_ns, None)
+            if w is not None:
+                rtt.append(now - w)
+
+    def on_stiffness(msg: Any) -> None:
+        t_ns = header_ns(msg)
+        try:
+            k = msg.position[list(msg.name).index('k_c')]
+        except (ValueError, IndexError):
+            node.logger.error("catenary stiffness without a 'k_c' joint: ignored")
+            return
+        with lock:
+            stiffness[t_ns] = k
+            latest['k_c'] = k
+
+    node.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name, on_force,
+                             qos=topics.DAMPER_FORCE.qos)
+    node.create_subscription(topics.CATENARY_STIFFNESS.type, topics.CATENARY_STIFFNESS.name,
+                             on_stiffness, qos=topics.CATENARY_STIFFNESS.qos)
+
+    status = {'state': SimState.STARTING, 'reason': '', 'fault_t': math.nan}
+
+    def publish_request(t: float, frozen: bool = False) -> None:
+        """Clock and damper kinematics for sim time t (the damper's input for the next step)."""
+        t_ns = stamp_ns(t)
+        s, s_dot, x, x_dot = stepper.damper_kinematics()
+        if frozen:
+            s_dot = x_dot = 0.0
+        if publish_clock:
+            c = T['clock']()
+            set_stamp(c.clock, t_ns)
+            pubs[topics.CLOCK.name].publish(c)
+        with lock:
+            sent_wall[t_ns] = time.perf_counter()
+            if len(sent_wall) > 4096:
+                for key in sorted(sent_wall)[:2048]:
+                    del sent_wall[key]
+        pubs[topics.DAMPER_KINEMATICS.name].publish(
+            joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot]))
+
+    def publish_outputs(row: tuple) -> None:
+        (t, alpha, w, a, y_e, v_e, a_e, y_h, v_h, a_h, F_c, F_d, k_c, s, s_dot) = row
+        t_ns = stamp_ns(t)
+        pubs[topics.FRAMEWORK_STATE.name].publish(
+            joint_state(T['js'], t_ns, ['alpha', 'y_e'], [alpha, y_e], [w, v_e], [a, a_e]))
+        pubs[topics.HEAD_STATE.name].publish(joint_state(T['js'], t_ns, ['y_h'], [y_h], [v_h], [a_h]))
+        pubs[topics.CONTACT_FORCE.name].publish(wrench_z(T['w'], t_ns, F_c, frame_id='collector'))
+
+    def publish_status() -> None:
+        level = 2 if status['state'] == SimState.SAFE else 0
+        msg = status['reason'] or status['state']
+        pubs[topics.SIM_STATUS.name].publish(diagnostic(
+            node, stamp_ns(stepper.t), 'panto/sim', level, msg,
+            {'state': status['state'], 'mode': mode, 'scenario': setup.scenario.name,
+             'case': params.damper.case, 'step': stepper.n, 't': stepper.t,
+             'fault_t': status['fault_t']}))
+
+    def enter_safe_state(reason: str) -> None:
+        if status['state'] == SimState.SAFE:
+            return
+        status.update(state=SimState.SAFE, reason=reason, fault_t=stepper.t)
+        node.logger.error(f'SAFE STATE at t = {stepper.t:.3f} s: {reason}; simulation frozen, '
+                          'holding the damper at its last position')
+        publish_status()
+
+    # -- start-up: wait for the damper, the catenary and (optionally) the recorder -----------
+    n_readers = int(node.get_parameter('wait_for_subscribers'))
+
+    def peers_ready() -> bool:
+        return (pubs[topics.DAMPER_KINEMATICS.name].matched_count() >= 1
+                and (not publish_clock or pubs[topics.CLOCK.name].matched_count() >= 1)
+                and pubs[topics.CONTACT_FORCE.name].matched_count() >= n_readers)
+
+    if not node.wait_for(peers_ready, float(node.get_parameter('start_timeout_s'))):
+        raise ModelError('start-up: no damper/catenary (or recorder) matched within start_timeout_s')
+    node.logger.info(f'sim_node running: {setup.scenario.name}, case {params.damper.case}, {mode}, '
+                     f'{rate:g} Hz, {setup.duration:g} s')
+    status['state'] = SimState.RUNNING
+    publish_status()
+    status_timer = node.create_timer(0.1, publish_status)
+
+    if mode == 'lockstep':
+        _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
+                  publish_outputs, enter_safe_state, status)
+    else:
+        _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, publish_outputs,
+                  enter_safe_state, status, pubs)
+    if status['state'] == SimState.SAFE:
+        hold = node.create_timer(0.1, lambda: publish_request(stepper.t, frozen=True))
+        node.spin()
+        hold.cancel()
+        status_timer.cancel()
+        return 0
+    status['state'] = SimState.DONE
+    publish_status()
+    node.logger.info(f'sim_node done: {stepper.n} steps, t = {stepper.t:.3f} s')
+    # let reliable writers deliver the last samples before the process leaves
+    for pub in pubs.values():
+        pub.wait_for_acked(2.0)
+    if not node.get_parameter('exit_when_done'):
+        node.spin()
+    status_timer.cancel()
+    return 0
+
+
+def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
+              publish_outputs, enter_safe_state, status) -> None:
+    timeout = float(node.get_parameter('lockstep_timeout_s'))
+    resend = float(node.get_parameter('resend_s'))
+    n = 0
+    t_ns = stamp_ns(stepper.t)
+    publish_request(stepper.t)
+    t_req = t_last = time.perf_counter()
+    while node.ok() and n < n_steps:
+        node.spin_once(0.0005)
+        with lock:
+            F_d = forces.pop(t_ns, None) if t_ns in forces and t_ns in stiffness else None
+            k_c = stiffness.pop(t_ns) if F_d is not None else None
+        if F_d is None:
+            now = time.perf_counter()
+            waited = now - t_last
+            if waited > timeout:
+                with lock:
+                    missing = [name for name, d in (('damper force', forces), ('catenary stiffness', stiffness))
+                               if t_ns not in d]
+                enter_safe_state(f'no {" and ".join(missing)} for t = {t_ns * 1e-9:.3f} s '
+                                 f'within {timeout:g} s')
+                return
+            if now - t_req > resend:
+                publish_request(stepper.t)
+                t_req = now
+            continue
+        try:
+            row = stepper.step(F_d, k_c)
+        except ModelError as err:
+            enter_safe_state(str(err))
+            return
+        publish_outputs(row)
+        n += 1
+        # drop stale samples of earlier steps (re-sent answers)
+        with lock:
+            for d in (forces, stiffness):
+                for key in [k for k in d if k <= t_ns]:
+                    del d[key]
+        t_ns = stamp_ns(stepper.t)
+        if n < n_steps:
+            publish_request(stepper.t)
+        t_req = t_last = time.perf_counter()
+
+
+def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, publish_outputs,
+              enter_safe_state, status, pubs) -> None:
+    timeout = float(node.get_parameter('realtime_timeout_s'))
+    done = threading.Event()
+    fault: list[str] = []
+    # first inputs: wait for the first answer so the loop does not start blind
+    publish_request(stepper.t)
+    if not node.wait_for(lambda: latest['F_d'] is not None and latest['k_c'] is not None, 5.0):
+        enter_safe_state('no damper force / catenary stiffness before the realtime start')
+        return
+
+    def tick(k: int) -> bool:
+        with lock:
+            F_d, k_c, F_wall = latest['F_d'], latest['k_c'], latest['F_wall']
+        if time.perf_counter() - F_wall > timeout:
+            fault.append(f'damper force stale for more than {timeout * 1e3:.0f} ms')
+            done.set()
+            return False
+        try:
+            row = stepper.step(F_d, k_c)
+        except ModelError as err:
+            fault.append(str(err))
+            done.set()
+            return False
+        publish_outputs(row)
+        if stepper.n >= n_steps:
+            done.set()
+            return False
+        publish_request(stepper.t)
+        return True
+
+    loop = PeriodicLoop(h, tick).start()
+
+    def publish_timing() -> None:
+        s = loop.stats.summary(h)
+        with lock:
+            r = sorted(rtt[-5000:])
+        s['rtt_p50'] = r[len(r) // 2] if r else math.nan
+        s['rtt_p99'] = r[min(len(r) - 1, int(0.99 * len(r)))] if r else math.nan
+        pubs[topics.SIM_TIMING.name].publish(diagnostic(node, stamp_ns(stepper.t), 'panto/sim/timing',
+                                                        1 if s['overruns'] else 0, 'loop timing', s))
+
+    timing_timer = node.create_timer(0.1, publish_timing)
+    while node.ok() and not done.is_set():
+        node.spin_once(0.01)
+    loop.stop()
+    loop.join(2.0)
+    timing_timer.cancel()
+    publish_timing()
+    if loop.error is not None:
+        fault.append(f'loop error: {loop.error!r}')
+    path = node.get_parameter('timing_log')
+    if path:
+        with lock:
+            samples = {'periods': loop.stats.periods, 'lateness': loop.stats.lateness, 'rtt': list(rtt),
+                       'summary': loop.stats.summary(h)}
+        with open(path, 'w', encoding='utf-8') as fh:
+            json.dump(samples, fh)
+    if fault:
+        enter_safe_state(fault[0])
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``sim_node``."""
+    return run_main(body, args, name='sim_node')
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

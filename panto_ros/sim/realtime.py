@@ -1,0 +1,129 @@
+"""A wall-clock periodic loop with absolute deadlines, and its timing statistics.
+
+The 1 kHz loop of sim_node (realtime mode) and of the bench bridge run here: the next deadline is
+``t_start + (k + 1) * period`` -- never "now + period" -- so lateness does not accumulate into
+drift. The loop sleeps coarsely with ``time.sleep`` and spins the last ``spin_s`` (default
+0.3 ms) for precision. Overruns (a tick that starts more than one period late) are counted; if
+the loop falls more than ``max_lag`` periods behind, it skips the missed deadlines and counts
+them, rather than running a burst of catch-up ticks.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Callable
+
+
+class TimingStats:
+    """Ring buffer of tick periods and wake-up lateness [s], with summary statistics."""
+
+    def __init__(self, capacity: int = 120_000) -> None:
+        self.capacity = capacity
+        self.periods: list[float] = []
+        self.lateness: list[float] = []
+        self.overruns = 0
+        self.skipped = 0
+        self.ticks = 0
+
+    def add(self, period: float, late: float) -> None:
+        if len(self.periods) >= self.capacity:
+            del self.periods[: self.capacity // 10]
+            del self.lateness[: self.capacity // 10]
+        self.periods.append(period)
+        self.lateness.append(late)
+
+    @staticmethod
+    def _pct(values: list[float], q: float) -> float:
+        if not values:
+            return math.nan
+        v = sorted(values)
+        return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
+
+    def summary(self, nominal: float) -> dict[str, float]:
+        """Mean/p50/p99/max period [s], p99 |period error| [s], lateness p50/p99 [s], counters."""
+        p = self.periods
+        err = [abs(x - nominal) for x in p]
+        return {
+            'ticks': self.ticks, 'overruns': self.overruns, 'skipped': self.skipped,
+            'period_mean': sum(p) / len(p) if p else math.nan,
+            'period_p50': self._pct(p, 50), 'period_p99': self._pct(p, 99),
+            'period_max': max(p) if p else math.nan,
+            'period_error_p99': self._pct(err, 99),
+            'lateness_p50': self._pct(self.lateness, 50), 'lateness_p99': self._pct(self.lateness, 99),
+        }
+
+
+class PeriodicLoop:
+    """Call ``tick(k)`` every ``period`` seconds of wall time in a dedicated thread.
+
+    Parameters
+    ----------
+    period : float
+        [s], e.g. 1e-3.
+    tick : callable
+        ``tick(k) -> bool``; return False to stop the loop.
+    spin_s : float
+        Busy-wait the last ``spin_s`` seconds before a deadline [s].
+    max_lag : int
+        Deadlines behind which the loop resynchronises (skipping, and counting, the missed ones).
+    """
+
+    def __init__(self, period: float, tick: Callable[[int], bool], spin_s: float = 3e-4,
+                 max_lag: int = 5, name: str = 'panto-1kHz') -> None:
+        if not period > 0:
+            raise ValueError(f'period {period!r} must be > 0')
+        self.period = period
+        self.tick = tick
+        self.spin_s = spin_s
+        self.max_lag = max_lag
+        self.stats = TimingStats()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.error: BaseException | None = None
+
+    def start(self) -> 'PeriodicLoop':
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def join(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def _run(self) -> None:
+        period, stats, clock = self.period, self.stats, time.perf_counter
+        t0 = clock()
+        k = 0
+        last = t0
+        try:
+            while not self._stop.is_set():
+                deadline = t0 + k * period
+                now = clock()
+                rest = deadline - now - self.spin_s
+                if rest > 0:
+                    time.sleep(rest)
+                while clock() < deadline:
+                    pass
+                now = clock()
+                late = now - deadline
+                if late > period:
+                    stats.overruns += 1
+                    if late > self.max_lag * period:
+                        missed = int(late / period)
+                        stats.skipped += missed
+                        k += missed
+                if k > 0:
+                    stats.add(now - last, late)
+                last = now
+                stats.ticks += 1
+                if not self.tick(k):
+                    break
+                k += 1
+        except BaseException as err:  # reported to the owner, who logs it
+            self.error = err
