@@ -33,11 +33,11 @@ setup(
     install_requires=['numpy>=1.24', 'scipy>=1.10', 'pyyaml>=5.4', 'matplotlib>=3.6'],
     extras_require={
         'dds': ['cyclonedds>=0.10.2'],
-        'bag': ['rosbags>=0.10'],
+        'bag': ['rosbags>=0.11'],
         'can': ['python-can>=4.2', 'cantools>=39'],
         'cluster': ['dask[distributed]>=2023.1'],
         'test': [
-            'pytest>=7', 'cyclonedds>=0.10.2', 'rosbags>=0.10', 'python-can>=4.2',
+            'pytest>=7', 'cyclonedds>=0.10.2', 'rosbags>=0.11', 'python-can>=4.2',
             'cantools>=39', 'mcap>=1.1', 'mcap-ros2-support>=0.5', 'dask[distributed]>=2023.1',
             'tqdm>=4.60',
         ],

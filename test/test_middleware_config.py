@@ -16,7 +16,7 @@ def test_generated_config_is_recognised_as_loopback_only() -> None:
     assert loopback.is_loopback_config(xml)
     for fragment in ('<NetworkInterface name="lo"/>', '<AllowMulticast>false</AllowMulticast>',
                      '<ParticipantIndex>auto</ParticipantIndex>',
-                     '<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>',
+                     '<MaxAutoParticipantIndex>64</MaxAutoParticipantIndex>',
                      '<Peer address="127.0.0.1"/>'):
         assert fragment in xml
 
@@ -59,9 +59,9 @@ def test_other_opt_in_values_do_not_allow_the_network(monkeypatch) -> None:
 def test_participant_limit_comes_from_the_environment(monkeypatch) -> None:
     monkeypatch.setenv('CYCLONEDDS_URI', loopback.loopback_config_xml())  # restored afterwards
     monkeypatch.delenv(loopback.ALLOW_NETWORK_ENV, raising=False)
-    monkeypatch.setenv(loopback.MAX_PARTICIPANTS_ENV, '64')
+    monkeypatch.setenv(loopback.MAX_PARTICIPANTS_ENV, '32')
     loopback.apply_loopback_config()
-    assert '<MaxAutoParticipantIndex>64<' in os.environ['CYCLONEDDS_URI']
+    assert '<MaxAutoParticipantIndex>32<' in os.environ['CYCLONEDDS_URI']
     monkeypatch.setenv(loopback.MAX_PARTICIPANTS_ENV, 'many')
     with pytest.raises(MiddlewareError, match='PANTO_DDS_MAX_PARTICIPANTS'):
         loopback.apply_loopback_config()

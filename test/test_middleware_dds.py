@@ -55,9 +55,10 @@ def test_two_process_exchange_uses_rt_topics_ros_type_names_and_type_hash() -> N
         forces: list[object] = []
         sub = sim.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name,
                                       forces.append)
-        assert sim.wait_for(lambda: pub.matched_count() >= 1 and sub.matched_count() >= 1 and
+        assert sim.wait_for(lambda: sub.matched_count() >= 1 and
                             raw_force.get_subscription_matched_status().current_count >= 1,
                             10.0)
+        assert sim.wait_for_subscribers(pub, 1, timeout_s=10.0)
         for i in range(1, 6):
             msg = Kin()
             msg.name = ['s', 'x']
@@ -102,7 +103,7 @@ def test_writer_going_away_is_skipped_not_delivered(node) -> None:
         'n = create_node("short_lived", args=[])\n'
         'p = n.create_publisher("std_msgs/msg/Float64", "/panto/bench/delay")\n'
         'F = n.msg_type("std_msgs/msg/Float64")\n'
-        'assert n.wait_for(lambda: p.matched_count() >= 1, 10.0)\n'
+        'assert n.wait_for_subscribers(p, 1, timeout_s=10.0)\n'
         'for i in range(3):\n'
         '    p.publish(F(data=float(i)))\n'
         'assert p.wait_for_acked(5.0)\n'
@@ -145,6 +146,14 @@ def test_best_effort_writer_does_not_match_a_reliable_reader(node) -> None:
     best_effort = node.create_subscription('std_msgs/msg/Float64', '/test/qos', lambda m: None,
                                            qos='sensor')
     assert node.wait_for(lambda: best_effort.matched_count() == 1, 2.0)
+
+
+def test_transient_local_reader_does_not_match_a_volatile_writer(node) -> None:
+    pub = node.create_publisher('std_msgs/msg/String', '/test/durability', qos='reliable')
+    latched = node.create_subscription('std_msgs/msg/String', '/test/durability', lambda m: None,
+                                       qos='latched')
+    node.wait_for(lambda: False, 0.3)
+    assert pub.matched_count() == 0 and latched.matched_count() == 0
 
 
 def test_latched_topic_reaches_a_late_subscriber(node) -> None:
@@ -241,6 +250,22 @@ def test_drain_delivers_what_arrived_after_shutdown_was_requested(node) -> None:
     assert got == []
     assert node.drain() == 20
     assert got == [float(i) for i in range(20)]
+
+
+def test_use_sim_time_makes_now_follow_clock(node) -> None:
+    sim_time = create_node('sim_time_user', args=['--ros-args', '-p', 'use_sim_time:=true'],
+                           install_signal_handlers=False)
+    try:
+        pub = node.create_publisher('rosgraph_msgs/msg/Clock', '/clock')
+        assert node.wait_for_subscribers(pub, 1, timeout_s=5.0, settle_s=0.05)
+        assert sim_time.now_ns() == 0
+        clock = node.msg_type('rosgraph_msgs/msg/Clock')()
+        set_stamp(clock.clock, 12_345_000_000)
+        pub.publish(clock)
+        assert sim_time.wait_for(lambda: sim_time.now_ns() == 12_345_000_000, 2.0)
+        assert abs(node.now_ns() - time.time_ns()) < 1e9  # the other node keeps wall time
+    finally:
+        sim_time.shutdown()
 
 
 def test_unknown_message_type_is_a_middleware_error(node) -> None:

@@ -47,7 +47,9 @@ def _publish_everything(node) -> dict[str, int]:
     """Publish interleaved kinematics, force, clock and diagnostics; return counts per topic."""
     specs = [topics.DAMPER_KINEMATICS, topics.DAMPER_FORCE, topics.CLOCK, topics.SIM_STATUS]
     pubs = {s.name: node.create_publisher(s.type, s.name, qos=s.qos) for s in specs}
-    assert node.wait_for(lambda: all(p.matched_count() >= 1 for p in pubs.values()), 10.0)
+    for pub in pubs.values():  # both sides of discovery, so the first samples are not lost
+        assert node.wait_for_subscribers(pub, 1, timeout_s=10.0, settle_s=0.0)
+    node.wait_for(lambda: False, 0.25)
     Kin = node.msg_type(topics.DAMPER_KINEMATICS.type)
     Force = node.msg_type(topics.DAMPER_FORCE.type)
     Clock = node.msg_type(topics.CLOCK.type)

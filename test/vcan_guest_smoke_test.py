@@ -1,7 +1,7 @@
 """Smoke test of real SocketCAN: python-can on vcan0, plus cantools encode/decode.
 
-Not collected by the normal test run (the file name does not match ``test_*.py``), and skipped
-anyway unless ``PANTO_CAN_INTERFACE=socketcan``.  Run it with::
+Skipped unless ``PANTO_CAN_INTERFACE=socketcan`` (so the normal host run, which collects
+``*_test.py`` too, reports it as skipped).  Run it with::
 
     tools/vcan_qemu/run.sh test/vcan_guest_smoke_test.py
 
@@ -19,9 +19,11 @@ CHANNEL = os.environ.get('PANTO_CAN_CHANNEL', 'vcan0')
 FRAMES = 1000
 TIMEOUT_S = 5.0
 
-pytestmark = pytest.mark.skipif(
-    INTERFACE != 'socketcan',
-    reason='needs PANTO_CAN_INTERFACE=socketcan (run via tools/vcan_qemu/run.sh)')
+pytestmark = [
+    pytest.mark.can_bus,
+    pytest.mark.skipif(INTERFACE != 'socketcan',
+                       reason='needs PANTO_CAN_INTERFACE=socketcan (run via tools/vcan_qemu/run.sh)'),
+]
 
 DBC = '''VERSION ""
 
@@ -71,7 +73,8 @@ def _check_same(sent, got, where):
 
 @pytest.fixture
 def bus_pair():
-    can = pytest.importorskip('can')
+    import can  # no importorskip: with socketcan requested, a missing python-can is a failure
+
     a = can.Bus(interface=INTERFACE, channel=CHANNEL, receive_own_messages=False)
     b = can.Bus(interface=INTERFACE, channel=CHANNEL, receive_own_messages=False)
     try:
@@ -110,8 +113,8 @@ def test_vcan_burst_and_filter(bus_pair):
 
 
 def test_cantools_roundtrip_over_vcan(bus_pair):
-    cantools = pytest.importorskip('cantools')
     import can
+    import cantools
 
     db = cantools.database.load_string(DBC, database_format='dbc')
     cmd = db.get_message_by_name('DamperCommand')

@@ -452,6 +452,18 @@ def _read_csv(path: str) -> dict[str, Any]:
 # Replay: the simulation of every run for a parameter set
 
 
+def _same_kinematics(p: PantographParams, q: PantographParams) -> bool:
+    """Equal geometry, masses and mounting (to rounding: angles pass through degrees)."""
+    import dataclasses
+    for group in ('geometry', 'masses', 'mounting'):
+        a, b = getattr(p, group), getattr(q, group)
+        for f in dataclasses.fields(a):
+            if not math.isclose(getattr(a, f.name), getattr(b, f.name), rel_tol=1e-12,
+                                abs_tol=1e-15):
+                return False
+    return True
+
+
 class Replay:
     """Simulate measured runs for parameter values, with a per-run cache.
 
@@ -484,9 +496,14 @@ class Replay:
         self.c0_nominal = params.damper.active.C0
         self._build = build
         self._table = KinematicsTable(Kinematics(params))
+        probe = build('operating', params, duration=0.01, table=False).model
+        # fall back to plain (slow) builds if the Pantograph internals this relies on moved
+        self._share = all(hasattr(probe, a) for a in ('_table', '_rhs', '_out', '_make_rhs',
+                                                       '_make_out'))
         self.setups = [self._setup(r, params) for r in runs]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in runs]
         self.n_sim = 0
+        self.n_steps = 0
         self.sim_time = 0.0
 
     def dotted(self, key: str) -> str:
@@ -508,19 +525,23 @@ class Replay:
         return self.params.replace(**{self.dotted(k): float(v) for k, v in values.items()})
 
     def _setup(self, run: MeasuredRun, params: PantographParams) -> Any:
-        p0 = self.params
-        if (params.geometry != p0.geometry or params.masses != p0.masses
-                or params.mounting != p0.mounting):
+        if not _same_kinematics(params, self.params):
             raise ModelError('the shared kinematics table needs fixed geometry, masses, mounting')
+        if not self._share:
+            return self._build(run.scenario, params, speed_kmh=run.speed_kmh,
+                               duration=run.duration + 2.0 * self.h)
         setup = self._build(run.scenario, params, speed_kmh=run.speed_kmh,
                             duration=run.duration + 2.0 * self.h, table=False)
         model = setup.model
-        if getattr(model, '_table', 'absent') is not None:
-            raise ModelError('Pantograph no longer has the _table slot this replay shares; '
-                             'update Replay._setup')
-        # Share the dense table (built once, 0.4 s) instead of rebuilding it per run and per
-        # parameter set; it depends only on the kinematics, checked equal above.
+        # Share the dense kinematics table (built once, about 0.4 s) instead of rebuilding it
+        # per run and per parameter set; it depends only on the kinematics, checked equal
+        # above.  Pantograph offers no public way to pass a prebuilt table yet (proposed to
+        # the lead: ``table: bool | KinematicsTable``), so install it and re-make the
+        # closures that capture it.  test_diagnose_pantograph checks the result against a
+        # plain build() to the last bit.
         model._table = self._table
+        model._rhs = model._make_rhs()
+        model._out = model._make_out()
         return setup
 
     def affects(self, key: str, k: int) -> bool:
@@ -531,23 +552,28 @@ class Replay:
                 return cand.affects(run, setup)
         return True
 
-    def simulate(self, values: Mapping[str, float]) -> list[dict[str, np.ndarray]]:
+    def simulate(self, values: Mapping[str, float],
+                 h: float | None = None) -> list[dict[str, np.ndarray]]:
         """Simulated channels of every run at its measured times.
 
         Parameters
         ----------
         values : mapping of fit key to value
             Parameters that differ from the nominal ones (SI units; ``damper.C0`` in N s/m).
+        h : float, optional
+            Step [s]; default the replay's (a coarser one serves the coarse fit stage).
 
         Returns
         -------
         list of dict
             Per run: ``{'contact_force': F_c [N], 'collector_height': y_h [m]}`` at run.t.
         """
+        h = self.h if h is None else float(h)
         out: list[dict[str, np.ndarray] | None] = [None] * len(self.runs)
         todo = []
         for k in range(len(self.runs)):
-            key = tuple(sorted((n, float(v)) for n, v in values.items() if self.affects(n, k)))
+            key = (h,) + tuple(sorted((n, float(v)) for n, v in values.items()
+                                      if self.affects(n, k)))
             cache = self._cache[k]
             if key in cache:
                 cache.move_to_end(key)
@@ -557,7 +583,7 @@ class Replay:
         if todo:
             params = self.params_for(values)
             for k, key in todo:
-                res = self._run(k, params)
+                res = self._run(k, params, h)
                 cache = self._cache[k]
                 cache[key] = res
                 if len(cache) > self.CACHE:
@@ -565,14 +591,15 @@ class Replay:
                 out[k] = res
         return out  # type: ignore[return-value]
 
-    def _run(self, k: int, params: PantographParams) -> dict[str, np.ndarray]:
+    def _run(self, k: int, params: PantographParams, h: float) -> dict[str, np.ndarray]:
         from panto_ros.sim.runner import run as run_sim
         r = self.runs[k]
         setup = self._setup(r, params) if params is not self.params else self.setups[k]
         t0 = time.perf_counter()
-        res = run_sim(setup, None, h=self.h)
+        res = run_sim(setup, None, h=h)
         self.sim_time += time.perf_counter() - t0
         self.n_sim += 1
+        self.n_steps += int(round(setup.duration / h))
         ts = res.series['t']
         return {name: np.interp(r.t, ts, res.series[var]) for name, (var, _) in CHANNELS.items()}
 
@@ -617,18 +644,6 @@ def _make_data(runs: list[MeasuredRun], seed: int) -> _Data:
     return _Data(runs, train, held, pairs, scale, n_blocks)
 
 
-def _residuals(data: _Data, sims: list[dict[str, np.ndarray]], part: str) -> np.ndarray:
-    """Weighted residual vector whose sum of squares is the total NRMSE^2 over ``part``."""
-    masks = data.train if part == 'train' else data.held
-    n_pairs = len(data.pairs)
-    chunks = []
-    for k, c in data.pairs:
-        m = masks[k]
-        e = sims[k][c][m] - data.runs[k].channels[c][m]
-        chunks.append(e / (data.scale[(k, c)] * math.sqrt(m.sum() * n_pairs)))
-    return np.concatenate(chunks)
-
-
 def _pair_scores(data: _Data, sims: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:
     rows = []
     for k, c in data.pairs:
@@ -669,70 +684,231 @@ class _ModelFit:
     nrmse_held: float
     n_sim: int = 0
     evidence: dict[str, Any] = field(default_factory=dict)
+    state: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def exact_se(self) -> None:
+        """Replace the standard errors by ones from a fresh difference Jacobian at the optimum."""
+        st = self.state
+        J = _fd_jacobian(st['prob'], st['to_si'], st['x'], st['e'], st['specs'], st['hi'],
+                         st['factor'])
+        self.fit = _make_fit(st['prob'], self.keys, st['x'], st['e'], J, st['factor'],
+                             self.fit.nfev if self.fit else 0)
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """One stage of the fit.
+
+    Attributes
+    ----------
+    smooth_s : float
+        Moving-average length applied to the residual [s] (0: raw).  Only the fitted part's
+        samples enter the average (normalised convolution), so held-out data never leak in.
+    h_factor : float
+        Integration step of this stage in units of the replay's step.
+    max_it : int
+        Most Levenberg-Marquardt steps.
+    """
+
+    smooth_s: float
+    h_factor: float
+    max_it: int
+
+
+FIT_STAGES = (_Stage(0.5, 2.0, 6), _Stage(0.0, 1.0, 6))
+"""Coarse-to-fine.  The raising contact force has sharp impacts: its raw least-squares cost is
+a needle in timing parameters (dead time, tau, friction, F_u) a few 10 ms wide.  Averaged over
+0.5 s the impact error becomes a broad bump, so the coarse stage (2 ms step, cheap) reaches the
+needle from the evidence-based start; the fine stage fits the raw residual at the replay's step.
+(A running integral of the residual is smoother still, but accumulates noise into a random walk
+that biases the fit where the signal's own integral barely varies, e.g. lowering force.)"""
+FTOL = 1e-4
+"""Stop a stage when an accepted step lowers the cost by less than this fraction."""
+
+
+class _Problem:
+    """Raw residuals e = simulated - measured of (run, channel) pairs, and the weighting.
+
+    ``weigh(M, smooth_s, part)`` maps a raw vector (or Jacobian, rows = samples) to the
+    weighted residual; unsmoothed, its sum of squares is the total NRMSE^2 over ``part`` (each
+    pair divided by std(measured) sqrt(n_part n_pairs)).  It is linear, so Jacobians transform
+    like residuals.
+
+    Parameters
+    ----------
+    pairs : list of (run index, channel), optional
+        Subset of ``data.pairs`` (default all).
+    """
+
+    def __init__(self, replay: Replay, data: _Data,
+                 pairs: Sequence[tuple[int, str]] | None = None) -> None:
+        self.replay, self.data = replay, data
+        self.pairs = list(data.pairs if pairs is None else pairs)
+        self.slices = []
+        pos = 0
+        for k, c in self.pairs:
+            n = data.runs[k].t.size
+            self.slices.append(slice(pos, pos + n))
+            pos += n
+        self.n = pos
+        self.meas = np.concatenate([data.runs[k].channels[c] for k, c in self.pairs])
+        self.dt = [float(np.median(np.diff(data.runs[k].t))) for k, _ in self.pairs]
+
+    def raw(self, values: Mapping[str, float], h: float | None = None) -> np.ndarray:
+        sims = self.replay.simulate(values, h)
+        return np.concatenate([sims[k][c] for k, c in self.pairs]) - self.meas
+
+    def weigh(self, M: np.ndarray, smooth_s: float = 0.0, part: str = 'train') -> np.ndarray:
+        from scipy.ndimage import uniform_filter1d
+        d = self.data
+        masks = d.train if part == 'train' else d.held
+        n_pairs = len(self.pairs)
+        out = []
+        for j, ((k, c), sl) in enumerate(zip(self.pairs, self.slices)):
+            seg = M[sl]
+            m = masks[k]
+            if smooth_s > 0.0:
+                size = max(1, int(round(smooth_s / self.dt[j])))
+                mf = m.astype(float)
+                shape = (-1,) + (1,) * (seg.ndim - 1)
+                num = uniform_filter1d(seg * mf.reshape(shape), size=size, axis=0, mode='constant')
+                den = uniform_filter1d(mf, size=size, mode='constant')
+                keep = den >= 0.5
+                seg = num[keep] / den[keep].reshape(shape)
+            else:
+                seg = seg[m]
+            out.append(seg / (d.scale[(k, c)] * math.sqrt(seg.shape[0] * n_pairs)))
+        return np.concatenate(out)
+
+
+def _fd_jacobian(prob: _Problem, to_si: Callable[[np.ndarray], dict[str, float]],
+                 x: np.ndarray, e: np.ndarray, specs: Sequence[FitParam], hi: np.ndarray,
+                 factor: np.ndarray, h: float | None = None) -> np.ndarray:
+    """Forward-difference Jacobian of the raw residual; a column re-simulates only the runs
+    its parameter can affect (the others come from the cache)."""
+    h_sim = h
+    J = np.empty((e.size, x.size))
+    for j, s in enumerate(specs):
+        h = s.step if x[j] + s.step <= hi[j] else -s.step
+        xp = x.copy()
+        xp[j] += h
+        J[:, j] = (prob.raw(to_si(xp), h_sim) - e) / h
+    return J
 
 
 def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam],
                x0: Mapping[str, float], fixed: Mapping[str, float],
-               max_nfev: int = 30) -> _ModelFit:
-    """Bounded least squares of the training residuals over ``specs`` (others ``fixed``).
+               stages: Sequence[_Stage] = FIT_STAGES, exact_se: bool = False,
+               trace: list | None = None, pairs: Sequence[tuple[int, str]] | None = None,
+               score: bool = True) -> _ModelFit:
+    """Bounded Levenberg-Marquardt fit of the training residuals over ``specs``.
 
-    The Jacobian is a forward difference whose columns re-simulate only the runs the parameter
-    can affect (:meth:`Replay.affects`, via the cache); standard errors as
-    :func:`panto_ros.analysis.fitting.fit_least_squares` (inflated by n / n_eff).
+    Simulations are the cost (0.05-0.3 s each), so the fit is frugal: one forward-difference
+    Jacobian at the start (:func:`_fd_jacobian`), then Broyden rank-1 updates from every new
+    evaluation (the good-Broyden secant update in scaled variables), coarse-to-fine stages
+    (:data:`FIT_STAGES`), bounds by projection with an active set.  Standard errors as
+    :func:`panto_ros.analysis.fitting.fit_least_squares` (Jacobian, inflated by n / n_eff),
+    from the updated Jacobian, or from a fresh difference Jacobian with ``exact_se``.
     """
-    from scipy.optimize import least_squares
     n_before = replay.n_sim
     keys = [s.key for s in specs]
     c0 = replay.c0_nominal
+    prob = _Problem(replay, data, pairs)
+    # fit variables: SI, except damper.C0 as a factor on the nominal value
+    factor = np.array([c0 if s.key == 'damper.C0' else 1.0 for s in specs])
 
     def to_si(x: np.ndarray) -> dict[str, float]:
         vals = dict(fixed)
-        for s, v in zip(specs, x):
-            vals[s.key] = float(v) * c0 if s.key == 'damper.C0' else float(v)
+        for s, v, f in zip(specs, x, factor):
+            vals[s.key] = float(v) * f
         return vals
 
-    def fun(x: np.ndarray) -> np.ndarray:
-        return _residuals(data, replay.simulate(to_si(x)), 'train')
-
+    if not specs:
+        sims = replay.simulate(dict(fixed))
+        rows = _pair_scores(data, sims)
+        return _ModelFit(name, keys, dict(fixed), None, sims, rows, _total(rows, 'train'),
+                         _total(rows, 'held_out'), replay.n_sim - n_before)
     lo = np.array([s.lower for s in specs])
     hi = np.array([s.upper for s in specs])
-    xs = np.array([s.scale for s in specs])
-    steps = np.array([s.step for s in specs])
-    start = np.array([x0[s.key] / c0 if s.key == 'damper.C0' else x0[s.key] for s in specs])
-    start = np.clip(start, lo, hi)
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        r0 = fun(x)
-        J = np.empty((r0.size, x.size))
-        for j in range(x.size):
-            hj = steps[j] if x[j] + steps[j] <= hi[j] else -steps[j]
-            xp = x.copy()
-            xp[j] += hj
-            J[:, j] = (fun(xp) - r0) / hj
-        return J
-
-    fit = None
-    if specs:
-        res = least_squares(fun, start, jac=jac, bounds=(lo, hi), x_scale=xs, method='trf',
-                            max_nfev=max_nfev, ftol=1e-6, xtol=1e-6, gtol=1e-10)
-        r = np.asarray(res.fun, dtype=float)
-        n, k = r.size, start.size
-        rss = float(r @ r)
-        n_eff = effective_n(r)
-        J = np.asarray(res.jac, dtype=float)
-        cov = np.linalg.pinv(J.T @ J) * (rss / max(n - k, 1)) * (n / n_eff)
-        se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        x = np.asarray(res.x, dtype=float)
-        scale_back = np.array([c0 if s.key == 'damper.C0' else 1.0 for s in specs])
-        fit = Fit(keys, x * scale_back, se * scale_back, rss, n, n_eff, int(res.nfev),
-                  bool(res.success), str(res.message), r)
-        values = to_si(x)
-    else:
-        values = dict(fixed)
+    xs = np.array([s.scale for s in specs])          # fit units, like lower/upper/step
+    x = np.clip(np.array([x0[s.key] for s in specs]) / factor, lo, hi)
+    J = None
+    nfev = 0
+    for stage in stages:
+        h_st = replay.h * stage.h_factor
+        e = prob.raw(to_si(x), h_st)
+        nfev += 1
+        if J is None:
+            J = _fd_jacobian(prob, to_si, x, e, specs, hi, factor, h_st)
+        r = prob.weigh(e, stage.smooth_s)
+        cost = float(r @ r)
+        mu = 1e-3
+        for _ in range(stage.max_it):
+            Jw = prob.weigh(J, stage.smooth_s) * xs
+            A = Jw.T @ Jw
+            g = Jw.T @ r
+            free = ~(((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0)))
+            if not free.any():
+                break
+            Af = A[np.ix_(free, free)]
+            D = np.diag(np.maximum(np.diag(Af), 1e-12 * max(float(np.max(np.diag(A))), 1e-300)))
+            try:
+                dz = -np.linalg.solve(Af + mu * D, g[free])
+            except np.linalg.LinAlgError:
+                mu *= 10.0
+                continue
+            step = np.zeros_like(x)
+            step[free] = dz * xs[free]
+            x_new = np.clip(x + step, lo, hi)
+            dx = x_new - x
+            dzv = dx / xs
+            if float(np.max(np.abs(dzv))) < 1e-7:
+                break
+            e_new = prob.raw(to_si(x_new), h_st)
+            nfev += 1
+            J += np.outer(e_new - e - J @ dx, dzv / xs) / float(dzv @ dzv)
+            r_new = prob.weigh(e_new, stage.smooth_s)
+            c_new = float(r_new @ r_new)
+            if trace is not None:
+                trace.append((stage.smooth_s, (x_new * factor).tolist(), cost, c_new, mu))
+            if c_new < cost:
+                rel = (cost - c_new) / cost
+                x, e, r, cost = x_new, e_new, r_new, c_new
+                mu = max(mu / 3.0, 1e-8)
+                if rel < FTOL:
+                    break
+            else:
+                mu *= 4.0
+                if mu > 1e6:
+                    break
+    values = to_si(x)
+    if not score:   # a pre-fit on a subset of the pairs: values only
+        return _ModelFit(name, keys, values, None, [], [], math.nan, math.nan,
+                         replay.n_sim - n_before)
+    fit = _make_fit(prob, keys, x, e, J, factor, nfev)
     sims = replay.simulate(values)
     rows = _pair_scores(data, sims)
-    return _ModelFit(name, keys, values, fit, sims, rows, _total(rows, 'train'),
-                     _total(rows, 'held_out'), replay.n_sim - n_before)
+    mf = _ModelFit(name, keys, values, fit, sims, rows, _total(rows, 'train'),
+                   _total(rows, 'held_out'), replay.n_sim - n_before,
+                   state={'prob': prob, 'to_si': to_si, 'x': x, 'e': e, 'specs': list(specs),
+                          'hi': hi, 'factor': factor})
+    if exact_se:
+        mf.exact_se()
+        mf.n_sim = replay.n_sim - n_before
+    return mf
+
+
+def _make_fit(prob: _Problem, keys: list[str], x: np.ndarray, e: np.ndarray, J: np.ndarray,
+              factor: np.ndarray, nfev: int) -> Fit:
+    """A :class:`~panto_ros.analysis.fitting.Fit` (SI values) from the training residuals."""
+    r = prob.weigh(e)
+    Jw = prob.weigh(J)
+    n, k = r.size, x.size
+    rss = float(r @ r)
+    n_eff = effective_n(r)
+    cov = np.linalg.pinv(Jw.T @ Jw) * (rss / max(n - k, 1)) * (n / n_eff)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return Fit(keys, x * factor, se * factor, rss, n, n_eff, nfev, True, 'converged', r)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -751,10 +927,16 @@ def _first_time(t: np.ndarray, cond: np.ndarray) -> float:
 
 
 def _evidence_lag(replay: Replay, data: _Data, base: _ModelFit) -> dict[str, Any]:
-    """Onset delays of raising and lowering against the refitted baseline; initial tau, dead time."""
+    """Onset delays of lowering and raising against the refitted baseline; initial tau, dead time.
+
+    In lowering the head is held by the wire while the uplift decays, so the contact force is
+    quasi-static, ``F_c = lam (A + F_0) - A`` with ``A = G_f / k4 + W_h`` at the start (Eq. 16
+    scaled by the actuator level lam); a first-order lag makes ``ln lam`` linear in time after
+    the dead time, so a straight-line fit gives tau and the dead time directly.
+    """
     ev: dict[str, Any] = {'delays': [], 'text': []}
-    guesses_dead, guesses_tau = [], []
-    F_u = base.values.get('actuator.F_u', replay.value_of('actuator.F_u'))
+    guesses: list[tuple[float, float]] = []      # (tau, dead) from lowering
+    raising_delay = []
     for k, r in enumerate(data.runs):
         sim = base.sims[k]
         if r.scenario == 'lowering' and 'contact_force' in r.channels:
@@ -765,22 +947,28 @@ def _evidence_lag(replay: Replay, data: _Data, base: _ModelFit) -> dict[str, Any
             thr = max(5.0, 6.0 * _noise_sigma(F))
             t_m = _first_time(r.t, F < F0 - thr)
             t_s = _first_time(r.t, Fs < float(Fs[0]) - thr)
-            t15_m = _first_time(r.t, F < 0.15 * F0)
+            t15 = _first_time(r.t, F < 0.15 * F0)
             ev['delays'].append({'run': r.index, 'signal': 'contact force release',
                                  'measured_s': t_m, 'model_s': t_s, 'delay_s': t_m - t_s})
             ev['text'].append(f'{r.label}: contact force starts to fall at {t_m:.3f} s, the '
-                              f'ideal actuator at {t_s:.3f} s (delay {t_m - t_s:.3f} s); falls '
-                              f'below 15 % at {t15_m:.3f} s')
-            if math.isfinite(t_m) and math.isfinite(t15_m):
-                dead = max(0.0, t_m - t_s)
-                # quasi-static uplift: F_c = lam (A + F_u) - A with A = G_f/k4 + W_h (Eq. 16)
-                setup = replay.setups[k]
-                _, k4, _, _, _, _, G_f = setup.model.lookup(setup.y0[0])
-                A = G_f / k4 + setup.model.W_h
-                lam15 = (A + 0.15 * F0) / (A + F_u)
-                if 0.0 < lam15 < 1.0 and t15_m > t_m:
-                    guesses_tau.append((t15_m - t_m) / math.log(1.0 / lam15))
-                guesses_dead.append(dead)
+                              f'ideal actuator at {t_s:.3f} s (delay {t_m - t_s:.3f} s); below '
+                              f'15 % at {t15:.3f} s')
+            setup = replay.setups[k]
+            _, k4, _, _, _, _, G_f = setup.model.lookup(setup.y0[0])
+            A = G_f / k4 + setup.model.W_h
+            # the later part of the decay: the 2.6 Hz frame-head mode has settled by then
+            sel = (F > 0.15 * F0) & (F < 0.6 * F0) & (r.t < (t15 if math.isfinite(t15) else np.inf))
+            if np.count_nonzero(sel) >= 20 and F0 > 0:
+                lam = (F[sel] + A) / (F0 + A)
+                slope, icpt = np.polyfit(r.t[sel], np.log(lam), 1)
+                if slope < 0:
+                    tau = -1.0 / slope
+                    dead = icpt * tau   # ln lam = -(t - dead) / tau
+                    guesses.append((tau, dead))
+                    ev['text'].append(f'{r.label}: quasi-static uplift level decays like '
+                                      f'exp(-(t - {dead:.3f} s) / {tau:.3f} s)')
+            elif math.isfinite(t_m):
+                guesses.append((0.02, max(0.0, t_m - t_s)))
         if r.scenario in ('raising', 'lowering') and 'collector_height' in r.channels:
             y = r.channels['collector_height']
             ys = sim['collector_height']
@@ -794,16 +982,20 @@ def _evidence_lag(replay: Replay, data: _Data, base: _ModelFit) -> dict[str, Any
                                  'measured_s': t_m, 'model_s': t_s, 'delay_s': t_m - t_s})
             ev['text'].append(f'{r.label}: collector moves by {thr * 1e3:.0f} mm at {t_m:.3f} s, '
                               f'the model at {t_s:.3f} s (delay {t_m - t_s:.3f} s)')
-            if r.scenario == 'raising' and math.isfinite(t_m - t_s) and not guesses_dead:
-                d = max(0.0, t_m - t_s)
-                guesses_dead.append(0.4 * d)
-                guesses_tau.append(0.6 * d)
+            if r.scenario == 'raising' and math.isfinite(t_m - t_s):
+                raising_delay.append(max(0.0, t_m - t_s))
     spec = {p.key: p for p in CANDIDATES['actuator_lag'].params}
-    ev['initial'] = {
-        'actuator.tau': float(np.clip(np.median(guesses_tau), 0.0, 5.0)) if guesses_tau
-        else spec['actuator.tau'].initial,
-        'actuator.dead_time': float(np.clip(np.median(guesses_dead), 0.0, 2.0)) if guesses_dead
-        else spec['actuator.dead_time'].initial}
+    if guesses:
+        tau0 = float(np.median([g[0] for g in guesses]))
+        dead0 = float(np.median([g[1] for g in guesses]))
+    elif raising_delay:
+        # motion starts once lam exceeds the weight share; split the delay evenly (D)
+        tau0 = dead0 = 0.5 * float(np.median(raising_delay))
+    else:
+        tau0, dead0 = spec['actuator.tau'].initial, spec['actuator.dead_time'].initial
+    ev['initial'] = {'actuator.tau': float(np.clip(tau0, 0.0, spec['actuator.tau'].upper)),
+                     'actuator.dead_time': float(np.clip(dead0, 0.0,
+                                                         spec['actuator.dead_time'].upper))}
     return ev
 
 
@@ -871,6 +1063,37 @@ def _evidence_friction(replay: Replay, data: _Data, base: _ModelFit) -> dict[str
                               f'model; peak {F.max():.0f} N measured, {Fs.max():.0f} N model')
     ev['initial'] = {'actuator.hinge_friction': CANDIDATES['hinge_friction'].params[0].initial}
     return ev
+
+
+def _start_lag(replay: Replay, data: _Data, base: _ModelFit, ev: dict[str, Any],
+               F_u0: float) -> dict[str, float]:
+    """Start of the actuator_lag fit: a pre-fit of (tau, dead time) on the lowering run(s).
+
+    Lowering holds the head on the wire while the uplift decays, so its contact force and
+    height are smooth, single-minimum functions of tau and the dead time, unlike the raising
+    contact force whose impacts make a needle-shaped cost.  Without a lowering run the raising
+    collector height serves.  F_u is held at the static estimate from the data and C0 at its
+    nominal value: the refitted baseline's values are biased by the very lag being sought
+    (a slow raising pulls F_u down and C0 up).
+    """
+    pairs = [(k, c) for k, c in data.pairs if data.runs[k].scenario == 'lowering']
+    if not pairs:
+        pairs = [(k, c) for k, c in data.pairs
+                 if data.runs[k].scenario == 'raising' and c == 'collector_height']
+    start = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal, **ev['initial']}
+    if not pairs:
+        return start
+    pre = _fit_model(replay, data, 'actuator_lag/pre-fit', list(CANDIDATES['actuator_lag'].params),
+                     ev['initial'], {'actuator.F_u': F_u0}, stages=(_Stage(0.0, 2.0, 8),),
+                     pairs=pairs, score=False)
+    ev['prefit'] = {'pairs': [f'{data.runs[k].label} {c}' for k, c in pairs],
+                    'values': {k: pre.values[k] for k in pre.keys}, 'n_sim': pre.n_sim}
+    start.update({k: pre.values[k] for k in pre.keys})
+    return start
+
+
+STARTERS: dict[str, Callable[..., dict[str, float]]] = {'actuator_lag': _start_lag}
+"""Candidate-specific starting points (others start from the refitted baseline + evidence)."""
 
 
 EVIDENCE: dict[str, Callable[[Replay, _Data, _ModelFit], dict[str, Any]]] = {
@@ -959,8 +1182,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     base_specs = [BASELINE_PARAMS['F_u']]
     if any(r.scenario == 'lowering' for r in mruns):
         base_specs.append(BASELINE_PARAMS['C0'])
-    x0 = {'actuator.F_u': _initial_F_u(data, replay.value_of('actuator.F_u')),
-          'damper.C0': replay.c0_nominal}
+    F_u0 = _initial_F_u(data, replay.value_of('actuator.F_u'))
+    x0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
     base = _fit_model(replay, data, 'baseline', base_specs, x0, {})
     base_rows = base.rows
     ref_n_eff = base.fit.n_eff if base.fit else float(sum(m.sum() for m in data.train))
@@ -972,11 +1195,14 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     for name in names:
         cand = CANDIDATES[name]
         ev = EVIDENCE[name](replay, data, base)
-        start = dict(base.values)
-        start.setdefault('damper.C0', replay.c0_nominal)
-        start.update(ev['initial'])
+        if name in STARTERS:
+            start = STARTERS[name](replay, data, base, ev, F_u0)
+        else:
+            start = dict(base.values)
+            start.setdefault('damper.C0', replay.c0_nominal)
+            start.update(ev['initial'])
         specs = base_specs + list(cand.params)
-        mf = _fit_model(replay, data, name, specs, start, {}, max_nfev=30)
+        mf = _fit_model(replay, data, name, specs, start, {})
         mf.evidence = ev
         fits[name] = mf
         ic = information_criteria(mf.fit.rss, mf.fit.n, mf.fit.k, n_eff=ref_n_eff)

@@ -184,7 +184,8 @@ class Fit:
 def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[float],
                       lower: Sequence[float], upper: Sequence[float], names: Sequence[str],
                       x_scale: Sequence[float] | None = None, max_nfev: int = 200,
-                      diff_step: float | None = None) -> Fit:
+                      diff_step: float | None = None,
+                      scale: Sequence[float] | None = None) -> Fit:
     """Bounded nonlinear least squares with named parameters and honest standard errors.
 
     Parameters
@@ -200,11 +201,25 @@ def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[floa
         Budget of residual evaluations.
     diff_step : float, optional
         Relative finite-difference step (scipy's meaning).
+    scale : sequence of float, optional
+        Work on ``x / scale`` internally (parameters of very different magnitudes, e.g. a
+        compliance of 1e-6 m/N next to a damping of 1e4 N s/m); results are in ``x`` units.
 
     Returns
     -------
     Fit
     """
+    if scale is not None:
+        sc = np.asarray(scale, dtype=float)
+        if np.any(sc <= 0.0):
+            raise ValueError(f'scale must be > 0, got {sc}')
+        inner = fit_least_squares(lambda u: fun(u * sc), np.asarray(x0, dtype=float) / sc,
+                                  np.asarray(lower, dtype=float) / sc,
+                                  np.asarray(upper, dtype=float) / sc, names,
+                                  x_scale=np.ones_like(sc), max_nfev=max_nfev, diff_step=diff_step)
+        inner.x = inner.x * sc
+        inner.se = inner.se * sc
+        return inner
     lo = np.asarray(lower, dtype=float)
     hi = np.asarray(upper, dtype=float)
     x0 = np.clip(np.asarray(x0, dtype=float), lo, hi)

@@ -135,6 +135,8 @@ class BridgeFault(str, enum.Enum):
 
 
 _ESTOP_FAULTS = frozenset({BridgeFault.BENCH_ESTOP, BridgeFault.HOST_ESTOP})
+#: Tolerance of time comparisons (float rounding of sums of periods) [s].
+TIME_EPS_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -215,7 +217,7 @@ class BenchBridge:
         self._endpoint: CanEndpoint | None = None
         self._state = BridgeState.UNCONFIGURED
         self._estop_lock = threading.Lock()
-        self._estop_pending: EstopReason | None = None
+        self._estop_pending: tuple[EstopReason, bool] | None = None
         self._throttle = Throttle(_log, 1.0)
         self.p: dict[str, Any] = {}
         if params is not None:
@@ -275,9 +277,13 @@ class BenchBridge:
         self.codec = codec
         self._dt = dt
         self._reset_state()
-        self._endpoint = CanEndpoint(BusConfig(
-            p['can.interface'], p['can.channel'], p['can.bitrate'],
-            p['can.receive_own_messages'], p['can.tx_timeout_s']))
+        try:
+            self._endpoint = CanEndpoint(BusConfig(
+                p['can.interface'], p['can.channel'], p['can.bitrate'],
+                p['can.receive_own_messages'], p['can.tx_timeout_s']))
+        except BaseException:
+            self.p = {}
+            raise
         self._state = BridgeState.INACTIVE
         _log.info('bench bridge configured on %s/%s (%d bit/s), DBC %s', p['can.interface'],
                   p['can.channel'], p['can.bitrate'], codec.path)
@@ -382,9 +388,9 @@ class BenchBridge:
                                       f'faults {self.faults}; reset_fault() first')
         self._consume_rx(endpoint, t)
         p = self.p
-        if self._fb_t is None or t - self._fb_t > p['watchdog.feedback_timeout_s']:
+        if self._fb_t is None or t - self._fb_t > p['watchdog.feedback_timeout_s'] + TIME_EPS_S:
             raise BenchTimeoutError('no fresh BENCH_FB1: cannot activate')
-        if self._hb_t is None or t - self._hb_t > p['watchdog.heartbeat_timeout_s']:
+        if self._hb_t is None or t - self._hb_t > p['watchdog.heartbeat_timeout_s'] + TIME_EPS_S:
             raise BenchTimeoutError('no bench heartbeat: cannot activate')
         if self._bench_version != PROTOCOL_VERSION:
             raise BenchOperationError(f'bench speaks protocol {self._bench_version}, host '
@@ -432,7 +438,8 @@ class BenchBridge:
         if self._state not in (BridgeState.SAFE_STOP, BridgeState.ESTOP):
             return
         self._consume_rx(endpoint, t)
-        if self._fb_t is None or t - self._fb_t > self.p['watchdog.feedback_timeout_s']:
+        if (self._fb_t is None
+                or t - self._fb_t > self.p['watchdog.feedback_timeout_s'] + TIME_EPS_S):
             raise BenchTimeoutError('bench feedback still stale: cannot reset')
         if self._monitor.bus_off or self._bus_state == 'error':
             raise BenchOperationError('CAN bus-off: cannot reset')
@@ -446,11 +453,10 @@ class BenchBridge:
 
         The software e-stop complements the hard-wired e-stop chain; it never replaces it.
         """
-        with self._estop_lock:
-            self._estop_pending = reason
         endpoint = self._endpoint
-        if endpoint is not None:
-            self._send_estop_frame(endpoint, reason)
+        sent = endpoint is not None and self._send_estop_frame(endpoint, reason)
+        with self._estop_lock:
+            self._estop_pending = (reason, sent)
 
     # ---- the cycle --------------------------------------------------------------------------
 
@@ -491,7 +497,7 @@ class BenchBridge:
         self.cycles += 1
         if t_prev is not None:
             self.max_period_s = max(self.max_period_s, dt)
-            if dt > p['watchdog.cycle_overrun_s'] and self._state in _MOTION:
+            if dt > p['watchdog.cycle_overrun_s'] + TIME_EPS_S and self._state in _MOTION:
                 self._latch(BridgeFault.CYCLE_OVERRUN, f'{dt * 1e3:.1f} ms between two updates')
 
         # -- receive
@@ -499,13 +505,15 @@ class BenchBridge:
         with self._estop_lock:
             estop, self._estop_pending = self._estop_pending, None
         if estop is not None:
-            self._estop_reason = estop
-            self._estop_burst_left = max(self._estop_burst_left, p['estop.burst_frames'] - 1)
-            self._latch(BridgeFault.HOST_ESTOP, f'e-stop input ({estop.name})')
+            reason, sent_now = estop
+            self._estop_reason = reason
+            self._estop_burst_left = max(self._estop_burst_left,
+                                         p['estop.burst_frames'] - int(sent_now))
+            self._latch(BridgeFault.HOST_ESTOP, f'e-stop input ({reason.name})')
 
         # -- supervision
         fb_age = math.inf if self._fb_t is None else t - self._fb_t
-        fb_fresh = fb_age <= p['watchdog.feedback_timeout_s']
+        fb_fresh = fb_age <= p['watchdog.feedback_timeout_s'] + TIME_EPS_S
         if not fb_fresh and self._force is not None and self._force.valid:
             self._force = replace(self._force, valid=False)
         if t >= self._next_poll:
@@ -557,10 +565,10 @@ class BenchBridge:
 
     def _supervise(self, endpoint: CanEndpoint, t: float, fb_age: float) -> None:
         p = self.p
-        if fb_age > p['watchdog.feedback_timeout_s']:
+        if fb_age > p['watchdog.feedback_timeout_s'] + TIME_EPS_S:
             self._latch(BridgeFault.FEEDBACK_TIMEOUT, f'no valid BENCH_FB1 for {fb_age:.4f} s')
         hb_age = math.inf if self._hb_t is None else t - self._hb_t
-        if hb_age > p['watchdog.heartbeat_timeout_s']:
+        if hb_age > p['watchdog.heartbeat_timeout_s'] + TIME_EPS_S:
             self._latch(BridgeFault.HEARTBEAT_TIMEOUT, f'no bench heartbeat for {hb_age:.3f} s')
         bench = self._bench_state
         if bench == BenchState.ESTOP:
@@ -570,7 +578,7 @@ class BenchBridge:
                         f'bench {None if bench is None else bench.name}, faults '
                         f'{list(self._bench_faults)}')
         elif bench != BenchState.ACTIVE and t - self._t_act > p[
-                'watchdog.bench_activation_timeout_s']:
+                'watchdog.bench_activation_timeout_s'] + TIME_EPS_S:
             self._latch(BridgeFault.BENCH_NOT_ACTIVE,
                         f'bench still {None if bench is None else bench.name}')
         if self._force is not None and abs(self._force.force_n) > p['limits.force_n']:
@@ -680,15 +688,16 @@ class BenchBridge:
             return
         endpoint.send(self.codec.frame_id('HOST_HEARTBEAT'), data)
 
-    def _send_estop_frame(self, endpoint: CanEndpoint, reason: EstopReason) -> None:
+    def _send_estop_frame(self, endpoint: CanEndpoint, reason: EstopReason) -> bool:
         data = self.codec.encode('HOST_ESTOP', {'HostEstopReason': int(reason)},
                                  self._tx.next('HOST_ESTOP'))
-        endpoint.send(self.codec.frame_id('HOST_ESTOP'), data)
+        return endpoint.send(self.codec.frame_id('HOST_ESTOP'), data)
 
     # ---- receive ----------------------------------------------------------------------------
 
     def _consume_rx(self, endpoint: CanEndpoint, t: float) -> None:
         monitor = self._monitor
+        bus_off_events = monitor.counts['bus_off']
         for msg in endpoint.rx.drain():
             frame = monitor.accept(msg)
             if monitor.take_estop_request():
@@ -709,6 +718,9 @@ class BenchBridge:
                 if self._bench_version != PROTOCOL_VERSION:
                     self._latch(BridgeFault.PROTOCOL_MISMATCH,
                                 f'bench protocol {self._bench_version} != {PROTOCOL_VERSION}')
+        if monitor.counts['bus_off'] > bus_off_events and self._state in _MOTION:
+            # edge-triggered: frames received after the error frame must not hide it
+            self._latch(BridgeFault.BUS_OFF, 'bus-off error frame received')
 
     def _on_fb1(self, frame: DecodedFrame, t: float) -> None:
         sig = frame.signals

@@ -250,9 +250,9 @@ def run_periodic(step: Callable[[float], Any], period_s: float, stop: threading.
                  logger: logging.Logger | None = None) -> LoopStats:
     """Call ``step(now)`` every ``period_s`` to absolute deadlines until ``stop`` is set.
 
-    A cycle that starts later than its deadline counts as an overrun; when lateness exceeds
-    ``max_lateness_s`` (default 5 periods) the schedule is re-anchored instead of catching up
-    with a burst of cycles.
+    A cycle that starts more than one period after its deadline (a missed cycle) counts as an
+    overrun; when lateness exceeds ``max_lateness_s`` (default 5 periods) the schedule is
+    re-anchored instead of catching up with a burst of cycles.
 
     Parameters
     ----------
@@ -285,7 +285,7 @@ def run_periodic(step: Callable[[float], Any], period_s: float, stop: threading.
         if duration_s is not None and now - start >= duration_s:
             break
         lateness = now - deadline
-        if lateness > 0.5 * period_s:
+        if lateness > period_s:
             stats.overruns += 1
             stats.max_lateness_s = max(stats.max_lateness_s, lateness)
             if lateness > limit:

@@ -220,10 +220,23 @@ def data_id(frame_id: int) -> int:
     return (PROTOCOL_VERSION << 11) | (frame_id & 0x7FF)
 
 
-def frame_crc(frame_id: int, payload: bytes | bytearray) -> int:
-    """CRC of a bench frame: over ``data_id(frame_id)`` (big endian) + bytes 0-6 of payload."""
+@functools.lru_cache(maxsize=2048)
+def _crc_after_data_id(frame_id: int) -> int:
+    """CRC register after the two data-ID bytes (before the final XOR)."""
     did = data_id(frame_id)
-    return crc8_sae_j1850(bytes((did >> 8, did & 0xFF)) + bytes(payload[:CRC_START // 8]))
+    return _CRC8_TABLE[_CRC8_TABLE[CRC8_INIT ^ (did >> 8)] ^ (did & 0xFF)]
+
+
+def frame_crc(frame_id: int, payload: bytes | bytearray) -> int:
+    """CRC of a bench frame: over ``data_id(frame_id)`` (big endian) + bytes 0-6 of payload.
+
+    Same result as ``crc8_sae_j1850(did.to_bytes(2, 'big') + payload[:7])``.
+    """
+    crc = _crc_after_data_id(frame_id)
+    table = _CRC8_TABLE
+    for i in range(CRC_START // 8):
+        crc = table[crc ^ payload[i]]
+    return crc ^ CRC8_XOROUT
 
 
 # --------------------------------------------------------------------------------------------

@@ -116,6 +116,8 @@ DEFAULT_DAMPER_PARAMS: dict[str, dict[str, float]] = {
 COUNTER_JUMP = 7
 #: BENCH_ESTOP frames sent on the transition into e-stop.
 ESTOP_BURST = 3
+#: Tolerance of time comparisons (float rounding of sums of steps) [s].
+TIME_EPS_S = 1e-9
 #: Over-temperature hysteresis [K].
 TEMPERATURE_HYSTERESIS_K = 5.0
 
@@ -364,7 +366,8 @@ class BenchEmulator:
         self._receive(endpoint, t)
 
         # command watchdog
-        if (self._last_cmd_t is not None and t - self._last_cmd_t > p['watchdog.command_timeout_s']
+        if (self._last_cmd_t is not None
+                and t - self._last_cmd_t > p['watchdog.command_timeout_s'] + TIME_EPS_S
                 and self.state in (BenchState.IDLE, BenchState.ACTIVE)):
             self._safe_stop('FltCmdTimeout', f'no valid HOST_CMD for {t - self._last_cmd_t:.4f} s')
 
@@ -387,7 +390,7 @@ class BenchEmulator:
         act = self.actuator
         end = p['actuator.end_stop_m']
         if self.state == BenchState.ACTIVE:
-            while self._delay_line and self._delay_line[0][0] <= t + 1e-9:
+            while self._delay_line and self._delay_line[0][0] <= t + TIME_EPS_S:
                 self._cmd_stroke = self._delay_line.popleft()[1]
             dmax = p['actuator.max_velocity_m_s'] * dt
             self._x_ref += min(max(self._cmd_stroke - self._x_ref, -dmax), dmax)
@@ -596,7 +599,7 @@ class BenchEmulator:
             'MeasForce': self.measured_force_n, 'MeasStroke': stroke, 'MeasVelocity': velocity,
             'BenchState': int(self.state), 'FaultActive': int(bool(self.faults))})
         t = self.t
-        if t + 1e-9 >= self._next_fb2:
+        if t + TIME_EPS_S >= self._next_fb2:
             self._next_fb2 += p['timing.fb2_period_s']
             signals: dict[str, Any] = {name: int(name in self.faults) for name in FAULT_SIGNALS}
             signals.update({
@@ -605,7 +608,7 @@ class BenchEmulator:
                 'CmdLostCount': min(self.cmd_lost, 255),
                 'CmdAliveEcho': self._cmd_echo})
             self._send_cyclic(endpoint, 'BENCH_FB2', signals)
-        if t + 1e-9 >= self._next_hb:
+        if t + TIME_EPS_S >= self._next_hb:
             self._next_hb += p['timing.heartbeat_period_s']
             data = self.codec.encode('BENCH_HEARTBEAT', {
                 'BenchProtocolVersion': PROTOCOL_VERSION, 'BenchHbState': int(self.state),

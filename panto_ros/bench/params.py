@@ -199,4 +199,3 @@ def load_params_file(path: str, node: str) -> dict[str, Any]:
     if not merged and node not in doc:
         raise ParameterError(path, sorted(doc), f'no "{node}: ros__parameters:" section')
     return merged
-

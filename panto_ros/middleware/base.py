@@ -503,6 +503,37 @@ class Node(abc.ABC):
             Number of callbacks executed.
         """
 
+    def wait_for_subscribers(self, publisher: Publisher, count: int = 1, timeout_s: float = 10.0,
+                             settle_s: float = 0.25) -> bool:
+        """Wait until ``publisher`` has ``count`` matched subscriptions, then settle.
+
+        DDS discovery is asymmetric: the writer can see a reader (``matched_count``) a moment
+        before that reader has matched the writer, and a sample written in between is not
+        delivered to it.  After the count is reached this keeps spinning ``settle_s`` more so
+        the subscribers' side has matched too.  (A 1 kHz loop that must not lose its first
+        samples should call this before it starts.)
+
+        Parameters
+        ----------
+        publisher : Publisher
+            A publisher of this node.
+        count : int, optional
+            Subscriptions to wait for.
+        timeout_s : float, optional
+            Maximum wait for the count [s].
+        settle_s : float, optional
+            Extra spinning after the count is reached [s].
+
+        Returns
+        -------
+        bool
+            Whether the count was reached.
+        """
+        if not self.wait_for(lambda: publisher.matched_count() >= count, timeout_s):
+            return False
+        self.wait_for(lambda: not self.ok(), settle_s)
+        return publisher.matched_count() >= count
+
     @abc.abstractmethod
     def ok(self) -> bool:
         """Return False once shutdown was requested."""

@@ -207,22 +207,34 @@ class _DdsPublisher(Publisher):
         if not isinstance(msg, self._cls):
             raise TypeError(f'{self.topic} publishes {self.msg_type_name}, got '
                             f'{type(msg).__name__}')
+        writer = self._writer
+        if writer is None:
+            raise MiddlewareError(f'publisher on {self.topic} is shut down')
         try:
-            self._writer.write(msg)
+            writer.write(msg)
         except DDSException as err:
             raise MiddlewareError(f'write on {self.topic} failed: {err}') from err
 
     def matched_count(self) -> int:
-        return int(self._writer.get_publication_matched_status().current_count)
+        writer = self._writer
+        if writer is None:
+            return 0
+        return int(writer.get_publication_matched_status().current_count)
 
     def wait_for_acked(self, timeout_s: float) -> bool:
         return self._wait_for_acks(max(0, int(timeout_s * 1e9)))
 
     def _wait_for_acks(self, timeout_ns: int) -> bool:
+        writer = self._writer
+        if writer is None:
+            return True
         try:
-            return bool(self._writer.wait_for_acks(timeout_ns))
+            return bool(writer.wait_for_acks(timeout_ns))
         except DDSException:
             return False
+
+    def _release(self) -> None:
+        self._writer = None
 
 
 class _DdsSubscription(Subscription):
@@ -241,7 +253,14 @@ class _DdsSubscription(Subscription):
         self.invalid_skipped = 0
 
     def matched_count(self) -> int:
-        return int(self._reader.get_subscription_matched_status().current_count)
+        reader = self._reader
+        if reader is None:
+            return 0
+        return int(reader.get_subscription_matched_status().current_count)
+
+    def _release(self) -> None:
+        self._reader = None
+        self._condition = None
 
     def _take(self, received_ns: int, out: list) -> None:
         """Append (source_ts, received_ns, payload, self) for every valid available sample."""
@@ -551,6 +570,8 @@ class DdsNode(Node):
                     self._waitset.detach(subscription._condition)
                 except DDSException:
                     pass
+            for endpoint in (*self._subscriptions, *self._publishers):
+                endpoint._release()  # wrappers held by node code must not keep DDS entities
             self._subscriptions.clear()
             self._publishers.clear()
             self._timers.clear()

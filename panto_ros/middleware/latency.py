@@ -94,8 +94,8 @@ def measure_round_trips(count: int = 2000, warmup: int = 200,
 
         sub = node.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name,
                                        on_force, qos=topics.DAMPER_FORCE.qos)
-        if not node.wait_for(lambda: pub.matched_count() >= 1 and sub.matched_count() >= 1,
-                             timeout_s):
+        if not (node.wait_for(lambda: sub.matched_count() >= 1, timeout_s)
+                and node.wait_for_subscribers(pub, 1, timeout_s=timeout_s)):
             raise MiddlewareError('latency echo did not match within the timeout')
         msg = Kin()
         msg.name = ['s', 'x']

@@ -20,8 +20,10 @@ Environment
 PANTO_DDS_ALLOW_NETWORK
     ``1`` to keep the user's ``CYCLONEDDS_URI`` (network allowed).  Anything else: loopback.
 PANTO_DDS_MAX_PARTICIPANTS
-    ``MaxAutoParticipantIndex`` (default 32, as Jazzy's LOCALHOST profile).  Raise it (e.g. 64)
-    when more than about 30 DDS processes share a domain on this machine.
+    ``MaxAutoParticipantIndex`` (default 64).  Jazzy's LOCALHOST profile uses 32; this project
+    doubles it because a HIL graph (sim, damper/bridge, catenary, emulator, recorder, ``ros2``
+    CLI tools) plus test runs of several developers share one machine, and a participant that
+    finds no free index fails to start.  Participants of both settings discover each other.
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ from panto_ros.errors import MiddlewareError
 __all__ = [
     'ALLOW_NETWORK_ENV', 'MAX_PARTICIPANTS_ENV', 'DEFAULT_MAX_PARTICIPANTS',
     'loopback_config_xml', 'is_loopback_config', 'network_allowed', 'apply_loopback_config',
+    'ensure_loopback_before_participant',
 ]
 
 _LOG = logging.getLogger(__name__)
@@ -42,8 +45,8 @@ _LOG = logging.getLogger(__name__)
 ALLOW_NETWORK_ENV = 'PANTO_DDS_ALLOW_NETWORK'
 #: Environment variable overriding MaxAutoParticipantIndex.
 MAX_PARTICIPANTS_ENV = 'PANTO_DDS_MAX_PARTICIPANTS'
-#: MaxAutoParticipantIndex of Jazzy's LOCALHOST discovery profile.
-DEFAULT_MAX_PARTICIPANTS = 32
+#: MaxAutoParticipantIndex (Jazzy's LOCALHOST profile: 32; see the module docstring).
+DEFAULT_MAX_PARTICIPANTS = 64
 #: Upper bound of MaxAutoParticipantIndex: Cyclone's port mapping allows 120 indices per domain.
 _MAX_PARTICIPANTS_LIMIT = 120
 
@@ -168,7 +171,7 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
     Parameters
     ----------
     max_participants : int, optional
-        ``MaxAutoParticipantIndex``; default from ``PANTO_DDS_MAX_PARTICIPANTS`` or 32.
+        ``MaxAutoParticipantIndex``; default from ``PANTO_DDS_MAX_PARTICIPANTS`` or 64.
 
     Returns
     -------

@@ -34,8 +34,13 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl._support import Endianness
 import cyclonedds.idl.types as types
+
+try:  # the binding's endianness enum (private module; only compared against)
+    from cyclonedds.idl._support import Endianness
+    _LITTLE: Any = Endianness.Little
+except (ImportError, AttributeError):  # pragma: no cover - other binding versions
+    _LITTLE = object()
 
 __all__ = [
     'Time', 'Header', 'Float64', 'Bool', 'String', 'JointState', 'Temperature', 'Vector3',
@@ -179,7 +184,10 @@ class DiagnosticStatus(IdlStruct, typename='diagnostic_msgs.msg.dds_.DiagnosticS
 
 @dataclass
 class DiagnosticArray(IdlStruct, typename='diagnostic_msgs.msg.dds_.DiagnosticArray_'):
-    """diagnostic_msgs/msg/DiagnosticArray: ``std_msgs/Header header``, ``DiagnosticStatus[] status``."""
+    """diagnostic_msgs/msg/DiagnosticArray.
+
+    ``std_msgs/Header header``, ``DiagnosticStatus[] status``.
+    """
 
     header: Header = field(default_factory=Header)
     status: types.sequence[DiagnosticStatus] = field(default_factory=list)
@@ -503,7 +511,7 @@ def _install_fast_codec(cls: type[IdlStruct], encode: Callable, decode: Callable
     def serialize(self: Any, buffer: Any = None, endianness: Any = None,
                   use_version_2: Any = None) -> bytes:
         if buffer is None and not use_version_2 and _NATIVE_LITTLE and (
-                endianness is None or endianness == Endianness.Little):
+                endianness is None or endianness == _LITTLE):
             buf = bytearray(_LE_XCDR1)
             body = bytearray()
             encode(self, body)

@@ -399,7 +399,7 @@ def load_params_file(path: str | Path) -> list[tuple[str, dict[str, Any]]]:
 
 
 def _collect_node(node_key: str, body: Any, entries: list, path: Path) -> None:
-    """Collect one node entry; supports the nested-namespace form ``ns: {node: {ros__parameters}}``."""
+    """Collect one node entry (also the nested form ``ns: {node: {ros__parameters: ...}}``)."""
     if not isinstance(body, Mapping):
         raise ParameterError(node_key, body, f'in {path}: expected a mapping with ros__parameters')
     if 'ros__parameters' in body:

@@ -179,14 +179,15 @@ class RclpyNode(Node):
             self._context.try_shutdown()
             raise MiddlewareError(f'rclpy could not start node {ros_args.node_name}: {err}') \
                 from err
-        try:
-            for name, default in declared.items():
-                if not self._node.has_parameter(name):  # use_sim_time is declared by rclpy
-                    self._node.declare_parameter(name, default)
-        except InvalidParameterTypeException as err:
-            self.shutdown()
-            raise ParameterError(str(getattr(err, 'parameter', '?')), None,
-                                 f'rejected by rclpy: {err}') from None
+        for name, default in declared.items():
+            if self._node.has_parameter(name):  # use_sim_time is declared by rclpy itself
+                continue
+            try:
+                self._node.declare_parameter(name, default)
+            except InvalidParameterTypeException as err:
+                self.shutdown()
+                raise ParameterError(name, parameters.get(name), f'rejected by rclpy: {err}') \
+                    from None
         self._parameters = {name: self._node.get_parameter(name).value
                             for name in self._parameters}
         self._logger = _Logger(self._node.get_logger())
@@ -208,6 +209,9 @@ class RclpyNode(Node):
             else value
 
     # -- endpoints -------------------------------------------------------------------------------
+    def resolve_topic_name(self, topic: str) -> str:
+        return str(self._node.resolve_topic_name(topic))
+
     def msg_type(self, ros_type: str) -> type:
         return import_message_class(ros_type)
 
@@ -222,15 +226,14 @@ class RclpyNode(Node):
 
     def create_publisher(self, ros_type: str, topic: str,
                          qos: str | QosProfile = 'reliable') -> Publisher:
-        full = self.resolve_topic_name(topic)
-        publisher = self._node.create_publisher(self.msg_type(ros_type), full,
+        # rclpy expands and remaps the name itself (-r from:=to in the init arguments)
+        publisher = self._node.create_publisher(self.msg_type(ros_type), topic,
                                                 self._qos(resolve_qos(qos)))
-        return _RclpyPublisher(publisher, full, ros_type)
+        return _RclpyPublisher(publisher, self.resolve_topic_name(topic), ros_type)
 
     def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
                             qos: str | QosProfile = 'reliable', *, raw: bool = False,
                             with_info: bool = False) -> Subscription:
-        full = self.resolve_topic_name(topic)
         if with_info:
             def deliver(msg: Any, info: Any) -> None:  # two parameters: rclpy passes MessageInfo
                 self._dispatched += 1
@@ -241,8 +244,8 @@ class RclpyNode(Node):
                 self._dispatched += 1
                 callback(msg)
         subscription = self._node.create_subscription(
-            self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
-        return _RclpySubscription(subscription, full, ros_type)
+            self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
+        return _RclpySubscription(subscription, self.resolve_topic_name(topic), ros_type)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         if not period_s > 0.0:

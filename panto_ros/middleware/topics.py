@@ -104,7 +104,8 @@ BENCH_TEMPERATURE = TopicSpec(
     'damper_bridge_node', 'damper oil temperature [degC]')
 BENCH_FAULT = TopicSpec(
     '/panto/bench/fault', 'std_msgs/msg/String', 'reliable', _STATUS_RATE,
-    'damper_bridge_node', "latched fault text ('' when clear), published on change and at rate")
+    'damper_bridge_node',
+    "active fault text, held until cleared ('' when clear); sent on change and at rate")
 BENCH_DELAY = TopicSpec(
     '/panto/bench/delay', 'std_msgs/msg/Float64', 'reliable', _STATUS_RATE,
     'damper_bridge_node', 'measured command-to-feedback delay of the bench loop [s]')
@@ -173,3 +174,4 @@ def markdown_table(specs: tuple[TopicSpec, ...] = TOPICS) -> str:
         lines.append(f'| `{spec.name}` | `{spec.type}` | {spec.qos} | {spec.rate} | '
                      f'{spec.publisher} | {description} |')
     return '\n'.join(lines) + '\n'
+

@@ -15,6 +15,8 @@ TIMEOUT=${VCAN_QEMU_TIMEOUT:-240}
 HOST_PYTHON=${VCAN_QEMU_HOST_PYTHON:-python3}
 MODE=auto            # auto | qemu | direct
 BUILD_ONLY=0
+SHELL_MODE=0
+KERNEL_ARGS=${VCAN_QEMU_KERNEL_ARGS:-quiet}
 REBUILD=0
 EXTRA_ENV=()
 # Kernel modules the guest needs (kmod resolves their dependencies: can, can-dev, virtio,
@@ -41,9 +43,12 @@ options (before the pytest arguments):
   --timeout SEC    kill qemu after SEC seconds (default $TIMEOUT, env VCAN_QEMU_TIMEOUT)
   --env NAME=VAL   extra environment variable for the test run (repeatable)
   --build-only     build (or check) the cached guest and exit
+  --shell          boot the guest with an interactive shell instead of pytest (debugging)
   --rebuild        rebuild the guest even if a cached one matches
   --cache DIR      cache folder (default tools/.cache/vcan_qemu, env VCAN_QEMU_CACHE)
   -h, --help       this text
+env: VCAN_QEMU_KERNEL_ARGS (default "quiet"; "" shows the kernel log),
+     VCAN_QEMU_HOST_PYTHON (python whose pip fills the guest; default python3)
 EOF
 }
 
@@ -54,6 +59,7 @@ while [[ $# -gt 0 ]]; do
         --timeout) TIMEOUT=${2:?--timeout needs a value}; shift 2 ;;
         --env) [[ ${2:-} == *=* ]] || die "--env needs NAME=VALUE"; EXTRA_ENV+=("$2"); shift 2 ;;
         --build-only) BUILD_ONLY=1; MODE=qemu; shift ;;
+        --shell) SHELL_MODE=1; MODE=qemu; shift ;;
         --rebuild) REBUILD=1; shift ;;
         --cache) CACHE_ROOT=${2:?--cache needs a folder}; shift 2 ;;
         -h|--help) usage; exit 0 ;;
@@ -171,37 +177,39 @@ build_cleanup() {  # on error: stop the background jobs, drop the half-built fol
     rm -rf "$BUILD_WORK"
 }
 
-build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
-    local out=$1 debs=$CACHE_ROOT/debs work f
+# Download the listed .debs that are not in the deb cache yet (apt-get download, by version).
+download_debs() {
+    local debs=$CACHE_ROOT/debs want=() f name ver
     mkdir -p "$debs"
-    work=$(mktemp -d "$CACHE_ROOT/build.XXXXXX")
-    BUILD_WORK=$work
-    trap build_cleanup EXIT
-    local t0=$SECONDS
-
-    # 1. download the .debs that are not in the deb cache yet
-    local want=() name ver
     for f in "${DEB_FILES[@]}"; do
         [[ -s $debs/$f ]] && continue
         name=${f%%_*}; ver=${f#*_}; ver=${ver%_*}; ver=${ver//%3a/:}
         want+=("$name=$ver")
     done
-    if [[ ${#want[@]} -gt 0 ]]; then
-        log "downloading ${#want[@]} Debian packages"
-        (cd "$debs" && apt-get -q -o APT::Sandbox::User=root download "${want[@]}" >/dev/null)
-    fi
-    for f in "${DEB_FILES[@]}"; do [[ -s $debs/$f ]] || die "download failed: $f"; done
+    [[ ${#want[@]} -gt 0 ]] || return 0
+    log "downloading ${#want[@]} Debian packages"
+    (cd "$debs" && apt-get -q -o APT::Sandbox::User=root download "${want[@]}" >/dev/null) \
+        || return 1
+    for f in "${DEB_FILES[@]}"; do [[ -s $debs/$f ]] || return 1; done
+}
 
-    # 2. kernel (in the background, it is the slowest unpack): vmlinux + the modules we need
+build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES and the deb cache
+    local out=$1 debs=$CACHE_ROOT/debs work f
+    work=$(mktemp -d "$CACHE_ROOT/build.XXXXXX")
+    BUILD_WORK=$work
+    trap build_cleanup EXIT
+    local t0=$SECONDS
+
+    # 1. kernel (in the background, it is the slowest unpack): vmlinux + the modules we need
     local kdir=$work/kernel mods=lib/modules/$KVER kpid
     mkdir -p "$kdir" "$work/out"
     prepare_kernel "$debs/$(printf '%s\n' "${DEB_FILES[@]}" | grep "^${KPKG}_")" "$kdir" \
         "$work/out/kernel" > "$kdir/log" 2>&1 &
     kpid=$!
     BUILD_PIDS+=("$kpid")
-    log "  [$((SECONDS - t0))s] debs ready; unpacking the kernel and the userland"
+    log "  [$((SECONDS - t0))s] unpacking the kernel and the userland"
 
-    # 3. PyPI packages, in the background too (cp311 wheels only: pure Python or manylinux,
+    # 2. PyPI packages, in the background too (cp311 wheels only: pure Python or manylinux,
     #    which Debian's glibc 2.36 runs; old pips do not expand manylinux_2_36 to older tags)
     local root=$work/root ppid_ plats=() m
     local site=$root/usr/local/lib/python3.11/dist-packages
@@ -215,7 +223,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     BUILD_PIDS+=("$ppid_")
     log "  [$((SECONDS - t0))s] pip: installing $(read_list "$HERE/requirements.txt" | tr '\n' ' ')"
 
-    # 4. userland: unpack every non-kernel .deb into a merged-/usr root
+    # 3. userland: unpack every non-kernel .deb into a merged-/usr root
     mkdir -p "$root"/usr/{bin,sbin,lib,lib64} "$root"/{dev,proc,sys,tmp,src,job,run,etc}
     for d in bin sbin lib lib64; do ln -s "usr/$d" "$root/$d"; done
     for f in "${DEB_FILES[@]}"; do
@@ -241,7 +249,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     wait "$ppid_" || { cat "$work/pip.log" >&2; die "pip install into the guest failed"; }
     rm -rf "${site:?}/bin"
     log "  [$((SECONDS - t0))s] pip done; precompiling .pyc in a chroot"
-    # 5. precompile .pyc with the guest's own interpreter (compiling under TCG is slow)
+    # 4. precompile .pyc with the guest's own interpreter (compiling under TCG is slow)
     # a throw-away /dev with null and shm (compileall -j uses multiprocessing semaphores)
     mount -t tmpfs tmpfs "$root/dev" || die "cannot mount a tmpfs in the chroot"
     mknod -m 666 "$root/dev/null" c 1 3
@@ -254,8 +262,8 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     umount "$root/dev"
     [[ $crc -eq 0 ]] || { cat "$work/compileall.log" >&2; die "compileall failed in the chroot"; }
     env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 chroot "$root" \
-        /usr/bin/python3 -c 'import can, cantools, pytest, sqlite3, ssl' \
-        || die "the guest interpreter cannot import can/cantools/pytest"
+        /usr/bin/python3 -c 'import can, cantools, pytest, sqlite3, ssl, yaml' \
+        || die "the guest interpreter cannot import can/cantools/pytest/yaml"
 
     wait "$kpid" || { cat "$kdir/log" >&2; die "unpacking the kernel failed"; }
     log "  [$((SECONDS - t0))s] .pyc done, kernel ready; $(cat "$kdir/log")"
@@ -268,7 +276,7 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     cp "$kdir/$mods"/modules.order "$kdir/$mods"/modules.builtin* "$root/$mods/"
     depmod -b "$root" "$KVER"
     log "  [$((SECONDS - t0))s] packing the initramfs"
-    # 6. /init + initramfs
+    # 5. /init + initramfs
     install -m 0755 "$HERE/init.sh" "$root/init"
     mknod -m 600 "$root/dev/console" c 5 1
     (cd "$root" && find . -print0 | LC_ALL=C sort -z \
@@ -287,40 +295,61 @@ build_guest() {  # $1 = output folder (created); uses KPKG KVER DEB_FILES
     log "guest built in $((SECONDS - t0)) s: $out ($(du -sh "$out" | cut -f1))"
 }
 
-# Sets GUEST to a folder with kernel + initrd.cpio.zst, building it if needed.
-ensure_guest() {
-    mkdir -p "$CACHE_ROOT"
+# Sets GUEST to the cache folder matching the resolved packages and build recipe.
+guest_key() {
     local key
-    if ! resolve_packages; then
-        # no apt lists (apt-get update not run): fall back to the single cached guest, if any
-        local cached=("$CACHE_ROOT"/guest-*/initrd.cpio.zst)
-        if [[ $REBUILD -eq 0 && ${#cached[@]} -eq 1 && -e ${cached[0]} ]]; then
-            GUEST=$(dirname "${cached[0]}")
-            log "warning: apt lists unavailable; reusing $GUEST unchecked"
-            return 0
-        fi
-        die "cannot resolve the Debian packages (run apt-get update first)"
-    fi
     key=$( {
         echo "$KPKG"; printf '%s\n' "${DEB_FILES[@]}" "${GUEST_MODULES[@]}"
         cat "$HERE/packages.txt" "$HERE/requirements.txt" "$HERE/init.sh"
         declare -f build_guest prepare_kernel extract_vmlinux
     } | sha256sum | cut -c1-16)
     GUEST=$CACHE_ROOT/guest-$KVER-$key
+}
+
+apt_update() {
+    log "apt-get update (apt's package lists are missing or out of date)"
+    apt-get update -qq >/dev/null || die "apt-get update failed"
+}
+
+# Sets GUEST to a folder with kernel + initrd.cpio.zst, building it if needed.
+ensure_guest() {
+    mkdir -p "$CACHE_ROOT"
+    local root=0 updated=0 d
+    [[ $(id -u) -eq 0 ]] && root=1
+    if ! resolve_packages; then
+        # no apt lists: reuse the single cached guest if there is one, else update the lists
+        local cached=("$CACHE_ROOT"/guest-*/initrd.cpio.zst)
+        if [[ $REBUILD -eq 0 && ${#cached[@]} -eq 1 && -e ${cached[0]} ]]; then
+            GUEST=$(dirname "${cached[0]}")
+            log "warning: apt lists unavailable; reusing $GUEST unchecked"
+            return 0
+        fi
+        [[ $root -eq 1 ]] || die "cannot resolve the Debian packages (run apt-get update)"
+        apt_update; updated=1
+        resolve_packages || die "cannot resolve the Debian packages after apt-get update"
+    fi
+    guest_key
     if [[ $REBUILD -eq 0 && -s $GUEST/kernel && -s $GUEST/initrd.cpio.zst ]]; then
         log "using cached guest $GUEST"
         return 0
     fi
-    [[ $(id -u) -eq 0 ]] || die "building the guest needs root (chroot, mknod)"
+    [[ $root -eq 1 ]] || die "building the guest needs root (chroot, mknod)"
     need_tools apt-get dpkg-deb tar depmod modprobe cpio zstd chroot mknod "$HOST_PYTHON"
     exec 9>"$CACHE_ROOT/.lock"
     flock 9
+    if ! download_debs; then
+        # stale lists name versions the archive no longer has: update once and re-resolve
+        [[ $updated -eq 0 ]] || die "downloading the Debian packages failed"
+        apt_update
+        resolve_packages || die "cannot resolve the Debian packages after apt-get update"
+        guest_key
+        download_debs || die "downloading the Debian packages failed"
+    fi
     if [[ $REBUILD -eq 1 || ! -s $GUEST/initrd.cpio.zst ]]; then
         rm -rf "$CACHE_ROOT"/build.* 2>/dev/null || true  # left by a killed build
-        log "building guest ($KPKG, key $key)"
+        log "building guest ($KPKG)"
         build_guest "$GUEST"
         # drop other guests and .debs no longer listed
-        local d
         for d in "$CACHE_ROOT"/guest-*; do [[ $d == "$GUEST" ]] || rm -rf "$d"; done
         for d in "$CACHE_ROOT"/debs/*.deb; do
             printf '%s\n' "${DEB_FILES[@]}" | grep -qxF "$(basename "$d")" || rm -f "$d"
@@ -363,29 +392,45 @@ run_qemu() {
             echo "export ${arg%%=*}=$(sq "${arg#*=}")"
         done
         printf 'set -- '; for arg in "${guest_args[@]}"; do printf '%s ' "$(sq "$arg")"; done; echo
-        echo 'echo "VCAN-GUEST: python3 -m pytest -p no:cacheprovider -q $*"'
-        echo 'exec python3 -m pytest -p no:cacheprovider -q "$@"'
+        if [[ $SHELL_MODE -eq 1 ]]; then
+            echo 'echo "VCAN-GUEST: interactive shell; the test command would be:"'
+            echo 'echo "  python3 -m pytest -p no:cacheprovider -q $*"'
+            echo 'echo "VCAN-GUEST: exit the shell to power off (its exit status is the result)"'
+            echo 'exec setsid cttyhack sh -i'
+        else
+            echo 'echo "VCAN-GUEST: python3 -m pytest -p no:cacheprovider -q $*"'
+            echo 'exec python3 -m pytest -p no:cacheprovider -q "$@"'
+        fi
     } > "$job/job.sh"
     chmod -R a+rX "$job"
 
-    local console=$CACHE_ROOT/last-console.log rc=0 t0=$SECONDS
+    # -nodefaults -nic none: the guest gets NO network device (it sees only lo and vcan0)
+    # shellcheck disable=SC2054
+    local qemu=(qemu-system-x86_64 -accel tcg -M q35 -smp 1 -m 512
+        -nodefaults -no-user-config -nic none -display none -no-reboot
+        -serial stdio -device isa-debug-exit,iobase=0xf4,iosize=0x04
+        -kernel "$GUEST/kernel" -initrd "$GUEST/initrd.cpio.zst"
+        -append "console=ttyS0 panic=-1 $KERNEL_ARGS"
+        -fsdev "local,id=src,path=$PROJECT,security_model=none,readonly=on"
+        -device virtio-9p-pci,fsdev=src,mount_tag=src
+        -fsdev "local,id=job,path=$job,security_model=none,readonly=on"
+        -device virtio-9p-pci,fsdev=job,mount_tag=job)
+    if [[ $SHELL_MODE -eq 1 ]]; then
+        log "booting qemu with an interactive shell (no timeout)"
+        "${qemu[@]}" || true
+        return 0
+    fi
+    local console=$job/console.log rc=0 t0=$SECONDS
     log "booting qemu (TCG, no network device, timeout ${TIMEOUT}s)"
     set +e
-    timeout -k 10 "$TIMEOUT" qemu-system-x86_64 \
-        -accel tcg -M q35 -smp 1 -m 512 \
-        -nodefaults -no-user-config -nic none -display none -no-reboot \
-        -serial stdio -device isa-debug-exit,iobase=0xf4,iosize=0x04 \
-        -kernel "$GUEST/kernel" -initrd "$GUEST/initrd.cpio.zst" \
-        -append "console=ttyS0 quiet panic=-1" \
-        -fsdev "local,id=src,path=$PROJECT,security_model=none,readonly=on" \
-        -device virtio-9p-pci,fsdev=src,mount_tag=src \
-        -fsdev "local,id=job,path=$job,security_model=none,readonly=on" \
-        -device virtio-9p-pci,fsdev=job,mount_tag=job \
-        </dev/null 2>&1 | sed -u 's/\r$//' | tee "$console"
+    timeout -k 10 "$TIMEOUT" "${qemu[@]}" </dev/null 2>&1 | sed -u 's/\r$//' | tee "$console"
     rc=${PIPESTATUS[0]}
     set -e
+    cp "$console" "$CACHE_ROOT/last-console.log" 2>/dev/null || true
+    console=$CACHE_ROOT/last-console.log
     local secs=$((SECONDS - t0))
-    if [[ $rc -eq 1 ]] && grep -qxF "VCAN-GUEST-RESULT: PASS (exit 0) nonce=$nonce" "$console"; then
+    local pass_line="VCAN-GUEST-RESULT: PASS (exit 0) nonce=$nonce"
+    if [[ $rc -eq 1 ]] && grep -qxF "$pass_line" "$job/console.log"; then
         log "PASS: tests passed in the qemu guest (${secs}s boot+test)"
         return 0
     fi

@@ -1,0 +1,27 @@
+# Node parameters of the simulation graph (ROS 2 format; `--ros-args --params-file config/sim.yaml`).
+# Model values live in config/pantograph.yaml (with their sources); these choose what to run.
+/**:
+  ros__parameters:
+    case: 2                    # P: the paper's medium damper (Case 2)
+    params_file: ""            # "" = the packaged config/pantograph.yaml
+sim_node:
+  ros__parameters:
+    scenario: operating        # raising | operating | lowering | force_pulse | displacement_pulse
+    speed_kmh: -1.0            # negative: the scenario's (operating: 200 km/h, P)
+    duration: -1.0             # negative: the scenario's; 0: until stopped
+    mode: lockstep             # lockstep (deterministic) | realtime (wall-clock 1 kHz)
+    rate_hz: 1000.0            # P: ODE3 with a 1 ms step
+    method: ode3
+    lockstep_timeout_s: 1.0    # safe state after this long without a damper force (lockstep)
+    realtime_timeout_s: 0.02   # ... (realtime: 20 cycles)
+    wait_for_subscribers: 0    # set 1 when recording, so the recorder sees step 0
+    publish_clock: true
+catenary_node:
+  ros__parameters:
+    scenario: operating
+    speed_kmh: -1.0
+damper_node:
+  ros__parameters:
+    model: simplified          # linear | simplified | full
+    damper_model: ""           # a model file from `panto diagnose` (overrides model)
+    temperature_c: 20.0        # D: oil temperature [degC] for temperature-dependent extensions

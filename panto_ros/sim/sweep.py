@@ -1,0 +1,652 @@
+"""Parameter sweeps on every local core or on a Dask cluster: ``panto sweep``.
+
+A sweep is a list of *cases*; a case is a plain mapping (picklable, JSON-able)::
+
+    {'scenario': 'operating', 'case': 2, 'speed_kmh': 200.0, 'duration': None, 'h': 0.001,
+     'damper': None, 'params_file': None, 'params_digest': '...',
+     'overrides': {'damper.cases.2.C0': 9500.0, 'damper.cases.2.F_const': 480.0}}
+
+:func:`evaluate_case` runs one case on the embedded runner (the same coupled stepper as every
+other host) and returns one flat table row of inputs and metrics.  :func:`run_cases` runs many,
+locally with :class:`concurrent.futures.ProcessPoolExecutor` (all cores, a tqdm progress bar)
+or on an existing Dask distributed scheduler (``scheduler='tcp://host:8786'`` or a
+``distributed.Client``).  :class:`ResultTable` is the append-only CSV keyed by a hash of the
+case: a row is written and flushed as soon as its case finishes, so an interrupted sweep
+resumes where it stopped (finished cases are not run again).
+
+Procedure of ``panto sweep``:
+
+1. expand ``--param NAME=SPEC`` axes into cases: a grid (``a,b,c`` or ``lo:hi:n``) or, with
+   ``--sample N``, a Latin-hypercube sample of ``lo:hi`` ranges (:func:`grid_cases`,
+   :func:`sample_cases`);
+2. drop the cases already in ``OUT/sweep.csv`` and run the others (:func:`run_sweep`);
+3. write a heat map of one metric over the first two axes (``OUT/heatmap.png``).
+
+Axis names: ``speed`` [km/h], ``case`` (damper case), ``C0`` [N s/m], ``F_const`` [N] and
+``bcd_level`` [-] (shorthands for ``damper.cases.<case>.*``), or any dotted parameter key of
+``config/pantograph.yaml`` in SI units, e.g. ``base_stop.k_stop``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import lru_cache
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from panto_ros.errors import ParameterError, RecordingError, ScenarioError
+
+log = logging.getLogger(__name__)
+
+CASE_SHORTHANDS = ('C0', 'F_const', 'bcd_level')
+"""Axis names that stand for ``damper.cases.<case>.<name>``."""
+SPECIAL_AXES = ('speed', 'case')
+KEY_COLUMNS = ('hash', 'status', 'scenario', 'case', 'speed_kmh', 'duration')
+CONTACT_COLUMNS = ('mean', 'std', 'stat_max', 'stat_min', 'max', 'min', 'share_lt50',
+                   'share_50_60', 'share_60_80', 'share_80_90', 'share_gt90', 'share_normal',
+                   'share_extreme', 'loss_of_contact_share')
+SET_COLUMNS = {
+    'raising': ('first_contact_time', 'raising_time', 'stabilisation_time', 'max_contact_force'),
+    'lowering': ('t1', 't2', 't_total', 'max_acceleration_g', 'max_impact_acceleration_g',
+                 'rest_height', 'impact_speed', 'max_damper_force'),
+    'pulse': ('settling_time_force', 'settling_time_height', 'max_contact_force',
+              'min_contact_force'),
+    'operating': (),
+}
+"""Metric columns of each scenario metric set (contact-force columns come first)."""
+
+
+# -- per-process caches ----------------------------------------------------------------------
+@lru_cache(maxsize=8)
+def _base_params(params_file: str | None) -> Any:
+    from panto_ros.model.params import load_params
+    return load_params(params_file)
+
+
+_TABLES: dict[tuple, Any] = {}
+
+
+def _table_key(params: Any) -> tuple:
+    return (dataclasses.astuple(params.geometry), dataclasses.astuple(params.masses),
+            dataclasses.astuple(params.mounting))
+
+
+def fast_setup(scenario: Any, params: Any, **kwargs: Any) -> Any:
+    """:func:`panto_ros.sim.scenarios.build` with the kinematics table cached per process.
+
+    Building the dense table costs ~0.5 s, more than a 20 s operating run; it depends only on
+    the geometry, masses and mounting, which a damper or speed sweep does not change.  The
+    set-up is built without a table and the cached one attached (the numbers are identical:
+    same table, same lookups; checked in ``test_sweep``).
+    """
+    from panto_ros.model.kinematics import KinematicsTable
+    from panto_ros.sim.scenarios import build
+    setup = build(scenario, params, table=False, **kwargs)
+    key = _table_key(params)
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) >= 4:
+            _TABLES.clear()
+        table = _TABLES[key] = KinematicsTable(setup.model.kin)
+    # Pantograph keeps its table in ``_table`` (None when built with table=False); attaching the
+    # cached one is what Pantograph(table=True) would have built.  See the report to the lead:
+    # a public ``table=`` argument accepting an instance would make this official.
+    setup.model._table = table
+    return setup
+
+
+@lru_cache(maxsize=8)
+def params_digest(params_file: str | None = None) -> str:
+    """Short hash of the base parameter values (a changed parameter file invalidates results)."""
+    from panto_ros.model.params import as_dict
+    raw = json.dumps(as_dict(_base_params(params_file)), sort_keys=True, default=str)
+    return hashlib.sha1(raw.encode()).hexdigest()[:12]
+
+
+@lru_cache(maxsize=32)
+def scenario_digest(name: str) -> str:
+    """Short hash of a scenario file's content."""
+    from panto_ros.sim.scenarios import load_scenario
+    sc = load_scenario(name)
+    return hashlib.sha1(json.dumps(sc.raw, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+# -- cases ------------------------------------------------------------------------------------
+def make_case(scenario: str = 'operating', *, case: int = 2, speed_kmh: float | None = None,
+              duration: float | None = None, h: float = 1e-3, damper: str | None = None,
+              params_file: str | None = None, overrides: Mapping[str, Any] | None = None,
+              digest: str | None = None) -> dict[str, Any]:
+    """A case mapping (see the module docstring); ``digest`` defaults to the parameter file's."""
+    return {'scenario': scenario, 'case': int(case),
+            'speed_kmh': None if speed_kmh is None else float(speed_kmh),
+            'duration': None if duration is None else float(duration), 'h': float(h),
+            'damper': damper, 'params_file': params_file,
+            'params_digest': digest if digest is not None else params_digest(params_file),
+            'scenario_digest': scenario_digest(scenario),
+            'overrides': {k: (float(v) if isinstance(v, (int, float)) else v)
+                          for k, v in sorted((overrides or {}).items())}}
+
+
+def case_hash(case: Mapping[str, Any]) -> str:
+    """Stable 16-hex-digit key of a case (canonical JSON of everything that defines it)."""
+    raw = json.dumps(case, sort_keys=True, default=str)
+    return hashlib.sha1(raw.encode()).hexdigest()[:16]
+
+
+def resolve_axis(name: str, case: int) -> str:
+    """Dotted parameter key of an axis name (``C0`` -> ``damper.cases.<case>.C0``)."""
+    if name in CASE_SHORTHANDS:
+        return f'damper.cases.{case}.{name}'
+    return name
+
+
+def apply_axes(values: Mapping[str, Any], base: Mapping[str, Any]) -> dict[str, Any]:
+    """Case kwargs for :func:`make_case` from axis values (speed, case, parameters)."""
+    kw = dict(base)
+    kw['overrides'] = dict(base.get('overrides') or {})
+    case = int(values.get('case', kw.get('case', 2)))
+    kw['case'] = case
+    for name, v in values.items():
+        if name == 'speed':
+            kw['speed_kmh'] = float(v)
+        elif name == 'case':
+            continue
+        else:
+            kw['overrides'][resolve_axis(name, case)] = float(v)
+    return kw
+
+
+def parse_axis(text: str, sample: bool = False) -> tuple[str, list[float] | tuple[float, float]]:
+    """Parse ``NAME=a,b,c`` / ``NAME=lo:hi:n`` (grid) or ``NAME=lo:hi`` (sample range).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the axis and what is malformed.
+    """
+    if '=' not in text:
+        raise ScenarioError(f'axis {text!r}: expected NAME=VALUES, e.g. C0=4000:16000:5 or speed=120,160')
+    name, spec = (s.strip() for s in text.split('=', 1))
+    if not name:
+        raise ScenarioError(f'axis {text!r}: empty name')
+    try:
+        if ':' in spec:
+            parts = [float(p) for p in spec.split(':')]
+            if sample:
+                if len(parts) != 2:
+                    raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
+                lo, hi = parts
+                if not hi > lo:
+                    raise ScenarioError(f'axis {name}: range {spec!r} needs hi > lo')
+                return name, (lo, hi)
+            if len(parts) != 3 or parts[2] < 1 or parts[2] != int(parts[2]):
+                raise ScenarioError(f'axis {name}: expected lo:hi:n with an integer n >= 1, got {spec!r}')
+            return name, [float(v) for v in np.linspace(parts[0], parts[1], int(parts[2]))]
+        if sample:
+            raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
+        values = [float(p) for p in spec.split(',') if p.strip()]
+    except ValueError:
+        raise ScenarioError(f'axis {name}: cannot read numbers from {spec!r}') from None
+    if not values:
+        raise ScenarioError(f'axis {name}: no values in {spec!r}')
+    if any(not math.isfinite(v) for v in values):
+        raise ScenarioError(f'axis {name}: non-finite value in {spec!r}')
+    return name, values
+
+
+def grid_cases(axes: Sequence[tuple[str, Sequence[float]]], base: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Full-factorial cases over the axes (the last axis varies fastest)."""
+    import itertools
+    names = [a[0] for a in axes]
+    out = []
+    for combo in itertools.product(*[a[1] for a in axes]):
+        values = dict(zip(names, combo))
+        c = make_case(**apply_axes(values, base))
+        c['axes'] = values
+        out.append(c)
+    return out
+
+
+def sample_cases(ranges: Sequence[tuple[str, tuple[float, float]]], n: int, base: Mapping[str, Any],
+                 seed: int = 0) -> list[dict[str, Any]]:
+    """n cases from a scrambled Latin-hypercube sample of the ranges (reproducible by seed)."""
+    from scipy.stats import qmc
+    if n < 1:
+        raise ScenarioError(f'--sample {n}: need at least 1 case')
+    names = [r[0] for r in ranges]
+    lo = np.array([r[1][0] for r in ranges])
+    hi = np.array([r[1][1] for r in ranges])
+    u = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
+    pts = qmc.scale(u, lo, hi)
+    out = []
+    for row in pts:
+        values = dict(zip(names, (float(v) for v in row)))
+        if 'case' in values:
+            values['case'] = int(round(values['case']))
+        c = make_case(**apply_axes(values, base))
+        c['axes'] = values
+        out.append(c)
+    return out
+
+
+# -- evaluation -------------------------------------------------------------------------------
+def _case_params(case: Mapping[str, Any]) -> Any:
+    p = _base_params(case.get('params_file'))
+    changes = {'damper.case': int(case['case'])}
+    changes.update(case.get('overrides') or {})
+    return p.replace(**changes)
+
+
+def simulate(case: Mapping[str, Any], spectra: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Run one case; return (series, metrics) -- picklable, no model objects.
+
+    Raises
+    ------
+    ParameterError, ScenarioError, ModelError
+        From the parameter set, scenario or integration.
+    """
+    from panto_ros.analysis.metrics import run_metrics
+    from panto_ros.sim.runner import run
+    params = _case_params(case)
+    setup = fast_setup(case['scenario'], params, speed_kmh=case.get('speed_kmh'),
+                       duration=case.get('duration'))
+    result = run(setup, case.get('damper'), h=float(case.get('h', 1e-3)))
+    metrics = run_metrics(result, spectra=spectra)
+    if spectra and setup.scenario.metrics == 'lowering':
+        from panto_ros.analysis.metrics import vertical_momentum
+        result.series['momentum'] = vertical_momentum(result)
+    return result.series, metrics
+
+
+def columns_for(metric_set: str, axes: Sequence[str] = ()) -> list[str]:
+    """CSV header: key columns, axis columns, contact-force and metric-set columns, timing."""
+    if metric_set not in SET_COLUMNS:
+        raise ScenarioError(f'metric set {metric_set!r}; valid: {", ".join(SET_COLUMNS)}')
+    axis_cols = [f'axis.{a}' for a in axes]
+    return (list(KEY_COLUMNS) + axis_cols + [f'cf.{c}' for c in CONTACT_COLUMNS]
+            + [f'{metric_set}.{c}' for c in SET_COLUMNS[metric_set]] + ['wall_time', 'error'])
+
+
+def evaluate_case(case: Mapping[str, Any]) -> dict[str, Any]:
+    """Run one case and return its flat table row (never raises for a model failure).
+
+    A case whose parameters are refused or whose integration fails gives a row with
+    ``status = 'error'`` and the message in ``error``, so a sweep records it and moves on.
+    """
+    from panto_ros.errors import PantoError
+    from panto_ros.sim.scenarios import load_scenario
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {'hash': case_hash(case), 'scenario': case['scenario'],
+                           'case': case['case'], 'duration': case.get('duration')}
+    for name, v in (case.get('axes') or {}).items():
+        row[f'axis.{name}'] = v
+    try:
+        _, m = simulate(case)
+    except (PantoError, ValueError, ArithmeticError) as err:
+        row.update(status='error', error=f'{type(err).__name__}: {err}',
+                   speed_kmh=case.get('speed_kmh'))
+        row['wall_time'] = time.perf_counter() - t0
+        return row
+    row.update(status='ok', error='', speed_kmh=m['speed_kmh'], duration=m['duration'])
+    for c in CONTACT_COLUMNS:
+        row[f'cf.{c}'] = m['contact_force'][c]
+    metric_set = load_scenario(case['scenario']).metrics
+    for c in SET_COLUMNS[metric_set]:
+        row[f'{metric_set}.{c}'] = m[metric_set][c]
+    row['wall_time'] = time.perf_counter() - t0
+    row['sim_time'] = m['duration']
+    return row
+
+
+# -- the result table -------------------------------------------------------------------------
+class ResultTable:
+    """Append-only CSV of sweep rows keyed by case hash, flushed per row.
+
+    Parameters
+    ----------
+    path : str
+        CSV file; created with ``columns`` as header, or opened for appending if it exists
+        with the same header.
+    columns : list of str
+
+    Raises
+    ------
+    RecordingError
+        If an existing file has a different header (a different sweep: use another --out).
+    """
+
+    def __init__(self, path: str, columns: Sequence[str]) -> None:
+        self.path = path
+        self.columns = list(columns)
+        self.rows: dict[str, dict[str, str]] = {}
+        if os.path.exists(path) and os.path.getsize(path) > 0:
+            self._load()
+        else:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            with open(path, 'w', encoding='utf-8', newline='') as fh:
+                csv.writer(fh).writerow(self.columns)
+        self._fh = open(path, 'a', encoding='utf-8', newline='')
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, extrasaction='ignore',
+                                      restval='')
+
+    def _load(self) -> None:
+        with open(self.path, 'rb') as fh:
+            data = fh.read()
+        if not data.endswith(b'\n'):
+            # an interrupted write left half a row: drop it (its case runs again)
+            cut = data.rfind(b'\n') + 1
+            log.warning('%s: dropping an incomplete last row (%d bytes)', self.path, len(data) - cut)
+            with open(self.path, 'r+b') as fh:
+                fh.truncate(cut)
+            data = data[:cut]
+        reader = csv.DictReader(io.StringIO(data.decode('utf-8')))
+        if reader.fieldnames is None:
+            raise RecordingError(f'{self.path}: empty CSV header')
+        if list(reader.fieldnames) != self.columns:
+            raise RecordingError(
+                f'{self.path}: its columns {reader.fieldnames} differ from this sweep\'s '
+                f'{self.columns}; use another --out folder for a different sweep')
+        for row in reader:
+            if row.get('hash'):
+                self.rows[row['hash']] = row
+
+    def done(self, retry_errors: bool = False) -> set[str]:
+        """Hashes of the finished cases (errors count as finished unless ``retry_errors``)."""
+        return {h for h, r in self.rows.items() if not (retry_errors and r.get('status') != 'ok')}
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Write one row and flush it to disk."""
+        out = {k: _fmt(row.get(k)) for k in self.columns}
+        self._writer.writerow(out)
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self.rows[str(row['hash'])] = out
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self) -> 'ResultTable':
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ''
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def read_table(path: str) -> list[dict[str, Any]]:
+    """Rows of a sweep CSV with numbers converted to float (empty cells to NaN)."""
+    try:
+        with open(path, encoding='utf-8', newline='') as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as err:
+        raise RecordingError(f'cannot read sweep table {path!r}: {err.strerror}') from err
+    out = []
+    for r in rows:
+        d: dict[str, Any] = {}
+        for k, v in r.items():
+            if k in ('hash', 'status', 'scenario', 'error'):
+                d[k] = v
+            else:
+                try:
+                    d[k] = float(v) if v != '' else math.nan
+                except (TypeError, ValueError):
+                    d[k] = v
+        out.append(d)
+    return out
+
+
+# -- execution --------------------------------------------------------------------------------
+def _progress(total: int, enabled: bool, desc: str) -> Any:
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # tqdm is optional: no bar without it
+        return None
+    return tqdm(total=total, desc=desc, unit='case', smoothing=0.1)
+
+
+def _warm(cases: Sequence[Mapping[str, Any]]) -> None:
+    """Build the parameter and table caches in this process before workers fork from it."""
+    for c in cases[:1]:
+        fast_setup(c['scenario'], _case_params(c), speed_kmh=c.get('speed_kmh'), duration=0.01)
+
+
+def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any]], Any] = evaluate_case,
+              *, workers: int | None = None, scheduler: Any = None, progress: bool = True,
+              desc: str = 'sweep') -> Iterator[tuple[int, Any]]:
+    """Run ``fn(case)`` for every case and yield ``(index, result)`` as each finishes.
+
+    Parameters
+    ----------
+    cases : sequence of mappings
+    fn : callable
+        A module-level (picklable) function; default :func:`evaluate_case`.
+    workers : int, optional
+        Local processes; default ``os.cpu_count()``; 1 runs in this process.
+    scheduler : str or distributed.Client, optional
+        Run on this Dask scheduler instead (``tcp://host:port``, or a connected client).
+    progress : bool
+        Show a tqdm bar (when tqdm is installed).
+    """
+    n = len(cases)
+    bar = _progress(n, progress, desc)
+    try:
+        if scheduler is not None:
+            yield from _run_dask(cases, fn, scheduler, bar)
+            return
+        workers = (os.cpu_count() or 1) if workers is None else int(workers)
+        if workers < 1:
+            raise ScenarioError(f'workers = {workers}: need at least 1')
+        if workers == 1 or n == 1:
+            for i, c in enumerate(cases):
+                r = fn(c)
+                if bar is not None:
+                    bar.update(1)
+                yield i, r
+            return
+        _warm(cases)
+        with ProcessPoolExecutor(max_workers=min(workers, n)) as ex:
+            futures = {ex.submit(fn, c): i for i, c in enumerate(cases)}
+            try:
+                pending = set(futures)
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        if bar is not None:
+                            bar.update(1)
+                        yield futures[fut], fut.result()
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                ex.shutdown(wait=True, cancel_futures=True)
+                raise
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _run_dask(cases: Sequence[Mapping[str, Any]], fn: Callable[..., Any], scheduler: Any,
+              bar: Any) -> Iterator[tuple[int, Any]]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as err:
+        raise ScenarioError('--scheduler needs Dask distributed: pip install "dask[distributed]"') from err
+    own = not isinstance(scheduler, Client)
+    try:
+        client = Client(scheduler, timeout='20s') if own else scheduler
+    except (OSError, TimeoutError) as err:
+        raise ScenarioError(f'cannot connect to the Dask scheduler {scheduler!r}: {err}') from err
+    try:
+        keys = [f'panto-{fn.__name__}-{case_hash(c)}-{i}' for i, c in enumerate(cases)]
+        futures = client.map(fn, list(cases), key=keys, pure=False)
+        index = {f.key: i for f, i in zip(futures, range(len(futures)))}
+        for fut in as_completed(futures):
+            if bar is not None:
+                bar.update(1)
+            yield index[fut.key], fut.result()
+    finally:
+        if own:
+            client.close()
+
+
+class PoolMap:
+    """A ``map(func, iterable)`` on the sweep machinery, for ``differential_evolution(workers=)``."""
+
+    def __init__(self, workers: int | None = None, scheduler: Any = None, progress: bool = False) -> None:
+        self.workers, self.scheduler, self.progress = workers, scheduler, progress
+
+    def __call__(self, func: Callable[[Any], Any], iterable: Iterable[Any]) -> list[Any]:
+        items = list(iterable)
+        out: list[Any] = [None] * len(items)
+        for i, r in run_cases(items, func, workers=self.workers, scheduler=self.scheduler,
+                              progress=self.progress, desc='evaluations'):
+            out[i] = r
+        return out
+
+
+def run_sweep(cases: Sequence[Mapping[str, Any]], table: ResultTable, *, workers: int | None = None,
+              scheduler: Any = None, progress: bool = True, retry_errors: bool = False
+              ) -> dict[str, Any]:
+    """Run the cases not yet in ``table``, appending each row as it finishes.
+
+    Returns
+    -------
+    dict
+        ``total``, ``skipped`` (already done), ``ran``, ``errors``, ``wall_time`` [s] and
+        ``sim_time`` [s] (simulated seconds of the cases run).
+    """
+    done = table.done(retry_errors=retry_errors)
+    todo = [c for c in cases if case_hash(c) not in done]
+    t0 = time.perf_counter()
+    errors = 0
+    sim = 0.0
+    for _, row in run_cases(todo, workers=workers, scheduler=scheduler, progress=progress):
+        table.append(row)
+        if row.get('status') != 'ok':
+            errors += 1
+            log.warning('case %s failed: %s', row.get('hash'), row.get('error'))
+        else:
+            sim += float(row.get('sim_time') or 0.0)
+    return {'total': len(cases), 'skipped': len(cases) - len(todo), 'ran': len(todo),
+            'errors': errors, 'wall_time': time.perf_counter() - t0, 'sim_time': sim}
+
+
+# -- CLI --------------------------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``panto sweep``."""
+    p.add_argument('--param', '-p', action='append', default=[], metavar='NAME=SPEC',
+                   help='axis: NAME=a,b,c or NAME=lo:hi:n (grid), NAME=lo:hi with --sample; '
+                   'NAME is speed [km/h], case, C0 [N s/m], F_const [N], bcd_level or a dotted '
+                   'parameter key (SI units). Repeat for more axes.')
+    p.add_argument('--sample', type=int, default=None, metavar='N',
+                   help='Latin-hypercube sample of N cases instead of the full grid')
+    p.add_argument('--seed', type=int, default=0, help='seed of --sample (default 0)')
+    p.add_argument('--scenario', default='operating', help='scenario (default operating)')
+    p.add_argument('--case', type=int, default=2, help='damper case the shorthands refer to (default 2)')
+    p.add_argument('--damper', default=None, help='damper model: linear | simplified | full')
+    p.add_argument('--duration', type=float, default=None, help='simulated time [s] (default: scenario)')
+    p.add_argument('--step', type=float, default=1e-3, help='step [s] (default 0.001)')
+    p.add_argument('--params', default=None, help='parameter file (default config/pantograph.yaml)')
+    p.add_argument('--out', required=True, help='output folder: sweep.csv, sweep.json, heatmap.png')
+    p.add_argument('--metric', default='cf.share_normal',
+                   help='column shown in the heat map (default cf.share_normal)')
+    p.add_argument('--workers', type=int, default=None, help='local processes (default: all cores)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='run on this Dask distributed scheduler (e.g. tcp://10.0.0.5:8786)')
+    p.add_argument('--retry-errors', action='store_true', help='run failed cases again')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def build_cases(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[str]]:
+    """Cases and axis names of a ``panto sweep`` command line."""
+    from panto_ros.sim.scenarios import load_scenario
+    load_scenario(args.scenario)
+    if not args.param:
+        raise ScenarioError('give at least one axis, e.g. --param C0=4000:16000:4 --param speed=160,200')
+    base = {'scenario': args.scenario, 'case': args.case, 'duration': args.duration,
+            'h': args.step, 'damper': args.damper, 'params_file': args.params}
+    sample = args.sample is not None
+    axes = [parse_axis(a, sample=sample) for a in args.param]
+    names = [a[0] for a in axes]
+    if len(set(names)) != len(names):
+        raise ScenarioError(f'axis given twice in {names}')
+    p = _base_params(args.params)
+    for name in names:
+        if name in SPECIAL_AXES:
+            continue
+        key = resolve_axis(name, args.case)
+        try:
+            p.replace(**{key: _probe_value(p, key)})
+        except ParameterError as err:
+            raise ScenarioError(f'axis {name!r}: {err}; valid shorthands: speed, case, '
+                                f'{", ".join(CASE_SHORTHANDS)} or a dotted key') from None
+    if sample:
+        cases = sample_cases(axes, args.sample, base, seed=args.seed)  # type: ignore[arg-type]
+    else:
+        cases = grid_cases(axes, base)  # type: ignore[arg-type]
+    return cases, names
+
+
+def _probe_value(p: Any, key: str) -> Any:
+    node: Any = p
+    for part in key.split('.'):
+        if isinstance(node, Mapping):
+            node = node[int(part)] if part.isdigit() else node[part]
+        else:
+            if not hasattr(node, part):
+                raise ParameterError(key, None, 'unknown key')
+            node = getattr(node, part)
+    return node
+
+
+def main(args: argparse.Namespace) -> int:
+    """``panto sweep``: run (or resume) a sweep, write the table and the heat map."""
+    from panto_ros.sim.scenarios import load_scenario
+    cases, names = build_cases(args)
+    metric_set = load_scenario(args.scenario).metrics
+    os.makedirs(args.out, exist_ok=True)
+    csv_path = os.path.join(args.out, 'sweep.csv')
+    with ResultTable(csv_path, columns_for(metric_set, names)) as table:
+        stats = run_sweep(cases, table, workers=args.workers, scheduler=args.scheduler,
+                          progress=not args.no_progress, retry_errors=args.retry_errors)
+    rows = read_table(csv_path)
+    spec = {'scenario': args.scenario, 'case': args.case, 'axes': args.param, 'sample': args.sample,
+            'seed': args.seed, 'duration': args.duration, 'h': args.step, 'damper': args.damper,
+            'params': args.params, 'stats': stats}
+    with open(os.path.join(args.out, 'sweep.json'), 'w', encoding='utf-8') as fh:
+        json.dump(spec, fh, indent=2)
+    metric = args.metric
+    if rows and metric not in rows[0]:
+        valid = [k for k in rows[0] if k.startswith(('cf.', f'{metric_set}.'))]
+        raise ScenarioError(f'unknown metric {metric!r}; valid: {", ".join(valid)}')
+    from panto_ros.analysis.figures import sweep_heatmap
+    hashes = {case_hash(c) for c in cases}
+    mine = [r for r in rows if r['hash'] in hashes]
+    png = sweep_heatmap(mine, names, metric, os.path.join(args.out, 'heatmap.png'),
+                        title=f'{args.scenario}, case {args.case}')
+    rate = stats['sim_time'] / stats['wall_time'] if stats['wall_time'] > 0 else math.nan
+    print(f'sweep: {stats["total"]} cases, {stats["skipped"]} already done, {stats["ran"]} run '
+          f'({stats["errors"]} errors) in {stats["wall_time"]:.1f} s '
+          f'({rate:.0f} simulated s per wall s)')
+    print(f'wrote {csv_path} and {png}')
+    return 0 if stats['errors'] == 0 else 1
