@@ -33,7 +33,7 @@ setup(
     install_requires=['numpy>=1.24', 'scipy>=1.10', 'pyyaml>=5.4', 'matplotlib>=3.6'],
     extras_require={
         'dds': ['cyclonedds>=0.10.2'],
-        'bag': ['rosbags>=0.11'],
+        'bag': ['rosbags>=0.11', 'mcap>=1.1'],
         'can': ['python-can>=4.2', 'cantools>=39'],
         'cluster': ['dask[distributed]>=2023.1'],
         'test': [
@@ -56,7 +56,7 @@ setup(
             'damper_node = panto_ros.nodes.damper_node:main',
             'recorder_node = panto_ros.nodes.recorder_node:main',
             'damper_bridge_node = panto_ros.nodes.damper_bridge_node:main',
-            'bench_emulator = panto_ros.nodes.bench_emulator:main',
+            'bench_emulator = panto_ros.bench.emulator:main',
         ],
     },
 )

@@ -50,6 +50,10 @@ damper_bridge_node:
       order: 1                    # 1 (robust) or 2
       delay_rate_s_per_s: 0.01    # slew of the compensated delay
       accel_filter_s: 0.005
+    emulator:
+      enabled: false              # true: run the bench emulator inside this node's process (the
+                                  # virtual bus is per process); emulator.<key> overrides <key>
+                                  # of the bench_emulator defaults (panto_ros/bench/launch.py)
 
 bench_emulator:
   ros__parameters:

@@ -50,9 +50,9 @@ actuator:
   hinge_friction: {value: 0.0, unit: N m, source: "P: the paper has no hinge friction; ±10-20 N m is an extension (parameters.md §5)"}
   friction_omega: {value: 0.01, unit: rad/s, source: "calibrated to: tanh smoothing of hinge friction, well below the 0.05-1 rad/s of raising/lowering"}
 base_stop:
-  y_stop: {value: 0.17344, unit: m, source: "calibrated to: joint E rests at 0.170 m on the stop under the frame's weight (paper's folded height)"}
-  k_stop: {value: 40000.0, unit: N/m, source: "calibrated to: rubber buffer, impact ringing near the paper's 9.2/13.8 Hz lowering-acceleration peaks"}
-  c_stop: {value: 150.0, unit: N s/m, source: "calibrated to: a few rebounds after impact, as Fig. 16b"}
+  y_stop: {value: 0.17723, unit: m, source: "calibrated to: joint E rests at 0.170 m on the stop under the frame's weight (paper's folded height): 0.170 + 137.45 N / k_stop"}
+  k_stop: {value: 19000.0, unit: N/m, source: "calibrated to: the paper's impact frequencies, 4.2 Hz (Fig. 18 momentum) and 13.8 Hz (Fig. 17 acceleration) as the two modes of the folded frame on the stop (3.54 kg at E) with the head on its suspension (7.2 kg, 7000 N/m): 4.17 and 13.9 Hz"}
+  c_stop: {value: 150.0, unit: N s/m, source: "calibrated to: a few rebounds after impact, as Fig. 16b (damping ratio 0.29 of the frame on the stop); E at rest (< 2 mm/s) 3 s after the impact"}
 mounting:
   l:     {value: 0.25, unit: m,   source: "D parameters.md §4 (damper crank on the lower arm)"}
   gamma: {value: 90.0, unit: deg, source: "D parameters.md §4"}
@@ -63,16 +63,16 @@ damper:
   case:  {value: 2, unit: "-", source: "P: Case 2 (medium), the paper's nominal damper"}
   s0:    {value: 0.460, unit: m, source: "calibrated to: mid-stroke so that the folded position (s = 0.526 m) lies 4 mm inside full extension"}
   s_a:   {value: 0.140, unit: m, source: "calibrated to: stroke covering raising overshoot (x = -0.056 m, Case 3) to folded (x = +0.066 m)"}
-  s1:    {value: 0.030, unit: m, source: "D parameters.md §6 (shielding zone of about 30 mm)"}
-  ds1:   {value: 0.004, unit: m, source: "D: orifice pair offset (Eq. 42), about 3 orifice diameters"}
-  ds2:   {value: 0.008, unit: m, source: "D: orifice pair spacing (Eq. 42)"}
+  s1:    {value: 0.046, unit: m, source: "calibrated to (issue 3, lowering): shielding zone b-c-d 46 mm (E below 0.85 m); search with the paper's lowering orderings as targets, see the issue-3 report"}
+  ds1:   {value: 0.006, unit: m, source: "calibrated to (issue 3, lowering): orifice pair offset (Eq. 42), with s1"}
+  ds2:   {value: 0.015, unit: m, source: "calibrated to (issue 3, lowering): orifice pair spacing (Eq. 42), with s1"}
   D:     {value: 0.032, unit: m, source: "D parameters.md §4 (bore)"}
   d:     {value: 0.012, unit: m, source: "D parameters.md §4 (rod)"}
-  d0:    {value: 0.00055, unit: m, source: "calibrated to: parameters.md §6 (about half of the D value 1.0 mm, so b-c-d stops the frame)"}
-  d1:    {value: 0.00065, unit: m, source: "calibrated to: parameters.md §6 (about half of the D value 1.2 mm)"}
-  d2:    {value: 0.0010, unit: m, source: "D: outflow orifices of A_f (Eq. 26)"}
-  d3:    {value: 0.0010, unit: m, source: "D: outflow orifices of A_f (Eq. 26)"}
-  d4:    {value: 0.0010, unit: m, source: "D: outflow orifice of A_f (Eq. 26)"}
+  d0:    {value: 0.00060, unit: m, source: "calibrated to (issue 3, lowering): constant orifice; with d1 the orifice law grows 12.8x from A_5 to A_0 instead of 52x, so no single stage dominates the braking (parameters.md §6: about half of the D value 1.0 mm)"}
+  d1:    {value: 0.00045, unit: m, source: "calibrated to (issue 3, lowering): six rod orifices (parameters.md §6: well below the D value 1.2 mm)"}
+  d2:    {value: 0.00085, unit: m, source: "calibrated to (issue 3, lowering): outflow orifices of A_f (Eq. 26); sets k11"}
+  d3:    {value: 0.00085, unit: m, source: "calibrated to (issue 3, lowering): outflow orifices of A_f (Eq. 26); sets k11"}
+  d4:    {value: 0.00085, unit: m, source: "calibrated to (issue 3, lowering): outflow orifice of A_f (Eq. 26); sets k11"}
   rho:   {value: 870.0, unit: kg/m^3, source: "D parameters.md §4 (mineral damper oil)"}
   Cd1:   {value: 0.7, unit: "1", source: "D parameters.md §4 (discharge coefficient)"}
   k13_ratio: {value: 1.0, unit: "1", source: "calibrated to: full model's Eq. 39 equals F_const at |xdot| = v_ref"}
@@ -83,12 +83,12 @@ damper:
     1:
       C0:      {value: 15570.0, unit: N s/m, source: "P: Case 1, Sect. 3.1"}
       F_const: {value: 927.7,  unit: N, source: "P: Case 1"}
-      bcd_level: {value: 1.6, unit: "1", source: "calibrated to: 'maximum damping in b-c-d' (P, not numeric); factor on k11"}
+      bcd_level: {value: 3.2, unit: "1", source: "calibrated to (issue 3, lowering): 'maximum damping in b-c-d' (P, not numeric); factor on k11 (outflow area 1/sqrt(3.2) of Case 2's)"}
     2:
       C0:      {value: 9500.0, unit: N s/m, source: "P: Case 2"}
       F_const: {value: 480.0,  unit: N, source: "P: Case 2"}
-      bcd_level: {value: 1.0, unit: "1", source: "calibrated to: 'medium damping in b-c-d' (P, not numeric)"}
+      bcd_level: {value: 1.0, unit: "1", source: "calibrated to: 'medium damping in b-c-d' (P, not numeric); the reference level"}
     3:
       C0:      {value: 4000.0, unit: N s/m, source: "P: Case 3"}
       F_const: {value: 31.0,   unit: N, source: "P: Case 3"}
-      bcd_level: {value: 0.6, unit: "1", source: "calibrated to: 'minimum damping in b-c-d' (P, not numeric)"}
+      bcd_level: {value: 0.32, unit: "1", source: "calibrated to (issue 3, lowering): 'minimum damping in b-c-d' (P, not numeric); factor on k11 (outflow area 1.77x Case 2's)"}

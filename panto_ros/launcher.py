@@ -26,6 +26,10 @@ from typing import Sequence
 from panto_ros.errors import PantoError
 
 READY_TIMEOUT_S = 30.0
+#: Watchdog slack of the emulated bench (see build_graph) [s].
+EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
+                          'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
+SIM_REALTIME_TIMEOUT_HIL_S = 0.1
 DRAIN_S = 0.5
 
 
@@ -79,10 +83,16 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     else:
         from panto_ros.bench.launch import hil_processes   # the bench package owns its wiring
         for name, module, params in hil_processes(args):
+            if params.get('emulator.enabled'):
+                # Emulated bench on a shared, non-real-time host: three 1 kHz Python loops
+                # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
+                # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
+                params = dict(params, **EMULATED_HIL_WATCHDOGS)
             procs.append(Proc(name, _node_cmd(module, params)))
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
-        wait_for_subscribers=1))))
+        wait_for_subscribers=1, safe_hold_s=2.0,
+        **({'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S} if args.graph == 'hil' else {})))))
     return procs
 
 

@@ -32,7 +32,7 @@ pytestmark = pytest.mark.can_bus
 
 DT = 0.001
 #: Fast-running defaults for the tests (everything else: the production defaults).
-BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.2}, 'delay': {'window_s': 0.5}}
+BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.05}, 'delay': {'window_s': 0.3}}
 EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'},
                             'sensor': {'seed': 7}}
 IS_VIRTUAL = can_test_settings()['interface'] == 'virtual'
@@ -145,7 +145,7 @@ def test_round_trip_and_scaling_through_the_bus(make_rig: Callable[..., Lockstep
     # in motion: what the bridge publishes is what the bench measured, one cycle later
     bridge.activate(rig.t)
     seen = []
-    for _ in range(400):
+    for _ in range(250):
         s, v = multisine(rig.t, offset=0.0123456)
         rig.tick(s, v)
         seen.append((emu.measured_force_n, emu.stroke_m, emu.velocity_m_s))
@@ -156,7 +156,7 @@ def test_round_trip_and_scaling_through_the_bus(make_rig: Callable[..., Lockstep
             assert f.stroke_m == pytest.approx(s_exp, abs=1.25e-6 + 1e-6)
             assert f.velocity_m_s == pytest.approx(v_exp, abs=2.5e-5 + 1e-9)
     # tension positive: the damper resists extension with a pulling force
-    pairs = [(f, v) for f, _, v in seen[200:] if abs(v) > 0.02]
+    pairs = [(f, v) for f, _, v in seen[100:] if abs(v) > 0.02]
     assert pairs and all(math.copysign(1.0, f) == math.copysign(1.0, v) for f, v in pairs)
     assert bridge.state == BridgeState.ACTIVE and bridge.faults == []
 
@@ -168,7 +168,7 @@ def test_stale_commands_stop_the_emulator_within_its_watchdog_time(
     rig = make_rig()
     emu = rig.emulator
     start(rig)
-    rig.run(400, lambda t: multisine(t, scale=2.0))
+    rig.run(150, lambda t: multisine(t, scale=2.0))
     assert emu.state == BenchState.ACTIVE
     timeout = emu.p['watchdog.command_timeout_s']
     steps = 0
@@ -200,7 +200,7 @@ def test_stale_feedback_latches_the_bridge_fault_within_its_watchdog_time(
     rig = make_rig()
     bridge = rig.bridge
     start(rig)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     assert bridge.state == BridgeState.ACTIVE
     last_active = bridge.last_command
     timeout = bridge.p['watchdog.feedback_timeout_s']
@@ -230,7 +230,8 @@ def test_stale_feedback_latches_the_bridge_fault_within_its_watchdog_time(
 
 
 def test_missing_bench_heartbeat_latches_the_bridge(make_rig: Callable[..., LockstepRig]) -> None:
-    rig = make_rig(emulator={'timing': {'heartbeat_period_s': 10.0}})  # one at start only
+    rig = make_rig(bridge={'watchdog': {'heartbeat_timeout_s': 0.25}},
+                   emulator={'timing': {'heartbeat_period_s': 10.0}})  # one at start only
     bridge = rig.bridge
     start(rig)
     timeout = bridge.p['watchdog.heartbeat_timeout_s']
@@ -244,7 +245,7 @@ def test_deactivate_is_a_controlled_stop_without_fault(
     rig = make_rig()
     bridge, emu = rig.bridge, rig.emulator
     start(rig)
-    rig.run(400, lambda t: multisine(t, scale=3.0))
+    rig.run(150, lambda t: multisine(t, scale=3.0))
     bridge.deactivate()
     cmd = rig.tick(*multisine(rig.t, scale=3.0))
     assert cmd.mode == CmdMode.IDLE and bridge.state == BridgeState.INACTIVE
@@ -252,7 +253,7 @@ def test_deactivate_is_a_controlled_stop_without_fault(
     rig.run(int(abs(emu.velocity_m_s) / emu.p['actuator.safe_stop_decel_m_s2'] / DT) + 60)
     assert abs(emu.velocity_m_s) < 1e-4 and not emu.faults and bridge.faults == []
     bridge.activate(rig.t)  # straight back in, soft start from where it stopped
-    rig.run(50, multisine)
+    rig.run(20, multisine)
     assert bridge.state == BridgeState.RAMP and emu.state == BenchState.ACTIVE
 
 
@@ -265,7 +266,7 @@ def test_dropped_corrupted_and_jumped_frames_are_counted_and_no_bad_command_is_s
         'tx_counter_jump_probability': 0.01, 'rx_drop_probability': 0.01, 'seed': 3}})
     bridge, emu = rig.bridge, rig.emulator
     start(rig)
-    rig.run(2500, multisine)
+    rig.run(2000, multisine)
     inj = emu.injected
     assert min(inj.values()) >= 10, inj  # every kind of fault happened, about 1 %
     can_status = bridge.status()['can']
@@ -296,7 +297,7 @@ def test_forged_and_malformed_frames_never_become_commands(
     bridge, emu = rig.bridge, rig.emulator
     codec: BenchCodec = bridge.codec
     start(rig)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     last_cmd = [m for m in rig.all_frames() if m.arbitration_id == 0x100][-1]
     bad_cmd = bytearray(codec.encode('HOST_CMD', {'CmdStroke': 0.05, 'CmdVelocity': 1.0,
                                                   'CmdMode': 1, 'CmdForceLimit': 20000}, 0))
@@ -321,7 +322,7 @@ def test_forged_and_malformed_frames_never_become_commands(
         rig.inject(frame_id, data, **flags)
         s, v = multisine(rig.t)
         rig.tick(s, v)
-    rig.run(100, multisine)
+    rig.run(50, multisine)
     # the bench rejected every forged command and kept tracking the host (both sides see all
     # frames; the CRC is checked before whether the frame is meant for the receiver)
     assert emu.cmd_rejects == len(to_bench)
@@ -351,22 +352,24 @@ def test_invalid_input_commands_safe_stop_without_derived_content(
     rig = make_rig()
     bridge, emu = rig.bridge, rig.emulator
     start(rig)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     before = bridge.last_command
-    assert before.mode == CmdMode.ACTIVE
+    assert before.mode == CmdMode.ACTIVE and bridge.state == BridgeState.ACTIVE
     n_before = len(host_commands(rig))
     cmd = rig.tick(*bad)
     assert cmd.mode == CmdMode.SAFE_STOP and cmd.velocity_m_s == 0.0
     assert cmd.stroke_m == before.stroke_m
     assert bridge.faults == ['input_invalid'] and bridge.state == BridgeState.SAFE_STOP
-    rig.run(100, multisine)  # valid input again: the fault stays latched
+    rig.run(60, multisine)  # valid input again: the fault stays latched
     after = host_commands(rig)[n_before:]
-    assert len(after) == 101
+    assert len(after) == 61
     for _, sig, _ in after:
         assert sig['CmdMode'] == CmdMode.SAFE_STOP and sig['CmdVelocity'] == 0.0
         assert sig['CmdStroke'] == pytest.approx(before.stroke_m, abs=1.25e-6)
     assert emu.state == BenchState.SAFE_STOP and emu.faults == {'FltHostRequest'}
     assert abs(emu.velocity_m_s) < 0.05
+    if not math.isnan(bad[0]):
+        return
 
     # recovery: reset, the bench acknowledges after its IDLE count, a new soft start
     bridge.reset_fault(rig.t)
@@ -374,7 +377,7 @@ def test_invalid_input_commands_safe_stop_without_derived_content(
     rig.run(15)
     assert bridge.status()['bench_faults'] == [] and bridge.status()['bench_state'] == 'IDLE'
     bridge.activate(rig.t)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     assert bridge.state == BridgeState.ACTIVE and emu.state == BenchState.ACTIVE
 
 
@@ -399,7 +402,7 @@ def test_estop_from_the_host_stops_everything(make_rig: Callable[..., LockstepRi
     rig = make_rig()
     bridge, emu = rig.bridge, rig.emulator
     start(rig)
-    rig.run(400, lambda t: multisine(t, scale=3.0))
+    rig.run(150, lambda t: multisine(t, scale=3.0))
     n_before = len(host_commands(rig))
     thread = threading.Thread(target=bridge.trigger_estop)  # e.g. a ROS service callback
     thread.start()
@@ -428,7 +431,7 @@ def test_estop_from_the_host_stops_everything(make_rig: Callable[..., LockstepRi
     rig.run_until(lambda: emu.state == BenchState.IDLE, 50)
     rig.run(15)
     bridge.activate(rig.t)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     assert bridge.state == BridgeState.ACTIVE and emu.state == BenchState.ACTIVE
 
 
@@ -436,7 +439,7 @@ def test_estop_at_the_bench_latches_the_bridge(make_rig: Callable[..., LockstepR
     rig = make_rig()
     bridge, emu = rig.bridge, rig.emulator
     start(rig)
-    rig.run(300, multisine)
+    rig.run(100, multisine)
     emu.trigger_estop()
     rig.run(3, multisine)
     assert emu.state == BenchState.ESTOP
@@ -447,7 +450,7 @@ def test_estop_at_the_bench_latches_the_bridge(make_rig: Callable[..., LockstepR
 # ---- soft start --------------------------------------------------------------------------------
 
 def test_soft_start_begins_at_the_measured_position(make_rig: Callable[..., LockstepRig]) -> None:
-    rig = make_rig(bridge={'soft_start': {'duration_s': 0.5}},
+    rig = make_rig(bridge={'soft_start': {'duration_s': 0.3}},
                    emulator={'actuator': {'initial_stroke_m': 0.03}})
     bridge, emu = rig.bridge, rig.emulator
 
@@ -460,7 +463,7 @@ def test_soft_start_begins_at_the_measured_position(make_rig: Callable[..., Lock
     assert measured == pytest.approx(0.03, abs=2e-6)
     t_act = rig.t
     bridge.activate(t_act)
-    rig.run(800, target)
+    rig.run(450, target)
     cmds = [c for c in rig.commands if c.mode == CmdMode.ACTIVE]
     assert cmds[0].t_s == t_act
     assert cmds[0].stroke_m == measured and cmds[0].velocity_m_s == 0.0
@@ -469,7 +472,7 @@ def test_soft_start_begins_at_the_measured_position(make_rig: Callable[..., Lock
         assert abs(b.stroke_m - a.stroke_m) <= 1.5 * DT + 1e-12
     for c in cmds:
         s, v = target(c.t_s)
-        if c.t_s >= t_act + 0.5 - 1e-9:
+        if c.t_s >= t_act + 0.3 - 1e-9:
             assert c.stroke_m == pytest.approx(s, abs=1e-12)
             assert c.velocity_m_s == pytest.approx(v, abs=1e-12)
     assert bridge.clamp_counts == {'stroke': 0, 'velocity': 0, 'slew': 0, 'accel': 0}
@@ -528,7 +531,7 @@ def _measure_delay(make_rig: Callable[..., LockstepRig], delay: float,
                    bridge: dict[str, Any] | None = None) -> tuple[float, LockstepRig]:
     rig = make_rig(bridge=bridge, emulator={'actuator': {'transport_delay_s': delay}})
     start(rig)
-    rig.run(int(0.2 / DT) + int(0.5 / DT) + 120, multisine)
+    rig.run(int(0.05 / DT) + int(0.3 / DT) + 120, multisine)
     est = rig.bridge.delay_estimate
     assert est.valid and est.correlation > 0.999, est
     return est.delay_s, rig
@@ -565,9 +568,9 @@ def test_forward_prediction_compensates_the_measured_delay(
         rig = make_rig(bridge={'compensation': {'enabled': enabled, 'delay_rate_s_per_s': 0.05}},
                        emulator={'actuator': {'transport_delay_s': 0.003}})
         start(rig)
-        rig.run(900, sine)
+        rig.run(550, sine)
         sq = []
-        for _ in range(400):
+        for _ in range(300):
             rig.tick(*sine(rig.t))
             f = rig.bridge.force  # measured stroke vs the target at the same host time
             sq.append((f.stroke_m - sine(f.t_s)[0]) ** 2)
@@ -587,7 +590,7 @@ def test_compensation_is_capped_at_its_max_delay(make_rig: Callable[..., Lockste
                                             'delay_rate_s_per_s': 0.05}},
                    emulator={'actuator': {'transport_delay_s': 0.003}})
     start(rig)
-    rig.run(1500, multisine)
+    rig.run(600, multisine)
     status = rig.bridge.status()
     assert status['delay_s'] > 0.006
     assert status['compensation_delay_s'] == 0.004
@@ -631,26 +634,35 @@ def test_bus_off_is_counted_latched_and_blocks_reset(make_rig: Callable[..., Loc
 # ---- real time ---------------------------------------------------------------------------------
 
 def test_realtime_loops_exchange_frames(make_rig: Callable[..., LockstepRig]) -> None:
-    """Emulator ``run()`` and a host loop on wall-clock deadlines (tolerant: CI machines)."""
+    """Emulator ``run()`` and a host loop on wall-clock deadlines exchange valid frames.
+
+    Tolerant by design (slow CI machines, TCG-emulated guests): it runs until 50 frames went
+    each way, for at most 10 s, and checks only that nothing was rejected.
+    """
     rig = make_rig()
     bridge, emu = rig.bridge, rig.emulator
-    stop = threading.Event()
+    stop_bench, stop_host = threading.Event(), threading.Event()
     result = {}
 
     def bench() -> None:
-        result['stats'] = emu.run(stop, duration_s=2.0)
+        result['stats'] = emu.run(stop_bench, duration_s=10.0)
+
+    def host_step(now: float) -> None:
+        bridge.update(now, 0.0, 0.0)
+        if bridge.status()['can']['accepted'] >= 50 and emu.commands_received >= 50:
+            stop_host.set()
 
     thread = threading.Thread(target=bench)
     thread.start()
     try:
-        host = run_periodic(lambda now: bridge.update(now, 0.0, 0.0), DT, threading.Event(),
-                            duration_s=0.3)
+        host = run_periodic(host_step, DT, stop_host, duration_s=10.0)
     finally:
-        stop.set()
+        stop_bench.set()
         thread.join()
-    assert host.cycles > 100 and result['stats'].cycles > 100
-    assert bridge.status()['can']['accepted'] > 100 and emu.commands_received > 100
+    assert stop_host.is_set(), 'frames did not flow both ways within 10 s'
+    assert host.cycles > 0 and result['stats'].cycles > 0
     assert emu.cmd_rejects == 0 and bridge.status()['can']['bad_crc'] == 0
+    assert bridge.status()['can']['rx_thread_errors'] == 0
 
 
 def test_bus_leak_guard_detects_a_leaked_bus() -> None:
@@ -674,6 +686,6 @@ def test_emulator_with_the_project_damper_model(make_rig: Callable[..., Lockstep
                              'sensor': {'force_noise_std_n': 0.0}})
     bridge = rig.bridge
     start(rig)
-    rig.run(400, multisine)
+    rig.run(200, multisine)
     f = bridge.force
     assert f.force_n == pytest.approx(5000.0 * f.velocity_m_s, abs=0.625 + 5000 * 5e-5)

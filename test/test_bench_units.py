@@ -56,7 +56,11 @@ def test_bad_parameters_name_the_key(params: dict, match: str) -> None:
 
 def test_parameter_file_has_valid_sections_for_both_nodes() -> None:
     pytest.importorskip('yaml')
-    bridge = load_params_file(str(YAML), 'damper_bridge_node')
+    from panto_ros.bench.launch import split_node_parameters
+
+    bridge, embedded = split_node_parameters(flatten(load_params_file(str(YAML),
+                                                                      'damper_bridge_node')))
+    assert embedded is None  # emulator.enabled: false
     emulator = load_params_file(str(YAML), 'bench_emulator')
     full_bridge = resolve(BRIDGE_SCHEMA, bridge, 'damper_bridge_node')
     full_emu = resolve(EMULATOR_SCHEMA, emulator, 'bench_emulator')
@@ -219,3 +223,34 @@ def test_run_periodic_uses_absolute_deadlines_and_counts_overruns() -> None:
     # after the re-anchor the period is 1 ms again, with no burst of catch-up cycles
     gaps = [b - a for a, b in zip(calls[6:], calls[7:])]
     assert gaps == pytest.approx([0.001] * len(gaps))
+
+
+# ---- HIL graph wiring --------------------------------------------------------------------------
+
+def test_hil_processes_and_parameter_split() -> None:
+    import argparse
+
+    from panto_ros.bench.bridge import BRIDGE_SCHEMA
+    from panto_ros.bench.emulator import EMULATOR_SCHEMA
+    from panto_ros.bench.launch import hil_processes, split_node_parameters
+
+    real = hil_processes(argparse.Namespace(bench_interface='socketcan', bench_channel='can0',
+                                            emulator_delay=0.0, compensation=True, case=2,
+                                            params_file=''))
+    assert real == [('damper_bridge_node', 'panto_ros.nodes.damper_bridge_node',
+                     {'compensation.enabled': True, 'can.interface': 'socketcan',
+                      'can.channel': 'can0'})]
+    (name, _module, params), = hil_processes(argparse.Namespace(
+        bench_interface='', bench_channel='', emulator_delay=0.003, compensation=False, case=3,
+        params_file='my.yaml'))
+    assert name == 'damper_bridge_node'
+    bridge, emulator = split_node_parameters(params)
+    assert emulator is not None and emulator['actuator.transport_delay_s'] == 0.003
+    assert emulator['damper.case'] == 3 and emulator['damper.params_file'] == 'my.yaml'
+    assert bridge['can.channel'] == emulator['can.channel']
+    # both halves are valid parameter sets
+    resolve(BRIDGE_SCHEMA, bridge, 'damper_bridge_node')
+    resolve(EMULATOR_SCHEMA, emulator, 'bench_emulator')
+    assert split_node_parameters({'a': 1, 'emulator.x': 2}) == ({'a': 1}, None)
+    with pytest.raises(ValueError, match='channel'):
+        hil_processes(argparse.Namespace(bench_interface='socketcan', bench_channel=''))

@@ -84,6 +84,14 @@ def bus_pair():
         b.shutdown()
 
 
+@pytest.mark.skipif(os.environ.get('PANTO_IN_VCAN_GUEST') != '1', reason='qemu guest only')
+def test_guest_has_no_network_device():
+    """The qemu guest runs with -nodefaults -nic none: only lo and vcan0 exist."""
+    assert sorted(os.listdir('/sys/class/net')) == ['lo', CHANNEL]
+    with open(f'/sys/class/net/{CHANNEL}/type') as f:
+        assert f.read().strip() == '280'  # ARPHRD_CAN
+
+
 def test_vcan_exchange_1000_frames_each_way(bus_pair):
     a, b = bus_pair
     for direction, (tx, rx), seed in (('a->b', (a, b), 1), ('b->a', (b, a), 2)):

@@ -161,13 +161,16 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _xcorr_lag(F: np.ndarray, P: np.ndarray, dt: float, max_lag_s: float = 0.05) -> float:
-    """Lag [s] by which the measured F trails the prediction P (parabolic sub-sample peak)."""
+    """Lag [s] by which the measured F trails the prediction P (FFT cross-correlation,
+    parabolic sub-sample peak, searched within +-max_lag_s)."""
     m = int(round(max_lag_s / dt))
     f = F - F.mean()
     p = P - P.mean()
     n = f.size
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    cc = np.fft.irfft(np.fft.rfft(f, nfft) * np.conj(np.fft.rfft(p, nfft)), nfft)
     lags = np.arange(-m, m + 1)
-    c = np.array([np.dot(f[max(k, 0):n + min(k, 0)], p[max(-k, 0):n - max(k, 0)]) for k in lags])
+    c = cc[lags % nfft]
     i = int(np.argmax(c))
     frac = 0.0
     if 0 < i < c.size - 1:
@@ -298,6 +301,13 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
         cause_params = dict(spec['effects'][0])
         cause_params.pop('name')
     nrmse_after = nrmse(F, F_ext, held)
+    if cause != 'none':
+        win = next(r for r in ranking if r['name'] == cause)
+        _final_baseline(baseline_refit, win['baseline'], win['baseline_se'], f'jointly with {cause}',
+                        rule)
+    else:
+        _final_baseline(baseline_refit, baseline_refit['fitted'], baseline_refit['se'],
+                        'baseline alone', rule)
     result: dict[str, Any] = {
         'level': 'damper',
         'cause': cause,
@@ -344,17 +354,35 @@ def _baseline_refit(law: Any, theta_nom: tuple[float, ...], fit: Fit, prob: _Pro
     fitted = {n: fit.params.get(n, nominal[n]) for n in law.names}
     se = {n: (float(fit.se[fit.names.index(n)]) if n in fit.names else None) for n in law.names}
     change = {n: 100.0 * (fitted[n] - nominal[n]) / nominal[n] for n in law.names}
-    moved = [n for n in fit.names
-             if abs(change[n]) >= 1.0 and fit.z(n, nominal[n]) >= rule.min_z]
     g = gain(nrmse_nominal, nrmse_refit)
     return {
         'nominal': nominal, 'fitted': fitted, 'se': se, 'change_pct': change, 'units': units,
         'fixed': [n for n in law.names if n not in fit.names],
         'samples': prob.counts,
         'nrmse_nominal': nrmse_nominal, 'nrmse_refit': nrmse_refit, 'gain': g,
-        'mismatch': bool(moved) and g >= rule.min_gain,
-        'mismatch_params': moved,
     }
+
+
+def _final_baseline(b: dict[str, Any], values: Mapping[str, float], se: Mapping[str, Any],
+                    how: str, rule: SignificanceRule) -> None:
+    """Record the baseline parameters that go into the model file (the cause's joint fit).
+
+    Fitted alone, the baseline absorbs part of an unmodelled effect; the values fitted together
+    with the named cause are the corrected parameters, and the mismatch verdict uses them: a
+    parameter is mismatched when it moved by >= 1 % and >= ``rule.min_z`` standard errors.
+    """
+    nominal = b['nominal']
+    final = {k: float(values.get(k, nominal[k])) for k in nominal}
+    change = {k: 100.0 * (final[k] - nominal[k]) / nominal[k] for k in nominal}
+    moved = []
+    for k in nominal:
+        e = se.get(k)
+        if e is not None and e > 0.0 and abs(change[k]) >= 1.0 \
+                and abs(final[k] - nominal[k]) / e >= rule.min_z:
+            moved.append(k)
+    b.update({'final': final, 'final_se': {k: se.get(k) for k in nominal},
+              'final_change_pct': change, 'final_from': how,
+              'mismatch': bool(moved), 'mismatch_params': moved})
 
 
 def _fit_candidate(eff: Any, prob: _Problem, base_fit: Fit, theta_ref: tuple[float, ...],
@@ -432,7 +460,8 @@ def _fit_candidate(eff: Any, prob: _Problem, base_fit: Fit, theta_ref: tuple[flo
         'aic': ic['aic'], 'bic': ic['bic'], 'delta_aic': ic['aic'] - ic_ref['aic'],
         'delta_bic': ic['bic'] - ic_ref['bic'], 'k': fit.k, 'n_eff': n_eff_ref,
         'significant': ok, 'reason': reason,
-        'baseline': dict(zip(law.names, theta)), 'nfev': fit.nfev,
+        'baseline': dict(zip(law.names, theta)),
+        'baseline_se': {k: (se[k] if k in se else None) for k in law.names}, 'nfev': fit.nfev,
         'evidence': _evidence(eff.name, prob, r_ref, F_ref, sigs),
     })
     return entry, spec, F_c
@@ -577,8 +606,9 @@ def _figures(out: str, sig: Any, F_nom: np.ndarray, F_ref: np.ndarray, F_ext: np
     ax[2].plot(sig.x[z] * 1e3, sig.F[z], color='0.5', lw=0.8, label='measured')
     ax[2].plot(sig.x[z] * 1e3, F_ref[z], lw=1.0, ls='--', label='baseline (refitted)')
     ax[2].plot(sig.x[z] * 1e3, F_ext[z], lw=1.0, label=lab_ext)
-    ax[2].axvline(z0 * 1e3, color='k', lw=0.5, ls=':')
-    ax[2].set(xlabel='x [mm] (dotted: start of b-c-d)', ylabel='F [N]', title='F-x loops (zoom)')
+    if sig.x[z].min() - 0.002 < z0 < sig.x[z].max() + 0.002:
+        ax[2].axvline(z0 * 1e3, color='k', lw=0.5, ls=':', label='start of b-c-d')
+    ax[2].set(xlabel='x [mm]', ylabel='F [N]', title='F-x loops (zoom)')
     ax[2].legend(loc='upper left', fontsize=8)
     fig.tight_layout()
     paths.append(os.path.join(out, 'overlay.png'))
@@ -671,16 +701,18 @@ def _report(d: Mapping[str, Any]) -> str:
               f"gain {100 * d['gain']:.1f} % (vs nominal {100 * d['gain_vs_nominal']:.1f} %).", '']
     L += ['## Baseline re-fit', '']
     b = d['baseline_refit']
-    L.append('| parameter | nominal | fitted | std. error | change |')
-    L.append('|---|---|---|---|---|')
+    L.append(f"| parameter | nominal | fitted alone | corrected ({b['final_from']}) | std. error | change |")
+    L.append('|---|---|---|---|---|---|')
     for k in b['nominal']:
         L.append(f"| {k} [{b['units'][k]}] | {_fmt(b['nominal'][k])} | {_fmt(b['fitted'][k])} | "
-                 f"{_fmt(b['se'][k])} | {b['change_pct'][k]:+.1f} % |")
+                 f"{_fmt(b['final'][k])} | {_fmt(b['final_se'][k])} | {b['final_change_pct'][k]:+.1f} % |")
     L.append('')
     if b['fixed']:
         L.append(f"Not exercised by the record (kept nominal): {', '.join(b['fixed'])}.")
-    L.append(f"Parameter mismatch: {'yes (' + ', '.join(b['mismatch_params']) + ')' if b['mismatch'] else 'no'}"
-             f" -- held-out NRMSE {b['nrmse_nominal']:.4f} -> {b['nrmse_refit']:.4f}.")
+    verdict = f"yes ({', '.join(b['mismatch_params'])})" if b['mismatch'] else 'no'
+    L.append(f"Parameter mismatch: {verdict}"
+             f" -- held-out NRMSE of the baseline {b['nrmse_nominal']:.4f} (nominal) -> "
+             f"{b['nrmse_refit']:.4f} (fitted alone). The corrected values go into model.yaml.")
     L += ['', '## Candidate effects', '',
           '| rank | effect | size | z | held-out NRMSE | gain | dBIC | significant | reason |',
           '|---|---|---|---|---|---|---|---|---|']

@@ -708,21 +708,36 @@ class _Stage:
         Integration step of this stage in units of the replay's step.
     max_it : int
         Most Levenberg-Marquardt steps.
+    fresh_jac : bool
+        Start the stage with a new difference Jacobian instead of the previous stage's secant
+        one.
+    mu0 : float
+        Initial Levenberg-Marquardt damping (relative to the diagonal of J^T J): large values
+        keep the first steps near the (evidence-based) start.
     """
 
     smooth_s: float
     h_factor: float
     max_it: int
+    fresh_jac: bool = False
+    mu0: float = 0.1
 
 
-FIT_STAGES = (_Stage(0.5, 2.0, 6), _Stage(0.0, 1.0, 6))
+FIT_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 4))
 """Coarse-to-fine.  The raising contact force has sharp impacts: its raw least-squares cost is
 a needle in timing parameters (dead time, tau, friction, F_u) a few 10 ms wide.  Averaged over
-0.5 s the impact error becomes a broad bump, so the coarse stage (2 ms step, cheap) reaches the
+0.5 s the impact error becomes a broad bump, so the coarse stage (2 ms step, half the cost;
+its secant Jacobian still serves the fine stage, which a 4 ms one does not) reaches the
 needle from the evidence-based start; the fine stage fits the raw residual at the replay's step.
 (A running integral of the residual is smoother still, but accumulates noise into a random walk
 that biases the fit where the signal's own integral barely varies, e.g. lowering force.)"""
-FTOL = 1e-4
+BASELINE_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 8, fresh_jac=True))
+"""The baseline (one or two parameters) is fitted more thoroughly: every candidate's gain is
+measured against it, so an unconverged baseline would flatter every candidate."""
+FTOL = 2e-3
+SCREEN_RATIO = 0.95
+"""A candidate continues to the fine stage only if its coarse cost is below 0.95 of the
+refitted baseline's (a 2.5 % lower smoothed NRMSE)."""
 """Stop a stage when an accepted step lowers the cost by less than this fraction."""
 
 
@@ -800,7 +815,7 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
                x0: Mapping[str, float], fixed: Mapping[str, float],
                stages: Sequence[_Stage] = FIT_STAGES, exact_se: bool = False,
                trace: list | None = None, pairs: Sequence[tuple[int, str]] | None = None,
-               score: bool = True) -> _ModelFit:
+               score: bool = True, coarse_ref: float | None = None) -> _ModelFit:
     """Bounded Levenberg-Marquardt fit of the training residuals over ``specs``.
 
     Simulations are the cost (0.05-0.3 s each), so the fit is frugal: one forward-difference
@@ -809,6 +824,12 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
     (:data:`FIT_STAGES`), bounds by projection with an active set.  Standard errors as
     :func:`panto_ros.analysis.fitting.fit_least_squares` (Jacobian, inflated by n / n_eff),
     from the updated Jacobian, or from a fresh difference Jacobian with ``exact_se``.
+
+    ``coarse_ref`` is the refitted baseline's optimum in the first stage: a candidate whose
+    linearised optimum at the start, or whose coarse-stage result, does not lower it by
+    :data:`SCREEN_RATIO` stops there (its raw-residual gain could not reach the significance
+    rule's minimum: smoothing only removes noise, which no candidate explains) and is scored
+    where it stopped.
     """
     n_before = replay.n_sim
     keys = [s.key for s in specs]
@@ -834,15 +855,30 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
     x = np.clip(np.array([x0[s.key] for s in specs]) / factor, lo, hi)
     J = None
     nfev = 0
-    for stage in stages:
+    screened = False
+    stage_costs: list[float] = []
+    for i_stage, stage in enumerate(stages):
+        if i_stage == 1 and coarse_ref is not None and cost > SCREEN_RATIO * coarse_ref:
+            screened = True
+            break
         h_st = replay.h * stage.h_factor
         e = prob.raw(to_si(x), h_st)
         nfev += 1
-        if J is None:
+        if J is None or stage.fresh_jac:
             J = _fd_jacobian(prob, to_si, x, e, specs, hi, factor, h_st)
         r = prob.weigh(e, stage.smooth_s)
         cost = float(r @ r)
-        mu = 1e-3
+        if i_stage == 0 and coarse_ref is not None:
+            # screen on the linear model: the bounded Gauss-Newton optimum from the start
+            from scipy.optimize import lsq_linear
+            Jw = prob.weigh(J, stage.smooth_s) * xs
+            lin = lsq_linear(Jw, -r, bounds=((lo - x) / xs, (hi - x) / xs))
+            pred = float(np.sum((r + Jw @ lin.x) ** 2))
+            if min(pred, cost) > SCREEN_RATIO * coarse_ref:
+                x = np.clip(x + lin.x * xs, lo, hi) if pred < cost else x
+                screened = True
+                break
+        mu = stage.mu0
         for _ in range(stage.max_it):
             Jw = prob.weigh(J, stage.smooth_s) * xs
             A = Jw.T @ Jw
@@ -878,24 +914,51 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
                 if rel < FTOL:
                     break
             else:
+                if mu >= 1.0 and (c_new - cost) < FTOL * cost:   # flat: a bound, the noise floor
+                    break
                 mu *= 4.0
                 if mu > 1e6:
                     break
+        stage_costs.append(cost)
     values = to_si(x)
     if not score:   # a pre-fit on a subset of the pairs: values only
         return _ModelFit(name, keys, values, None, [], [], math.nan, math.nan,
                          replay.n_sim - n_before)
+    e = prob.raw(values)     # at the replay's step (a cache hit after a fine stage)
     fit = _make_fit(prob, keys, x, e, J, factor, nfev)
+    if screened:
+        fit.message = ('screened: the coarse stage (or its linear model) promises no gain over '
+                       'the refitted baseline; scored where it stopped')
     sims = replay.simulate(values)
     rows = _pair_scores(data, sims)
     mf = _ModelFit(name, keys, values, fit, sims, rows, _total(rows, 'train'),
                    _total(rows, 'held_out'), replay.n_sim - n_before,
                    state={'prob': prob, 'to_si': to_si, 'x': x, 'e': e, 'specs': list(specs),
-                          'hi': hi, 'factor': factor})
+                          'hi': hi, 'factor': factor, 'stage_costs': stage_costs})
     if exact_se:
         mf.exact_se()
         mf.n_sim = replay.n_sim - n_before
     return mf
+
+
+def _nested_null(replay: Replay, data: _Data, mf: _ModelFit, base_specs: Sequence[FitParam],
+                 base: _ModelFit) -> _ModelFit:
+    """The baseline at a candidate's fitted baseline values (its effect switched off).
+
+    One evaluation; the standard errors are the candidate fit's for those parameters.
+    """
+    keys = [s.key for s in base_specs]
+    values = {k: mf.values[k] for k in keys}
+    prob = _Problem(replay, data)
+    r = prob.weigh(prob.raw(values))
+    rss = float(r @ r)
+    se = np.array([mf.fit.se[mf.fit.names.index(k)] for k in keys])
+    fit = Fit(keys, np.array([values[k] for k in keys]), se, rss, r.size, effective_n(r),
+              1, True, f'{mf.name} with its effect off', r)
+    sims = replay.simulate(values)
+    rows = _pair_scores(data, sims)
+    return _ModelFit('baseline', keys, values, fit, sims, rows, _total(rows, 'train'),
+                     _total(rows, 'held_out'), 1, state=base.state)
 
 
 def _make_fit(prob: _Problem, keys: list[str], x: np.ndarray, e: np.ndarray, J: np.ndarray,
@@ -1073,8 +1136,7 @@ def _start_lag(replay: Replay, data: _Data, base: _ModelFit, ev: dict[str, Any],
     height are smooth, single-minimum functions of tau and the dead time, unlike the raising
     contact force whose impacts make a needle-shaped cost.  Without a lowering run the raising
     collector height serves.  F_u is held at the static estimate from the data and C0 at its
-    nominal value: the refitted baseline's values are biased by the very lag being sought
-    (a slow raising pulls F_u down and C0 up).
+    nominal value (see the candidate loop of :func:`diagnose_pantograph`).
     """
     pairs = [(k, c) for k, c in data.pairs if data.runs[k].scenario == 'lowering']
     if not pairs:
@@ -1084,7 +1146,7 @@ def _start_lag(replay: Replay, data: _Data, base: _ModelFit, ev: dict[str, Any],
     if not pairs:
         return start
     pre = _fit_model(replay, data, 'actuator_lag/pre-fit', list(CANDIDATES['actuator_lag'].params),
-                     ev['initial'], {'actuator.F_u': F_u0}, stages=(_Stage(0.0, 2.0, 8),),
+                     ev['initial'], {'actuator.F_u': F_u0}, stages=(_Stage(0.0, 4.0, 8),),
                      pairs=pairs, score=False)
     ev['prefit'] = {'pairs': [f'{data.runs[k].label} {c}' for k, c in pairs],
                     'values': {k: pre.values[k] for k in pre.keys}, 'n_sim': pre.n_sim}
@@ -1093,7 +1155,7 @@ def _start_lag(replay: Replay, data: _Data, base: _ModelFit, ev: dict[str, Any],
 
 
 STARTERS: dict[str, Callable[..., dict[str, float]]] = {'actuator_lag': _start_lag}
-"""Candidate-specific starting points (others start from the refitted baseline + evidence)."""
+"""Candidate-specific starting points (others: static F_u, nominal C0, evidence)."""
 
 
 EVIDENCE: dict[str, Callable[[Replay, _Data, _ModelFit], dict[str, Any]]] = {
@@ -1184,28 +1246,54 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         base_specs.append(BASELINE_PARAMS['C0'])
     F_u0 = _initial_F_u(data, replay.value_of('actuator.F_u'))
     x0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
-    base = _fit_model(replay, data, 'baseline', base_specs, x0, {})
-    base_rows = base.rows
-    ref_n_eff = base.fit.n_eff if base.fit else float(sum(m.sum() for m in data.train))
-    ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=ref_n_eff)
+    n_sim_nominal = replay.n_sim
+    base = _fit_model(replay, data, 'baseline', base_specs, x0, {}, stages=BASELINE_STAGES)
+    ref_n_eff = base.fit.n_eff
 
     # 5. candidates
+    coarse_ref = base.state['stage_costs'][0]     # the baseline's coarse-stage optimum
     fits: dict[str, _ModelFit] = {}
-    ranking = []
     for name in names:
         cand = CANDIDATES[name]
         ev = EVIDENCE[name](replay, data, base)
+        # Start from the data's static uplift and the nominal C0, not from the refitted
+        # baseline: a baseline without the effect absorbs what it can of it (a slow raising
+        # pulls F_u down, friction pushes C0 up by half), and from there the way to the
+        # effect is blocked by the needle-shaped cost of the raising impacts.
         if name in STARTERS:
             start = STARTERS[name](replay, data, base, ev, F_u0)
         else:
-            start = dict(base.values)
-            start.setdefault('damper.C0', replay.c0_nominal)
-            start.update(ev['initial'])
+            start = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal, **ev['initial']}
         specs = base_specs + list(cand.params)
-        mf = _fit_model(replay, data, name, specs, start, {})
+        mf = _fit_model(replay, data, name, specs, start, {}, coarse_ref=coarse_ref)
         mf.evidence = ev
         fits[name] = mf
+
+    # The reference must be the baseline's best: with an effect missing its cost is rough in
+    # F_u and C0 (the raising impacts), and a candidate's fit may have found better baseline
+    # values.  Each promising candidate's baseline values with the effect switched off are a
+    # baseline too; the one with the lowest *training* cost is the reference.
+    base_note = 'fitted from the static uplift in the data and the nominal C0'
+    for name in sorted(fits, key=lambda n: fits[n].nrmse_held):
+        mf = fits[name]
+        if gain(base.nrmse_held, mf.nrmse_held) < rule.min_gain:
+            continue
+        alt = _nested_null(replay, data, mf, base_specs, base)
+        if alt.fit.rss < base.fit.rss:
+            base, base_note = alt, (f'improved from the {name} fit with its effect switched '
+                                    'off (lower training cost)')
+    base.n_sim = replay.n_sim - n_sim_nominal
+    ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=ref_n_eff)
+    ranking = []
+    for name, mf in fits.items():
+        cand = CANDIDATES[name]
         ic = information_criteria(mf.fit.rss, mf.fit.n, mf.fit.k, n_eff=ref_n_eff)
+        g = gain(base.nrmse_held, mf.nrmse_held)
+        if g >= rule.min_gain and ic_base['bic'] - ic['bic'] >= rule.min_delta_bic:
+            # the z criterion decides: use a fresh difference Jacobian, not the secant one
+            n0 = replay.n_sim
+            mf.exact_se()
+            mf.n_sim += replay.n_sim - n0
         z = max(mf.fit.z(p.key) for p in cand.params)
         ok, reason = rule.check(base.nrmse_held, mf.nrmse_held, ic_base['bic'], ic['bic'], z)
         eff = {p.key: mf.values[p.key] for p in cand.params}
@@ -1213,38 +1301,49 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         ranking.append({
             'name': name, 'description': cand.description, 'params': eff, 'param_se': se,
             'units': {p.key: p.unit for p in cand.params},
-            'baseline_params': {_dotted_out(replay, s.key): mf.values[s.key] for s in base_specs},
+            'baseline_params': {replay.dotted(s.key): mf.values[s.key] for s in base_specs},
+            'baseline_param_se': {replay.dotted(s.key): float(mf.fit.se[i])
+                                  for i, s in enumerate(base_specs)},
             'nrmse_train': mf.nrmse_train, 'nrmse_held_out': mf.nrmse_held,
-            'nrmse_val': mf.nrmse_held,
-            'gain': gain(base.nrmse_held, mf.nrmse_held), 'aic': ic['aic'], 'bic': ic['bic'],
+            'nrmse_val': mf.nrmse_held, 'gain': g, 'aic': ic['aic'], 'bic': ic['bic'],
             'delta_bic': ic_base['bic'] - ic['bic'], 'z_size': z, 'significant': ok,
-            'reason': reason, 'evidence': _jsonable(ev), 'n_sim': mf.n_sim,
-            'nfev': mf.fit.nfev})
+            'reason': reason, 'fit': mf.fit.message, 'evidence': _jsonable(mf.evidence),
+            'n_sim': mf.n_sim, 'nfev': mf.fit.nfev})
     ranking.sort(key=lambda d: d['nrmse_held_out'])
     sig = [d for d in ranking if d['significant']]
     winner = max(sig, key=lambda d: d['gain']) if sig else None
     cause = winner['name'] if winner else 'none'
     final = fits[cause] if winner else base
 
-    # baseline refit report
-    refit = {_dotted_out(replay, s.key): base.values[s.key] for s in base_specs}
-    nominal_vals = {_dotted_out(replay, s.key): replay.value_of(s.key) for s in base_specs}
-    se_b = {_dotted_out(replay, s.key): float(base.fit.se[i]) for i, s in enumerate(base_specs)}
+    # baseline refit report: the baseline parameters of the final model (with the cause, if
+    # one is named: a baseline-only refit absorbs part of a missing effect), and the
+    # baseline-only refit for comparison
+    units_b = {replay.dotted(s.key): s.unit for s in base_specs}
+    only = {replay.dotted(s.key): base.values[s.key] for s in base_specs}
+    only_se = {replay.dotted(s.key): float(base.fit.se[i]) for i, s in enumerate(base_specs)}
+    refit = dict(winner['baseline_params']) if winner else only
+    se_b = dict(winner['baseline_param_se']) if winner else only_se
+    nominal_vals = {replay.dotted(s.key): replay.value_of(s.key) for s in base_specs}
     changed = [k for k in refit
                if abs(refit[k] - nominal_vals[k]) > max(3.0 * se_b[k], 1e-3 * abs(nominal_vals[k]))]
+    with_cause = f' (fitted together with {cause})' if winner else ''
     baseline_refit = {
-        'params': refit, 'nominal': nominal_vals, 'param_se': se_b,
-        'units': {_dotted_out(replay, s.key): s.unit for s in base_specs},
-        'changed': changed, 'mismatch': bool(changed),
+        'params': refit, 'param_se': se_b, 'nominal': nominal_vals, 'units': units_b,
+        'fitted_with': cause, 'changed': changed, 'mismatch': bool(changed),
+        'baseline_only': {'params': only, 'param_se': only_se, 'nrmse_held_out': base.nrmse_held,
+                          'nrmse_train': base.nrmse_train, 'note': base_note,
+                          'n_sim': base.n_sim},
         'nrmse_nominal': nominal.nrmse_held, 'nrmse_refit': base.nrmse_held,
         'gain': gain(nominal.nrmse_held, base.nrmse_held), 'aic': ic_base['aic'],
         'bic': ic_base['bic'],
-        'text': ('baseline parameter mismatch: ' + ', '.join(
-            f'{k} {nominal_vals[k]:.4g} -> {refit[k]:.4g} +- {se_b[k]:.2g}' for k in changed))
-        if changed else 'baseline parameters confirmed (no change beyond 3 standard errors)'}
+        'text': (f'baseline parameter mismatch{with_cause}: ' + ', '.join(
+            f'{k} {nominal_vals[k]:.5g} -> {refit[k]:.5g} +- {se_b[k]:.2g} {units_b[k]}'
+            for k in changed))
+        if changed else f'baseline parameters confirmed{with_cause} (no change beyond 3 '
+                        'standard errors)'}
 
     error_table = []
-    for rn, rb, rf in zip(nominal.rows, base_rows, final.rows):
+    for rn, rb, rf in zip(nominal.rows, base.rows, final.rows):
         error_table.append({
             'run': rn['run'], 'label': rn['label'], 'scenario': rn['scenario'],
             'speed_kmh': rn['speed_kmh'], 'channel': rn['channel'], 'unit': rn['unit'],
@@ -1254,7 +1353,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             'bias_baseline': rb['bias_held_out'], 'bias_extended': rf['bias_held_out']})
 
     model_path = os.path.join(out_dir, 'model.yaml')
-    overrides = dict(refit)
+    overrides = dict(refit)      # the final model's baseline values
     if winner:
         overrides.update(winner['params'])
     write_pantograph_model(model_path, overrides, cause=cause, damper_case=replay.case,
@@ -1278,7 +1377,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                   'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
                   'channels': sorted(r.channels)} for r in mruns],
         'model_file': model_path, 'h': h,
-        'timing': {'n_sim': replay.n_sim, 'sim_time_s': replay.sim_time},
+        'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
+                   'sim_time_s': replay.sim_time},
     }
     files = ['diagnosis.json', 'report.md', 'model.yaml']
     if figures:
@@ -1290,10 +1390,6 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
         json.dump(_jsonable(result), fh, indent=2, allow_nan=True)
     return result
-
-
-def _dotted_out(replay: Replay, key: str) -> str:
-    return replay.dotted(key)
 
 
 def _jsonable(obj: Any) -> Any:

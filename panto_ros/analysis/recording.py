@@ -67,6 +67,9 @@ MAX_GAP_FACTOR = 5.0
 """A sample interval longer than this times the median is a gap."""
 MAX_STROKE = 0.5
 """|x| above this [m] is not a pantograph damper stroke (mm?)."""
+MIN_DAMPING = 50.0
+"""RMS force / RMS stroke rate below this [N s/m] means the force is not in N (kN?): the
+dampers of the paper have C0 = 4000-15570 N s/m (Sect. 3.1), a force in kN gives 4-16."""
 
 _NON_SI = {'mm': 'm', 'cm': 'm', 'kn': 'N', 'mm/s': 'm/s', 'ms': 's', 'k': 'degC', 'kelvin': 'degC',
            'km/h': 'm/s', 'degf': 'degC'}
@@ -174,6 +177,17 @@ def check_time(t: np.ndarray, where: str, min_duration: float, min_samples: int,
                         f'({dt[k] / med:.0f} times the {med:.3g} s interval); split the record')
 
 
+def _apparent_damping(t: np.ndarray, x: np.ndarray, force: np.ndarray) -> float | None:
+    """RMS(F) / RMS(dx/dt) over samples moving faster than 5 mm/s [N s/m] (None: no motion)."""
+    k = 11
+    v = np.gradient(np.convolve(x, np.ones(k) / k, mode='same'), t)
+    m = np.abs(v) > 5e-3
+    m[:k] = m[-k:] = False
+    if m.sum() < 50:
+        return None
+    return float(np.sqrt(np.mean(force[m] ** 2)) / np.sqrt(np.mean(v[m] ** 2)))
+
+
 def validate_damper(t: np.ndarray, x: np.ndarray, force: np.ndarray,
                     xdot: np.ndarray | None = None, temperature: np.ndarray | None = None,
                     where: str = '<arrays>') -> list[str]:
@@ -205,12 +219,18 @@ def validate_damper(t: np.ndarray, x: np.ndarray, force: np.ndarray,
     if span < 1e-4:
         raise DataError(f'{where}: stroke x spans only {span:.3g} m: the damper does not move')
     if float(np.min(x)) > 0.2:
-        raise DataError(f'{where}: stroke x stays within {float(np.min(x)):.4g}..{float(np.max(x)):.4g} m: '
-                        'looks like the damper length s; x is the stroke from mid-stroke, x = s - s0 (Eq. 43)')
+        raise DataError(f'{where}: stroke x stays within {float(np.min(x)):.4g}..'
+                        f'{float(np.max(x)):.4g} m: looks like the damper length s; x is the '
+                        'stroke from mid-stroke, x = s - s0 (Eq. 43)')
     af = float(np.max(np.abs(force)))
     if af < 1.0 and span > 1e-3:
         raise DataError(f'{where}: force never exceeds {af:.3g} while the damper moves {1e3 * span:.1f} mm: '
                         'units clearly wrong (force must be in N; this looks like kN)')
+    c_app = _apparent_damping(t, x, force)
+    if c_app is not None and c_app < MIN_DAMPING:
+        raise DataError(f'{where}: force / stroke rate is only {c_app:.3g} N s/m (RMS over the moving '
+                        f'samples; a pantograph damper has 10^3-10^5): units clearly wrong (force '
+                        'must be in N, this looks like kN; or x in km)')
     if af > 1e6:
         raise DataError(f'{where}: force reaches {af:.3g}: units clearly wrong (force must be in N)')
     if xdot is not None:
@@ -365,7 +385,7 @@ def write_damper_csv(path: str | os.PathLike[str], t: np.ndarray, x: np.ndarray,
     if temperature is not None:
         names.append('temperature')
         data.append(temperature)
-        fmt.append('%.4g')
+        fmt.append('%.6g')
     header = ','.join(names)
     if comment:
         header = ''.join(f'# {ln}\n' for ln in comment.splitlines()) + header
@@ -425,13 +445,12 @@ def read_bag_messages(path: str | os.PathLike[str], topics: Sequence[str],
     typestore = get_typestore(Stores.ROS2_JAZZY)
     out: dict[str, list[Any]] = {tp: [] for tp in topics}
     notes: list[str] = []
-    stamps: list[int] = []
     try:
         with Reader(bag_dir) as reader:
             conns = [c for c in reader.connections if c.topic in out]
-            for conn, stamp, raw in reader.messages(connections=conns):
-                out[conn.topic].append(typestore.deserialize_cdr(raw, conn.msgtype))
-                stamps.append(stamp)
+            if conns:   # (an empty list would mean every connection)
+                for conn, stamp, raw in reader.messages(connections=conns):
+                    out[conn.topic].append(typestore.deserialize_cdr(raw, conn.msgtype))
         return out, notes
     except Exception as err:  # rosbags raises ReaderError, sqlite/mcap/struct errors
         first_error = err

@@ -69,7 +69,9 @@ GAS_STIFFNESS_PER_PRELOAD = (10.0, 25.0)
 COULOMB_V_EPS = (0.001, 0.004)
 """Truth tanh smoothing speed of the friction [m/s], drawn in this range (D)."""
 WARM_UP = (-20.0, 40.0)
-"""Oil temperature warm-up [degC]: start and asymptote."""
+"""Oil temperature warm-up [degC]: start and asymptote, time constant a third of the record
+(calibrated to: a cold-soaked bench damper warming up, the -40..+20 degC range of
+parameters.md §5 shifted to a bench)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -162,7 +164,9 @@ class _Stroke:
         return x, sgn * X * 0.5 * (math.pi / T) * math.sin(math.pi * u)
 
 
-# (amplitude [m], frequency [Hz], share of the programme); EN 13802-style velocity steps
+# (amplitude [m], frequency [Hz], share of the programme).  D: EN 13802-style steps of peak
+# velocity (0.03-0.15 m/s) and frequency (0.5-10 Hz) chosen for this damper, not the standard's
+# own table; the stroke is calibrated to: reaching the b-c-d zone slowly, like a lowering (Fig. 5a)
 _SINES = ((0.010, 0.5, 0.20), (0.005, 2.0, 0.13), (0.015, 1.5, 0.15), (0.0025, 6.0, 0.12),
           (0.0015, 10.0, 0.12))
 _STROKE_SHARE = 0.28
@@ -275,9 +279,17 @@ def _inverse_law(model: Any) -> Callable[[float, float], float]:
             return math.sqrt(F / model.K[model.open_orifices(x)])
         if full:
             return -(-F / model.k13) ** 1.5
-        r = min(-F / model.F_const, 1.0 - 1e-12)
-        return -model.v_sat * math.atanh(r)
+        r = -F / model.F_const
+        if r < _R_C:
+            return -model.v_sat * math.atanh(r)
+        # beyond 1 - 1e-6 of the relief level tanh is flat to rounding: continue atanh linearly
+        # (C1), so that the ODE stays solvable; the force error is below 1e-6 F_const
+        return -model.v_sat * (_ATANH_RC + (r - _R_C) / (1.0 - _R_C * _R_C))
     return inv
+
+
+_R_C = 1.0 - 1e-6
+_ATANH_RC = math.atanh(_R_C)
 
 
 def _series_truth(model: Any, motion: Motion, t: np.ndarray, k_s: float) -> np.ndarray:
@@ -380,10 +392,13 @@ def _quantise(y: np.ndarray, sigma: float, lsb: float, rng: np.random.Generator)
 
 
 def _mismatched(params: Any, case: int, mismatch: float | Mapping[str, float] | None,
-                rng: np.random.Generator) -> tuple[Any, dict[str, float]]:
-    """Parameters with the true (mismatched) C0, F_const, bcd_level of the case."""
+                rng: np.random.Generator, base: str = 'simplified') -> tuple[Any, dict[str, float]]:
+    """Parameters with the true (mismatched) C0, F_const, bcd_level of the case (C_lin: linear)."""
     c = params.damper.cases[case]
-    nominal = {'C0': c.C0, 'F_const': c.F_const, 'bcd_level': c.bcd_level}
+    if base == 'linear':
+        nominal = {'C_lin': params.damper.C_lin}
+    else:
+        nominal = {'C0': c.C0, 'F_const': c.F_const, 'bcd_level': c.bcd_level}
     if mismatch is None or mismatch == 0:
         return params, dict(nominal)
     if isinstance(mismatch, Mapping):
@@ -399,6 +414,8 @@ def _mismatched(params: Any, case: int, mismatch: float | Mapping[str, float] | 
         if not (0.0 <= frac < 0.5):
             raise ParameterError('mismatch', mismatch, 'relative mismatch must be in [0, 0.5)')
         true = {k: v * (1.0 + frac * rng.uniform(-1.0, 1.0)) for k, v in nominal.items()}
+    if base == 'linear':
+        return params.replace(**{'damper.C_lin': true['C_lin']}), true
     return params.replace(**{f'damper.cases.{case}.{k}': v for k, v in true.items()}), true
 
 
@@ -425,8 +442,9 @@ def synth_damper(effect: str = 'none', size: float | Mapping[str, float] | None 
     noise : float
         Multiplier of :data:`NOISE` (0: quantisation only).
     mismatch : float or mapping, optional
-        Baseline mismatch: a fraction f (C0, F_const and bcd_level each off by up to +-f,
-        uniformly drawn) or the true values ``{'C0': ..., 'F_const': ..., 'bcd_level': ...}``.
+        Baseline mismatch: a fraction f (C0, F_const and bcd_level -- C_lin for the linear
+        base -- each off by up to +-f, uniformly drawn) or the true values
+        ``{'C0': ..., 'F_const': ..., 'bcd_level': ...}``.
     temperature : bool, optional
         Write the temperature column (default: only for temperature_viscosity).
     with_xdot : bool
@@ -451,14 +469,15 @@ def synth_damper(effect: str = 'none', size: float | Mapping[str, float] | None 
     for key, val in (('duration', duration), ('rate', rate)):
         if isinstance(val, bool) or not isinstance(val, (int, float)) or not (val > 0 and math.isfinite(val)):
             raise ParameterError(key, val, 'must be a finite number > 0')
-    if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not (noise >= 0 and math.isfinite(noise)):
+    if isinstance(noise, bool) or not isinstance(noise, (int, float)) \
+            or not (noise >= 0 and math.isfinite(noise)):
         raise ParameterError('noise', noise, 'must be a finite multiplier >= 0')
     params = params or load_params()
     case = params.damper.case if case is None else int(case)
     if case not in params.damper.cases:
         raise ScenarioError(f'unknown damper case {case}; valid: {sorted(params.damper.cases)}')
     rng = np.random.default_rng(seed)
-    true_params, true_base = _mismatched(params, case, mismatch, rng)
+    true_params, true_base = _mismatched(params, case, mismatch, rng, base)
     model = make_damper(base, true_params, case=case)
     z0 = stage_bounds(params.damper)[0]
     motion = programme(float(duration), rng, z0=z0)
@@ -514,9 +533,7 @@ def synth_damper(effect: str = 'none', size: float | Mapping[str, float] | None 
     truth = {
         'level': 'damper', 'effect': effect, 'params': eff, 'seed': int(seed),
         'base': base, 'case': case, 'baseline_true': true_base,
-        'baseline_nominal': {'C0': params.damper.cases[case].C0,
-                             'F_const': params.damper.cases[case].F_const,
-                             'bcd_level': params.damper.cases[case].bcd_level},
+        'baseline_nominal': _mismatched(params, case, None, rng, base)[1],
         'noise': {k: {'sigma': sig[k][0], 'lsb': sig[k][1], 'source': NOISE[k][2]} for k in NOISE},
         'duration_s': float(duration), 'rate_hz': float(rate),
         'programme': motion.describe(),

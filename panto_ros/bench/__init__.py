@@ -9,6 +9,7 @@ Modules (pure Python + python-can + cantools; no numpy, no ROS)::
     canio      can.Bus opening (ignore_config=True), notifier RX queue, absolute-deadline loop
     dampers    pure-Python damper stand-ins and the resolver for panto_ros.model.damper
     params     parameter schemas / validation (nested or dotted ROS parameters)
+    launch     the bench processes of the HIL node graph (panto launch hil)
     testing    lock-step rig, sniffer and leaked-bus guard for tests
 
 Submodules are not imported here, so ``import panto_ros.bench`` costs nothing.

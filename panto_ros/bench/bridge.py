@@ -62,8 +62,9 @@ BRIDGE_SCHEMA: dict[str, Spec | object] = {
     'limits.velocity_m_s': Spec(1.5, lo=0.0, hi=1.6, lo_open=True, doc='|velocity| clamp, m/s'),
     'limits.acceleration_m_s2': Spec(200.0, lo=0.0, hi=1e5, lo_open=True,
                                      doc='rate limit on the velocity command, m/s^2'),
-    'limits.force_n': Spec(18000.0, lo=0.0, hi=20000.0, lo_open=True,
-                           doc='|measured force| that latches FORCE_LIMIT, N'),
+    'limits.force_n': Spec(18000.0, lo=100.0, hi=20000.0,
+                           doc='|measured force| that latches FORCE_LIMIT, N (CmdForceLimit '
+                               'has 100 N steps)'),
     'limits.input_stroke_reject_m': Spec(0.1, lo=0.0, hi=10.0, lo_open=True,
                                          doc='|target stroke| beyond which input is invalid, m'),
     'limits.input_velocity_reject_m_s': Spec(5.0, lo=0.0, hi=100.0, lo_open=True,

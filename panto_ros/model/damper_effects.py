@@ -454,6 +454,10 @@ class EffectDamper(DamperModel):
     3. implement :meth:`predict` (vectorised over :class:`Signals`, with the inner law given as
        a :class:`BaseLaw` and its parameters) and :meth:`replay`, and ``step``/``force``;
     4. set ``needs`` to the optional signals it cannot work without (e.g. 'temperature').
+
+    A stateful effect advances its state only in ``step``; its ``force`` returns the force of
+    the last step (the runner's 'internal' coupling, which calls ``force`` at every stage,
+    therefore holds the stateful part over a step, as a sampled bench would).
     """
 
     name = 'effect'

@@ -24,7 +24,7 @@ Safe state: when the damper force stops arriving for ``lockstep_timeout_s`` (loc
 simulation, publishes the frozen kinematics with zero velocity (a hold command for a bench) at
 10 Hz, sets ``/panto/sim/status`` to ERROR with the reason and logs it once. It stays in that
 state until shut down. A node started with a bad parameter exits with code 2 and a message
-that names the parameter.
+that names the parameter. Exit codes: 0 done, 2 bad parameter, 3 ended in the safe state.
 """
 from __future__ import annotations
 
@@ -59,6 +59,7 @@ PARAMETERS.update({
     'publish_clock': True,         # sim_node owns sim time
     'timing_log': '',              # realtime: write timing samples as JSON here at exit
     'exit_when_done': True,        # leave after `duration`
+    'safe_hold_s': 0.0,            # in the safe state: exit (code 3) after this long; 0 = stay until stopped
 })
 
 
@@ -205,10 +206,16 @@ def _run(node: Any) -> int:
                   enter_safe_state, status, pubs)
     if status['state'] == SimState.SAFE:
         hold = node.create_timer(0.1, lambda: publish_request(stepper.t, frozen=True))
-        node.spin()
+        hold_s = float(node.get_parameter('safe_hold_s'))
+        if hold_s > 0:
+            t_end = time.monotonic() + hold_s
+            while node.ok() and time.monotonic() < t_end:
+                node.spin_once(0.05)
+        else:
+            node.spin()
         hold.cancel()
         status_timer.cancel()
-        return 0
+        return 3
     status['state'] = SimState.DONE
     publish_status()
     node.logger.info(f'sim_node done: {stepper.n} steps, t = {stepper.t:.3f} s')
@@ -271,11 +278,16 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
     timeout = float(node.get_parameter('realtime_timeout_s'))
     done = threading.Event()
     fault: list[str] = []
-    # first inputs: wait for the first answer so the loop does not start blind
-    publish_request(stepper.t)
-    if not node.wait_for(lambda: latest['F_d'] is not None and latest['k_c'] is not None, 5.0):
-        enter_safe_state('no damper force / catenary stiffness before the realtime start')
-        return
+    # first inputs: wait for the first answers so the loop does not start blind (re-sending the
+    # request: a sample written while discovery completes can be lost; a bench bridge answers
+    # only once its soft start has ended)
+    t_end = time.monotonic() + float(node.get_parameter('start_timeout_s'))
+    while latest['F_d'] is None or latest['k_c'] is None:
+        if time.monotonic() > t_end or not node.ok():
+            enter_safe_state('no damper force / catenary stiffness before the realtime start')
+            return
+        publish_request(stepper.t)
+        node.wait_for(lambda: latest['F_d'] is not None and latest['k_c'] is not None, 0.05)
 
     def tick(k: int) -> bool:
         with lock:

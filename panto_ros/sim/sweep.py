@@ -98,11 +98,23 @@ def fast_setup(scenario: Any, params: Any, **kwargs: Any) -> Any:
         if len(_TABLES) >= 4:
             _TABLES.clear()
         table = _TABLES[key] = KinematicsTable(setup.model.kin)
-    # Pantograph keeps its table in ``_table`` (None when built with table=False); attaching the
-    # cached one is what Pantograph(table=True) would have built.  See the report to the lead:
-    # a public ``table=`` argument accepting an instance would make this official.
-    setup.model._table = table
+    _attach_table(setup.model, table)
     return setup
+
+
+def _attach_table(model: Any, table: Any) -> None:
+    """Give a Pantograph built with ``table=False`` a ready table.
+
+    Pantograph keeps its table in ``_table`` and inlines it into the closures ``_rhs``/``_out``
+    built at construction; both are rebuilt here, which is exactly what ``table=True`` does.
+    (Private API: ``test_sweep`` checks the result is bit-identical to a normal build; a public
+    ``Pantograph(table=<KinematicsTable>)`` would make this official -- asked of the lead.)
+    """
+    model._table = table
+    if hasattr(model, '_make_rhs'):
+        model._rhs = model._make_rhs()
+    if hasattr(model, '_make_out'):
+        model._out = model._make_out()
 
 
 @lru_cache(maxsize=8)
@@ -179,29 +191,33 @@ def parse_axis(text: str, sample: bool = False) -> tuple[str, list[float] | tupl
     name, spec = (s.strip() for s in text.split('=', 1))
     if not name:
         raise ScenarioError(f'axis {text!r}: empty name')
-    try:
-        if ':' in spec:
-            parts = [float(p) for p in spec.split(':')]
-            if sample:
-                if len(parts) != 2:
-                    raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
-                lo, hi = parts
-                if not hi > lo:
-                    raise ScenarioError(f'axis {name}: range {spec!r} needs hi > lo')
-                return name, (lo, hi)
-            if len(parts) != 3 or parts[2] < 1 or parts[2] != int(parts[2]):
-                raise ScenarioError(f'axis {name}: expected lo:hi:n with an integer n >= 1, got {spec!r}')
-            return name, [float(v) for v in np.linspace(parts[0], parts[1], int(parts[2]))]
+
+    def numbers(parts: Sequence[str]) -> list[float]:
+        try:
+            vals = [float(p) for p in parts if p.strip()]
+        except ValueError:
+            raise ScenarioError(f'axis {name}: cannot read numbers from {spec!r}') from None
+        if not vals:
+            raise ScenarioError(f'axis {name}: no values in {spec!r}')
+        if any(not math.isfinite(v) for v in vals):
+            raise ScenarioError(f'axis {name}: non-finite value in {spec!r}')
+        return vals
+
+    if ':' in spec:
+        parts = numbers(spec.split(':'))
         if sample:
-            raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
-        values = [float(p) for p in spec.split(',') if p.strip()]
-    except ValueError:
-        raise ScenarioError(f'axis {name}: cannot read numbers from {spec!r}') from None
-    if not values:
-        raise ScenarioError(f'axis {name}: no values in {spec!r}')
-    if any(not math.isfinite(v) for v in values):
-        raise ScenarioError(f'axis {name}: non-finite value in {spec!r}')
-    return name, values
+            if len(parts) != 2:
+                raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
+            lo, hi = parts
+            if not hi > lo:
+                raise ScenarioError(f'axis {name}: range {spec!r} needs hi > lo')
+            return name, (lo, hi)
+        if len(parts) != 3 or parts[2] < 1 or parts[2] != int(parts[2]):
+            raise ScenarioError(f'axis {name}: expected lo:hi:n with an integer n >= 1, got {spec!r}')
+        return name, [float(v) for v in np.linspace(parts[0], parts[1], int(parts[2]))]
+    if sample:
+        raise ScenarioError(f'axis {name}: a sampled axis needs lo:hi, got {spec!r}')
+    return name, numbers(spec.split(','))
 
 
 def grid_cases(axes: Sequence[tuple[str, Sequence[float]]], base: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -297,7 +313,9 @@ def evaluate_case(case: Mapping[str, Any]) -> dict[str, Any]:
                    speed_kmh=case.get('speed_kmh'))
         row['wall_time'] = time.perf_counter() - t0
         return row
-    row.update(status='ok', error='', speed_kmh=m['speed_kmh'], duration=m['duration'])
+    speed = case.get('speed_kmh')
+    row.update(status='ok', error='', speed_kmh=m['speed_kmh'] if speed is None else speed,
+               duration=m['duration'])
     for c in CONTACT_COLUMNS:
         row[f'cf.{c}'] = m['contact_force'][c]
     metric_set = load_scenario(case['scenario']).metrics
@@ -425,13 +443,33 @@ def _progress(total: int, enabled: bool, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit='case', smoothing=0.1)
 
 
-def _warm(cases: Sequence[Mapping[str, Any]]) -> None:
-    """Build the parameter and table caches in this process before workers fork from it."""
-    for c in cases[:1]:
-        fast_setup(c['scenario'], _case_params(c), speed_kmh=c.get('speed_kmh'), duration=0.01)
+_TABLE_GROUPS = ('geometry.', 'masses.', 'mounting.')
 
 
-def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any]], Any] = evaluate_case,
+def _warm(items: Sequence[Any]) -> None:
+    """Build the parameter and table caches in this process before workers fork from it.
+
+    One table per distinct (parameter file, geometry/mass/mounting overrides); items that are
+    not sweep cases (or that wrap one under ``'case'``) are looked into, anything else ignored.
+    """
+    seen = set()
+    for it in items:
+        c = it.get('case') if isinstance(it, Mapping) and isinstance(it.get('case'), Mapping) else it
+        if not isinstance(c, Mapping) or 'scenario' not in c:
+            continue
+        geo = tuple(sorted((k, v) for k, v in (c.get('overrides') or {}).items()
+                           if k.startswith(_TABLE_GROUPS)))
+        key = (c.get('params_file'), geo)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            fast_setup(c['scenario'], _case_params(c), speed_kmh=c.get('speed_kmh'), duration=0.01)
+        except Exception:  # the worker will report the problem with the case itself
+            log.debug('warm-up of %s failed', key, exc_info=True)
+
+
+def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any]], Any] | None = None,
               *, workers: int | None = None, scheduler: Any = None, progress: bool = True,
               desc: str = 'sweep') -> Iterator[tuple[int, Any]]:
     """Run ``fn(case)`` for every case and yield ``(index, result)`` as each finishes.
@@ -439,7 +477,7 @@ def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any
     Parameters
     ----------
     cases : sequence of mappings
-    fn : callable
+    fn : callable, optional
         A module-level (picklable) function; default :func:`evaluate_case`.
     workers : int, optional
         Local processes; default ``os.cpu_count()``; 1 runs in this process.
@@ -448,6 +486,8 @@ def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any
     progress : bool
         Show a tqdm bar (when tqdm is installed).
     """
+    if fn is None:
+        fn = globals()['evaluate_case']
     n = len(cases)
     bar = _progress(n, progress, desc)
     try:
@@ -510,16 +550,52 @@ def _run_dask(cases: Sequence[Mapping[str, Any]], fn: Callable[..., Any], schedu
 
 
 class PoolMap:
-    """A ``map(func, iterable)`` on the sweep machinery, for ``differential_evolution(workers=)``."""
+    """A ``map(func, iterable)`` on the sweep machinery, for ``differential_evolution(workers=)``.
 
-    def __init__(self, workers: int | None = None, scheduler: Any = None, progress: bool = False) -> None:
-        self.workers, self.scheduler, self.progress = workers, scheduler, progress
+    Use as a context manager: the process pool (or Dask client) lives from ``__enter__`` to
+    ``__exit__``, so an optimiser does not pay for a new pool every generation.  Without the
+    context it opens one per call.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local processes (default all cores; 1: in this process).
+    scheduler : str or distributed.Client, optional
+        Map on a Dask cluster instead.
+    """
+
+    def __init__(self, workers: int | None = None, scheduler: Any = None) -> None:
+        self.workers, self.scheduler = workers, scheduler
+        self._ex: Any = None
+        self._client: Any = None
+
+    def __enter__(self) -> 'PoolMap':
+        n = (os.cpu_count() or 1) if self.workers is None else int(self.workers)
+        if self.scheduler is not None:
+            from distributed import Client
+            self._client = (self.scheduler if isinstance(self.scheduler, Client)
+                            else Client(self.scheduler, timeout='20s'))
+        elif n > 1:
+            self._ex = ProcessPoolExecutor(max_workers=n)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._ex is not None:
+            self._ex.shutdown(wait=True, cancel_futures=True)
+            self._ex = None
+        if self._client is not None and self._client is not self.scheduler:
+            self._client.close()
+        self._client = None
 
     def __call__(self, func: Callable[[Any], Any], iterable: Iterable[Any]) -> list[Any]:
         items = list(iterable)
+        if self._ex is not None:
+            return list(self._ex.map(func, items))
+        if self._client is not None:
+            return self._client.gather(self._client.map(func, items, pure=False))
         out: list[Any] = [None] * len(items)
         for i, r in run_cases(items, func, workers=self.workers, scheduler=self.scheduler,
-                              progress=self.progress, desc='evaluations'):
+                              progress=False):
             out[i] = r
         return out
 
@@ -624,9 +700,13 @@ def main(args: argparse.Namespace) -> int:
     from panto_ros.sim.scenarios import load_scenario
     cases, names = build_cases(args)
     metric_set = load_scenario(args.scenario).metrics
+    columns = columns_for(metric_set, names)
+    if args.metric not in columns:
+        valid = [c for c in columns if c.startswith(('cf.', f'{metric_set}.'))]
+        raise ScenarioError(f'unknown metric {args.metric!r}; valid: {", ".join(valid)}')
     os.makedirs(args.out, exist_ok=True)
     csv_path = os.path.join(args.out, 'sweep.csv')
-    with ResultTable(csv_path, columns_for(metric_set, names)) as table:
+    with ResultTable(csv_path, columns) as table:
         stats = run_sweep(cases, table, workers=args.workers, scheduler=args.scheduler,
                           progress=not args.no_progress, retry_errors=args.retry_errors)
     rows = read_table(csv_path)
@@ -636,9 +716,6 @@ def main(args: argparse.Namespace) -> int:
     with open(os.path.join(args.out, 'sweep.json'), 'w', encoding='utf-8') as fh:
         json.dump(spec, fh, indent=2)
     metric = args.metric
-    if rows and metric not in rows[0]:
-        valid = [k for k in rows[0] if k.startswith(('cf.', f'{metric_set}.'))]
-        raise ScenarioError(f'unknown metric {metric!r}; valid: {", ".join(valid)}')
     from panto_ros.analysis.figures import sweep_heatmap
     hashes = {case_hash(c) for c in cases}
     mine = [r for r in rows if r['hash'] in hashes]

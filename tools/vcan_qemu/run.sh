@@ -91,9 +91,14 @@ run_direct() {
     log "running on the host (its kernel has vcan)"
     local env=(PYTHONPATH="$PROJECT${PYTHONPATH:+:$PYTHONPATH}" PYTHONDONTWRITEBYTECODE=1
                PANTO_CAN_INTERFACE=socketcan PANTO_CAN_CHANNEL=vcan0 "${EXTRA_ENV[@]}")
-    local rc=0
+    local rc=0 arg path args=()
+    for arg in "${PYTEST_ARGS[@]}"; do   # paths are relative to the caller's folder
+        path=${arg%%::*}
+        [[ $arg != -* && -e $path ]] && arg=$(realpath "$path")${arg#"$path"}
+        args+=("$arg")
+    done
     (cd "$PROJECT" && env "${env[@]}" "$HOST_PYTHON" -m pytest -p no:cacheprovider -q \
-        "${PYTEST_ARGS[@]}") || rc=$?
+        "${args[@]}") || rc=$?
     if [[ $rc -eq 0 ]]; then echo "VCAN-HOST-RESULT: PASS (exit 0)"
     else echo "VCAN-HOST-RESULT: FAIL (exit $rc)"; fi
     return "$rc"

@@ -1,0 +1,202 @@
+"""damper_bridge_node: put a real damper (on a bench, over CAN) into the simulated pantograph.
+
+Subscribes ``/panto/damper/kinematics`` (the stroke x and rate x_dot sim_node computes) and
+``/panto/estop``; commands the bench at 1 kHz from its own loop thread (absolute deadlines,
+:class:`~panto_ros.sim.realtime.PeriodicLoop`) through :class:`~panto_ros.bench.bridge.BenchBridge`
+(clamps, soft start from the measured position, watchdogs, CRC and alive counters, delay
+measurement and optional compensation); publishes the measured force on
+``/panto/damper/force`` -- the topic and type of damper_node, so sim_node cannot tell them
+apart -- plus ``/panto/bench/status``, ``/panto/bench/temperature``, ``/panto/bench/fault`` and
+``/panto/bench/delay`` at 10 Hz.
+
+Safety on this path:
+
+* the force is published only while the bridge is ACTIVE with valid feedback: a latched fault,
+  stale feedback or an e-stop stops the force stream, and sim_node's watchdog then enters its
+  own safe state;
+* the target is held if kinematics stop arriving; after ``target_timeout_s`` without a target
+  the bridge is deactivated (safe stop on the bench);
+* a NaN or out-of-range target is never turned into a command (the bridge's input checks).
+
+Parameters: every key of ``damper_bridge_node`` in ``config/bench.yaml`` (``can.interface``,
+``can.channel``, ``can.bitrate``, ``limits.*``, ``watchdog.*``, ``compensation.*``, ...), and
+``emulator.enabled`` + ``emulator.<key>`` to run the bench emulator inside this process on a
+python-can ``virtual`` channel (a virtual bus does not cross processes).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from typing import Any, Sequence
+
+from panto_ros.bench.bridge import BRIDGE_SCHEMA, BridgeState, BenchBridge
+from panto_ros.bench.emulator import EMULATOR_SCHEMA, BenchEmulator
+from panto_ros.bench.launch import EMULATOR_PREFIX, split_node_parameters
+from panto_ros.bench.params import Spec, unflatten
+from panto_ros.errors import BenchOperationError, BenchTimeoutError
+from panto_ros.middleware import create_node, run_main, set_stamp, topics
+from panto_ros.nodes.common import diagnostic, header_ns, wrench_z
+from panto_ros.sim.realtime import PeriodicLoop
+
+NODE_PARAMETERS = {
+    'target_timeout_s': 0.05,      # no kinematics for this long while active -> deactivate [s]
+    'status_rate_hz': 10.0,        # bench status, temperature, fault, delay topics [Hz]
+    'auto_activate': True,         # activate (soft start) on the first target
+}
+
+
+def declared_parameters() -> dict[str, Any]:
+    """Every parameter of the node with its default (bridge, emulator.*, node keys)."""
+    params: dict[str, Any] = {k: s.default for k, s in BRIDGE_SCHEMA.items() if isinstance(s, Spec)}
+    params[f'{EMULATOR_PREFIX}enabled'] = False
+    params.update({EMULATOR_PREFIX + k: s.default for k, s in EMULATOR_SCHEMA.items()
+                   if isinstance(s, Spec)})
+    params.update(NODE_PARAMETERS)
+    return params
+
+
+def body(args: Sequence[str] | None) -> int:
+    node = create_node('damper_bridge_node', args=args, parameters=declared_parameters())
+    emu = bridge = loop = None
+    stop = threading.Event()
+    try:
+        declared = declared_parameters()
+        flat = {k: v for k, v in node.parameters.items() if k in declared and k not in NODE_PARAMETERS}
+        bridge_p, emu_p = split_node_parameters(flat)
+        if emu_p is not None:
+            # The in-process emulator is stepped by this node's loop right after each bridge
+            # cycle (command -> emulator step -> feedback), like the lock-step test rig: one
+            # thread fewer competing for the interpreter, and a bench that answers every cycle.
+            emu = BenchEmulator(unflatten(emu_p))
+            node.logger.info(f'bench emulator running in-process on {emu_p.get("can.interface")}/'
+                             f'{emu_p.get("can.channel")}')
+        bridge = BenchBridge(unflatten(bridge_p))
+        period = float(bridge_p['cycle_period_s'])
+        target_timeout = float(node.get_parameter('target_timeout_s'))
+        auto = bool(node.get_parameter('auto_activate'))
+
+        W = node.msg_type(topics.DAMPER_FORCE.type)
+        pubs = {t.name: node.create_publisher(t.type, t.name, qos=t.qos) for t in (
+            topics.DAMPER_FORCE, topics.BENCH_STATUS, topics.BENCH_TEMPERATURE, topics.BENCH_FAULT,
+            topics.BENCH_DELAY)}
+        lock = threading.Lock()
+        target = {'x': None, 'x_dot': 0.0, 'stamp': 0, 'wall': 0.0}
+
+        def on_kinematics(msg: Any) -> None:
+            try:
+                i = list(msg.name).index('x')
+                x, xd = float(msg.position[i]), float(msg.velocity[i])
+            except (ValueError, IndexError):
+                node.logger.error("damper kinematics without an 'x' joint: ignored")
+                return
+            with lock:
+                target.update(x=x, x_dot=xd, stamp=header_ns(msg), wall=time.perf_counter())
+
+        def on_estop(msg: Any) -> None:
+            if msg.data:
+                bridge.trigger_estop()
+                node.logger.error('e-stop requested on /panto/estop')
+
+        node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
+                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)
+        node.create_subscription(topics.ESTOP.type, topics.ESTOP.name, on_estop, qos=topics.ESTOP.qos)
+        t0 = time.perf_counter()
+        last_fault = ['']
+
+        def tick(k: int) -> bool:
+            ok = cycle(k)
+            if emu is not None:
+                emu.wait_for_rx(bridge.tx_frame_count, 0.002)
+                emu.step(period)
+                bridge.wait_for_rx(emu.tx_frame_count, 0.002)
+            return ok
+
+        stale_latched = [False]
+
+        def cycle(k: int) -> bool:
+            t = time.perf_counter() - t0
+            with lock:
+                x, xd, stamp, wall = target['x'], target['x_dot'], target['stamp'], target['wall']
+            if x is None:                       # no target yet: hold where the bench is
+                f = bridge.force
+                bridge.update(t, f.stroke_m if f is not None else 0.0, 0.0)
+                return not stop.is_set()
+            stale = time.perf_counter() - wall > target_timeout
+            if not stale:
+                stale_latched[0] = False
+            if bridge.state is BridgeState.INACTIVE and auto and not bridge.faults and not stale_latched[0]:
+                try:
+                    bridge.activate(t)
+                except (BenchTimeoutError, BenchOperationError) as err:
+                    if k % 1000 == 0:
+                        node.logger.warning(f'bench not ready to activate: {err}')
+            if stale and bridge.state in (BridgeState.RAMP, BridgeState.ACTIVE) and stamp:
+                node.logger.error(f'no damper kinematics for {target_timeout * 1e3:.0f} ms: deactivating')
+                bridge.deactivate()
+                stale_latched[0] = True       # re-activate only on fresh kinematics
+            bridge.update(t, x, 0.0 if stale else xd)
+            f = bridge.force
+            if bridge.state is BridgeState.ACTIVE and f is not None and f.valid:
+                pubs[topics.DAMPER_FORCE.name].publish(wrench_z(W, stamp, f.force_n, frame_id='bench'))
+            return not stop.is_set()
+
+        loop = PeriodicLoop(period, tick, name='bench-1kHz').start()
+
+        def publish_status() -> None:
+            st = bridge.status()
+            now_ns = time.time_ns()
+            faults = ', '.join(st.get('faults') or [])
+            level = 2 if faults else (0 if st['state'] == 'ACTIVE' else 1)
+            flat_status = {k: v for k, v in st.items() if not isinstance(v, (dict, list))}
+            flat_status.update({f'can.{k}': v for k, v in (st.get('can') or {}).items()})
+            pubs[topics.BENCH_STATUS.name].publish(diagnostic(
+                node, now_ns, 'panto/bench', level, faults or st['state'], flat_status))
+            Temp = node.msg_type(topics.BENCH_TEMPERATURE.type)
+            tm = Temp()
+            set_stamp(tm.header.stamp, now_ns)
+            tm.temperature = float(st.get('oil_temperature_c', math.nan) or math.nan)
+            tm.variance = 0.0
+            pubs[topics.BENCH_TEMPERATURE.name].publish(tm)
+            S = node.msg_type(topics.BENCH_FAULT.type)
+            sm = S()
+            sm.data = faults
+            pubs[topics.BENCH_FAULT.name].publish(sm)
+            if faults != last_fault[0]:
+                (node.logger.error if faults else node.logger.info)(f'bench faults: {faults or "cleared"}')
+                last_fault[0] = faults
+            D = node.msg_type(topics.BENCH_DELAY.type)
+            dm = D()
+            dm.data = float(st['delay_s']) if st.get('delay_valid') else math.nan
+            pubs[topics.BENCH_DELAY.name].publish(dm)
+            if loop.error is not None:
+                node.logger.fatal(f'bench loop stopped: {loop.error!r}')
+                node.request_shutdown()
+
+        node.create_timer(1.0 / float(node.get_parameter('status_rate_hz')), publish_status)
+        node.logger.info(f'damper_bridge_node ready on {bridge_p["can.interface"]}/{bridge_p["can.channel"]}')
+        node.spin()
+    finally:
+        stop.set()
+        if loop is not None:
+            loop.stop()
+            loop.join(2.0)
+        if bridge is not None:
+            try:
+                bridge.deactivate()
+            finally:
+                bridge.close()
+        if emu is not None:
+            emu.close()
+        node.shutdown()
+    return 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``damper_bridge_node``."""
+    return run_main(body, args, name='damper_bridge_node')
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

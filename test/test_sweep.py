@@ -1,0 +1,165 @@
+"""Sweeps: case expansion, the resumable table, local pool and Dask cluster give the same rows."""
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+
+from panto_ros.errors import RecordingError, ScenarioError
+from panto_ros.sim import sweep
+from panto_ros.sim.sweep import (ResultTable, case_hash, columns_for, evaluate_case, fast_setup,
+                                 grid_cases, parse_axis, run_cases, run_sweep, sample_cases)
+
+SHORT = 0.3          # [s] of operation per case: the tests check bookkeeping, not physics
+BASE = {'scenario': 'operating', 'case': 2, 'duration': SHORT}
+
+
+def _cases(c0s, speeds=(200.0,)):
+    return grid_cases([('C0', list(c0s)), ('speed', list(speeds))], BASE)
+
+
+@pytest.mark.parametrize('text, expect', [
+    ('C0=4000,9500', ('C0', [4000.0, 9500.0])),
+    ('speed=120:200:5', ('speed', [120.0, 140.0, 160.0, 180.0, 200.0])),
+    ('damper.cases.2.F_const = 30', ('damper.cases.2.F_const', [30.0])),
+])
+def test_axes_are_parsed(text, expect):
+    assert parse_axis(text) == expect
+
+
+@pytest.mark.parametrize('text, sample, what', [
+    ('C0', False, 'expected NAME=VALUES'),
+    ('C0=1:2:2.5', False, 'integer n'),
+    ('C0=a,b', False, 'cannot read numbers'),
+    ('C0=4000,9500', True, 'needs lo:hi'),
+    ('C0=9:4', True, 'hi > lo'),
+])
+def test_bad_axes_are_refused_naming_the_axis(text, sample, what):
+    with pytest.raises(ScenarioError, match=what):
+        parse_axis(text, sample=sample)
+
+
+def test_grid_expands_the_product_and_maps_shorthands_to_parameter_keys():
+    cases = _cases([4000.0, 9500.0], [160.0, 200.0])
+    assert len(cases) == 4
+    assert [c['speed_kmh'] for c in cases] == [160.0, 200.0, 160.0, 200.0]
+    assert cases[0]['overrides'] == {'damper.cases.2.C0': 4000.0}
+    assert len({case_hash(c) for c in cases}) == 4
+    assert case_hash(cases[0]) == case_hash(_cases([4000.0], [160.0])[0])   # stable
+
+
+def test_latin_hypercube_sample_is_stratified_and_reproducible():
+    a = sample_cases([('C0', (4000.0, 16000.0))], 8, BASE, seed=3)
+    b = sample_cases([('C0', (4000.0, 16000.0))], 8, BASE, seed=3)
+    v = sorted(c['axes']['C0'] for c in a)
+    assert [c['axes'] for c in a] == [c['axes'] for c in b]
+    # one sample in each of the 8 strata of width 1500 N s/m
+    assert [int((x - 4000.0) // 1500.0) for x in v] == list(range(8))
+
+
+def test_cached_kinematics_table_gives_bit_identical_runs():
+    from panto_ros.model.params import load_params
+    from panto_ros.sim.runner import run
+    from panto_ros.sim.scenarios import build
+    p = load_params(case=3)
+    a = run(build('lowering', p, duration=1.5))
+    fast_setup('lowering', p, duration=0.01)                  # fills the cache
+    b = run(fast_setup('lowering', p, duration=1.5))          # uses it
+    assert all(np.array_equal(a.series[k], b.series[k]) for k in a.series)
+
+
+def test_sweep_resumes_without_rerunning_finished_cases(tmp_path, monkeypatch):
+    path = str(tmp_path / 'sweep.csv')
+    cols = columns_for('operating', ['C0', 'speed'])
+    first = _cases([4000.0, 9500.0])
+    with ResultTable(path, cols) as t:
+        s1 = run_sweep(first, t, workers=1, progress=False)
+    assert (s1['ran'], s1['skipped']) == (2, 0)
+    before = {r['hash']: r for r in csv.DictReader(open(path))}
+    ran = []
+    real = sweep.evaluate_case
+    monkeypatch.setattr(sweep, 'evaluate_case', lambda c: ran.append(case_hash(c)) or real(c))
+    more = _cases([4000.0, 9500.0, 12000.0, 15570.0])
+    with ResultTable(path, cols) as t:
+        s2 = run_sweep(more, t, workers=1, progress=False)
+    assert (s2['ran'], s2['skipped']) == (2, 2)
+    assert set(ran) == {case_hash(c) for c in more[2:]}
+    rows = list(csv.DictReader(open(path)))
+    assert len(rows) == 4 and len({r['hash'] for r in rows}) == 4
+    assert all(before[h] == next(r for r in rows if r['hash'] == h) for h in before)  # untouched
+
+
+def test_an_interrupted_half_row_is_dropped_and_its_case_runs_again(tmp_path):
+    path = str(tmp_path / 'sweep.csv')
+    cols = columns_for('operating', ['C0', 'speed'])
+    cases = _cases([4000.0, 9500.0])
+    with ResultTable(path, cols) as t:
+        run_sweep(cases[:1], t, workers=1, progress=False)
+    with open(path, 'a', encoding='utf-8') as fh:
+        fh.write(case_hash(cases[1]) + ',ok,operating,2,200')      # killed mid-row
+    with ResultTable(path, cols) as t:
+        assert t.done() == {case_hash(cases[0])}
+        s = run_sweep(cases, t, workers=1, progress=False)
+    assert s['ran'] == 1
+    rows = list(csv.DictReader(open(path)))
+    assert [r['hash'] for r in rows] == [case_hash(c) for c in cases]
+    assert all(r['status'] == 'ok' for r in rows)
+
+
+def test_a_different_sweep_in_the_same_folder_is_refused(tmp_path):
+    path = str(tmp_path / 'sweep.csv')
+    ResultTable(path, columns_for('operating', ['C0'])).close()
+    with pytest.raises(RecordingError, match='another --out'):
+        ResultTable(path, columns_for('lowering', ['C0']))
+
+
+def test_a_refused_case_is_recorded_as_an_error_and_not_retried_unless_asked(tmp_path):
+    path = str(tmp_path / 'sweep.csv')
+    cols = columns_for('operating', ['base_stop.k_stop'])
+    bad = grid_cases([('base_stop.k_stop', [-5.0])], BASE)
+    with ResultTable(path, cols) as t:
+        s = run_sweep(bad, t, workers=1, progress=False)
+        assert s['errors'] == 1
+        assert 'base_stop.k_stop' in t.rows[case_hash(bad[0])]['error']
+        assert run_sweep(bad, t, workers=1, progress=False)['ran'] == 0
+        assert run_sweep(bad, t, workers=1, progress=False, retry_errors=True)['ran'] == 1
+
+
+def test_process_pool_gives_the_rows_of_the_serial_run():
+    cases = _cases([4000.0, 9500.0, 15570.0], [160.0])
+    serial = dict(run_cases(cases, workers=1, progress=False))
+    pooled = dict(run_cases(cases, workers=2, progress=False))
+    keys = [k for k in serial[0] if k.startswith('cf.')]
+    for i in range(len(cases)):
+        assert [serial[i][k] for k in keys] == [pooled[i][k] for k in keys]
+    # and the physics moved: more C0, less contact-force scatter in this short run
+    assert serial[0]['cf.std'] != serial[2]['cf.std']
+
+
+def test_dask_local_cluster_gives_the_rows_of_the_local_run():
+    distributed = pytest.importorskip('distributed')
+    cases = _cases([4000.0, 15570.0])
+    local = dict(run_cases(cases, workers=1, progress=False))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster:
+        remote = dict(run_cases(cases, scheduler=cluster.scheduler_address, progress=False))
+    keys = [k for k in local[0] if k.startswith('cf.')] + ['hash', 'status']
+    for i in range(len(cases)):
+        assert [local[i][k] for k in keys] == [remote[i][k] for k in keys]
+
+
+def test_panto_sweep_cli_writes_table_heatmap_and_resumes(tmp_path, capsys):
+    from panto_ros.cli import main
+    out = str(tmp_path / 'sw')
+    argv = ['sweep', '--param', 'C0=4000,15570', '--param', 'F_const=31,480', '--duration', str(SHORT),
+            '--out', out, '--workers', '1', '--no-progress']
+    assert main(argv) == 0
+    assert '4 run' in capsys.readouterr().out
+    for name in ('sweep.csv', 'sweep.json', 'heatmap.png'):
+        assert os.path.getsize(os.path.join(out, name)) > 0
+    assert main(argv) == 0
+    assert '4 already done, 0 run' in capsys.readouterr().out
+    assert main(argv + ['--metric', 'cf.nonsense']) == 2
+    assert 'valid: cf.mean' in capsys.readouterr().err
