@@ -163,3 +163,43 @@ def test_panto_sweep_cli_writes_table_heatmap_and_resumes(tmp_path, capsys):
     assert '4 already done, 0 run' in capsys.readouterr().out
     assert main(argv + ['--metric', 'cf.nonsense']) == 2
     assert 'valid: cf.mean' in capsys.readouterr().err
+
+
+# -- panto optimize on top of the sweep evaluation --------------------------------------------
+def test_optimise_objective_is_the_sweep_metric_plus_penalties():
+    from panto_ros.analysis.optimize import PENALTY, Objective
+    from panto_ros.sim.sweep import make_case
+    x = (9500.0, 480.0, 1.0)
+    loose = Objective(max_lowering_time=10.0, max_impact=100.0).evaluate(x)
+    row = evaluate_case(make_case('operating', case=2, speed_kmh=200.0, duration=loose_duration(),
+                                  overrides={'damper.cases.2.C0': 9500.0, 'damper.cases.2.F_const': 480.0,
+                                             'damper.cases.2.bcd_level': 1.0}))
+    assert loose['feasible'] and loose['J'] == -row['cf.share_normal']
+    tight = Objective(max_lowering_time=10.0, max_impact=0.5).evaluate(x)
+    imp = tight['lowering']['max_impact_acceleration_g']
+    assert not tight['feasible']
+    assert tight['J'] == pytest.approx(-row['cf.share_normal'] + PENALTY * (imp / 0.5 - 1.0))
+
+
+def loose_duration():
+    from panto_ros.model.params import load_params
+    return 3 * load_params().catenary.L_c / (200.0 / 3.6) + 0.002
+
+
+def test_differential_evolution_on_the_pool_takes_the_serial_path():
+    from panto_ros.analysis.optimize import Objective, optimise
+    obj = Objective(lowering_duration=2.5)
+    box = {'C0': (8000.0, 16000.0), 'F_const': (300.0, 900.0), 'bcd_level': (1.0, 3.0)}
+    a = optimise(obj, box, maxiter=1, popsize=2, seed=1, workers=1, progress=False)
+    b = optimise(obj, box, maxiter=1, popsize=2, seed=1, workers=2, progress=False)
+    assert a['x'] == b['x'] and a['evaluation']['J'] == b['evaluation']['J']
+    assert all(box[k][0] <= v <= box[k][1] for k, v in a['x'].items())
+    assert a['stats']['nfev'] >= 12
+
+
+def test_optimise_refuses_bad_bounds_and_methods():
+    from panto_ros.analysis.optimize import Objective, optimise
+    with pytest.raises(ScenarioError, match='bounds of C0'):
+        optimise(Objective(), {'C0': (5.0, 1.0), 'F_const': (1.0, 2.0), 'bcd_level': (1.0, 2.0)})
+    with pytest.raises(ScenarioError, match='valid: de, powell'):
+        optimise(Objective(), method='magic')

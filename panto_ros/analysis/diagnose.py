@@ -809,7 +809,10 @@ def main(args: argparse.Namespace) -> int:
                                               speed_kmh=args.speed, allow_partial=args.allow_partial)
         d = diagnose_pantograph(runs, args.out, seed=args.seed)
     else:
-        rec = recording.read_damper_recording(args.data, allow_partial=args.allow_partial)
+        data = args.data
+        if os.path.isdir(data) and os.path.exists(os.path.join(data, 'damper.csv')):
+            data = os.path.join(data, 'damper.csv')   # the folder `panto synth --out DIR` wrote
+        rec = recording.read_damper_recording(data, allow_partial=args.allow_partial)
         params = load_params(args.params)
         d = diagnose_damper(rec, args.out, base=args.base, case=args.case, params=params,
                             sg_window_s=args.sg_window, figures=not args.no_figures)

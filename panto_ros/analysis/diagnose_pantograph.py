@@ -62,6 +62,7 @@ Model file (``model.yaml``)
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -464,6 +465,41 @@ def _same_kinematics(p: PantographParams, q: PantographParams) -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=1)
+def table_sharing_supported() -> bool:
+    """Whether :func:`build_sharing_table` can install a table (else plain builds are used)."""
+    from panto_ros.sim.scenarios import build
+    probe = build('operating', load_params(), duration=0.01, table=False).model
+    return all(hasattr(probe, a) for a in ('_table', '_rhs', '_out', '_make_rhs', '_make_out'))
+
+
+def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
+                        speed_kmh: float | None = None, duration: float | None = None) -> Any:
+    """:func:`panto_ros.sim.scenarios.build` with a prebuilt kinematics table.
+
+    Building the dense table costs about 0.4 s, a simulation of a run 0.05-0.3 s; the table
+    depends only on geometry, masses and mounting, so a diagnosis that varies actuator and
+    damper parameters builds it once.  Pantograph offers no public way to pass a prebuilt table
+    yet (proposed to the lead: ``table: bool | KinematicsTable``), so this installs it and
+    re-makes the closures that capture it; test_diagnose_pantograph checks the result against
+    a plain build() to the last bit.
+
+    Raises
+    ------
+    ModelError
+        If ``params`` has other kinematics than the table.
+    """
+    from panto_ros.sim.scenarios import build
+    if not _same_kinematics(params, table.kin.params):
+        raise ModelError('the shared kinematics table needs the same geometry, masses, mounting')
+    setup = build(scenario, params, speed_kmh=speed_kmh, duration=duration, table=False)
+    model = setup.model
+    model._table = table
+    model._rhs = model._make_rhs()
+    model._out = model._make_out()
+    return setup
+
+
 class Replay:
     """Simulate measured runs for parameter values, with a per-run cache.
 
@@ -496,10 +532,7 @@ class Replay:
         self.c0_nominal = params.damper.active.C0
         self._build = build
         self._table = KinematicsTable(Kinematics(params))
-        probe = build('operating', params, duration=0.01, table=False).model
-        # fall back to plain (slow) builds if the Pantograph internals this relies on moved
-        self._share = all(hasattr(probe, a) for a in ('_table', '_rhs', '_out', '_make_rhs',
-                                                       '_make_out'))
+        self._share = table_sharing_supported()
         self.setups = [self._setup(r, params) for r in runs]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in runs]
         self.n_sim = 0
@@ -525,24 +558,11 @@ class Replay:
         return self.params.replace(**{self.dotted(k): float(v) for k, v in values.items()})
 
     def _setup(self, run: MeasuredRun, params: PantographParams) -> Any:
-        if not _same_kinematics(params, self.params):
-            raise ModelError('the shared kinematics table needs fixed geometry, masses, mounting')
         if not self._share:
             return self._build(run.scenario, params, speed_kmh=run.speed_kmh,
                                duration=run.duration + 2.0 * self.h)
-        setup = self._build(run.scenario, params, speed_kmh=run.speed_kmh,
-                            duration=run.duration + 2.0 * self.h, table=False)
-        model = setup.model
-        # Share the dense kinematics table (built once, about 0.4 s) instead of rebuilding it
-        # per run and per parameter set; it depends only on the kinematics, checked equal
-        # above.  Pantograph offers no public way to pass a prebuilt table yet (proposed to
-        # the lead: ``table: bool | KinematicsTable``), so install it and re-make the
-        # closures that capture it.  test_diagnose_pantograph checks the result against a
-        # plain build() to the last bit.
-        model._table = self._table
-        model._rhs = model._make_rhs()
-        model._out = model._make_out()
-        return setup
+        return build_sharing_table(run.scenario, params, self._table, speed_kmh=run.speed_kmh,
+                                   duration=run.duration + 2.0 * self.h)
 
     def affects(self, key: str, k: int) -> bool:
         """Can the fit key change the simulation of run k?"""
@@ -731,10 +751,10 @@ its secant Jacobian still serves the fine stage, which a 4 ms one does not) reac
 needle from the evidence-based start; the fine stage fits the raw residual at the replay's step.
 (A running integral of the residual is smoother still, but accumulates noise into a random walk
 that biases the fit where the signal's own integral barely varies, e.g. lowering force.)"""
-BASELINE_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 8, fresh_jac=True))
+BASELINE_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 6, fresh_jac=True))
 """The baseline (one or two parameters) is fitted more thoroughly: every candidate's gain is
 measured against it, so an unconverged baseline would flatter every candidate."""
-FTOL = 2e-3
+FTOL = 5e-3
 SCREEN_RATIO = 0.95
 """A candidate continues to the fine stage only if its coarse cost is below 0.95 of the
 refitted baseline's (a 2.5 % lower smoothed NRMSE)."""
@@ -1138,19 +1158,27 @@ def _start_lag(replay: Replay, data: _Data, base: _ModelFit, ev: dict[str, Any],
     collector height serves.  F_u is held at the static estimate from the data and C0 at its
     nominal value (see the candidate loop of :func:`diagnose_pantograph`).
     """
-    pairs = [(k, c) for k, c in data.pairs if data.runs[k].scenario == 'lowering']
-    if not pairs:
-        pairs = [(k, c) for k, c in data.pairs
-                 if data.runs[k].scenario == 'raising' and c == 'collector_height']
+    low = [(k, c) for k, c in data.pairs if data.runs[k].scenario == 'lowering']
+    rise = [(k, c) for k, c in data.pairs
+            if data.runs[k].scenario == 'raising' and c == 'collector_height']
     start = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal, **ev['initial']}
-    if not pairs:
-        return start
-    pre = _fit_model(replay, data, 'actuator_lag/pre-fit', list(CANDIDATES['actuator_lag'].params),
-                     ev['initial'], {'actuator.F_u': F_u0}, stages=(_Stage(0.0, 4.0, 8),),
-                     pairs=pairs, score=False)
-    ev['prefit'] = {'pairs': [f'{data.runs[k].label} {c}' for k, c in pairs],
-                    'values': {k: pre.values[k] for k in pre.keys}, 'n_sim': pre.n_sim}
-    start.update({k: pre.values[k] for k in pre.keys})
+    specs = list(CANDIDATES['actuator_lag'].params)
+    guess = dict(ev['initial'])
+    steps = []
+    # 1: lowering alone (robust: single minimum); 2: with the raising height, whose lift-off
+    # time pins down the other combination of tau and dead time (a slow lag makes the raising
+    # contact force a needle a few 10 ms wide that only a start this close can reach)
+    for pairs in (low, low + rise) if low else (rise,):
+        if not pairs or (steps and pairs == steps[-1][0]):
+            continue
+        pre = _fit_model(replay, data, 'actuator_lag/pre-fit', specs, guess,
+                         {'actuator.F_u': F_u0}, stages=(_Stage(0.0, 2.0, 8, mu0=1e-3),),
+                         pairs=pairs, score=False)
+        guess = {k: pre.values[k] for k in pre.keys}
+        steps.append((pairs, dict(guess), pre.n_sim))
+    ev['prefit'] = [{'pairs': [f'{data.runs[k].label} {c}' for k, c in pairs], 'values': vals,
+                     'n_sim': n} for pairs, vals, n in steps]
+    start.update(guess)
     return start
 
 

@@ -348,7 +348,8 @@ def assess(results: Mapping[str, Any], params: Any) -> list[Finding]:
                            'At standstill our second mode is the head on its suspension and the wire '
                            '(about 8 Hz with k_h = 7000 N/m, m_h = 7.2 kg); 5.13 Hz appears in our runs only '
                            'when moving, as the dropper passing frequency at 200 km/h (Fig. 12b)'))
-    F.append(_freq_finding(results, '3.3.1 Pulse responses', 'the collector height after a wire-height pulse (Fig. 10b)',
+    F.append(_freq_finding(results, '3.3.1 Pulse responses',
+                           'the collector height after a wire-height pulse (Fig. 10b)',
                            'displacement_pulse', 'y_h', PAPER_FREQS['displacement_pulse.y_h']))
     for key, sig, f0, what in (('force_pulse', 'F_c', 2.6, 'contact force (Fig. 9b)'),
                                ('displacement_pulse', 'y_h', 2.6, 'collector height (Fig. 10b)')):
@@ -653,7 +654,8 @@ def write_figures(results: Mapping[str, Any], params: Any, out: str) -> list[str
     P.append(figures.time_panels([{'curves': mo, 'ylabel': 'Vertical momentum [kg m/s]'}],
                                  j(out, 'fig18_vertical_momentum.png'),
                                  title='Fig. 18: vertical momentum of links and head when lowering',
-                                 psd_panel={'curves': mo, 'unit': '(kg m/s)^2/Hz', 'fmax': 10, 'fmin': 0.15, 'log': True,
+                                 psd_panel={'curves': mo, 'unit': '(kg m/s)^2/Hz', 'fmax': 10, 'fmin': 0.15,
+                                            'log': True,
                                             'paper_freqs': PAPER_FREQS['lowering.momentum']}))
     lo = {f'Case {c}': results[f'lowering/{c}']['metrics']['lowering'] for c in CASES}
     P.append(figures.index_bars(lo, [('stack', 'Lowering time t1 + t2 [s]'),

@@ -34,7 +34,7 @@ RUN_SETS: dict[str, tuple[tuple[str, float, float], ...]] = {
     'standard': (('raising', 0.0, 8.0), ('lowering', 0.0, 5.0), ('operating', 120.0, 5.0),
                  ('operating', 160.0, 5.0), ('operating', 200.0, 5.0)),
     'three': (('raising', 0.0, 8.0), ('operating', 200.0, 5.0), ('lowering', 0.0, 5.0)),
-    'short': (('raising', 0.0, 6.0), ('operating', 200.0, 3.0), ('lowering', 0.0, 4.0)),
+    'short': (('raising', 0.0, 5.0), ('operating', 200.0, 2.5), ('lowering', 0.0, 3.5)),
 }
 """Run sets: ``standard`` (the full programme), ``three`` (one run per phase), ``short``."""
 
@@ -184,6 +184,9 @@ def synth_pantograph(effect: str, size: float | Mapping[str, float] | None, seed
     """
     import yaml
 
+    from panto_ros.analysis.diagnose_pantograph import (build_sharing_table,
+                                                        table_sharing_supported)
+    from panto_ros.model.kinematics import Kinematics, KinematicsTable
     from panto_ros.sim.runner import run as run_sim
     from panto_ros.sim.scenarios import build
     params = params or load_params()
@@ -206,11 +209,15 @@ def synth_pantograph(effect: str, size: float | Mapping[str, float] | None, seed
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     rng = np.random.default_rng(seed)
+    table = KinematicsTable(Kinematics(truth)) if table_sharing_supported() else None
     paths, index = [], []
     for k, (sc, v, dur) in enumerate(specs):
         if sc not in ('raising', 'operating', 'lowering'):
             raise ScenarioError(f'run {k}: scenario {sc!r}; valid: raising, operating, lowering')
-        setup = build(sc, truth, speed_kmh=v, duration=dur + 2.0 * h)
+        if table is not None:
+            setup = build_sharing_table(sc, truth, table, speed_kmh=v, duration=dur + 2.0 * h)
+        else:
+            setup = build(sc, truth, speed_kmh=v, duration=dur + 2.0 * h)
         res = run_sim(setup, None, h=h)
         t = np.arange(int(round(dur * rate))) / rate
         cols = {'t': t, 'speed_kmh': np.full(t.size, v)}
