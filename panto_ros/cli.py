@@ -42,6 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--duration', type=float, default=None, help='simulated time [s] (default: scenario)')
     p.add_argument('--out', default=None, help='output folder for series.csv and metrics.json')
     p.add_argument('--params', default=None, help='parameter file (default: config/pantograph.yaml)')
+    p.add_argument('--model', default=None,
+                   help='pantograph model file from panto diagnose --level pantograph (parameter overrides)')
     p.add_argument('--method', default='ode3', help='integrator: ode3 | rk4 | euler')
     p.add_argument('--step', type=float, default=1e-3, help='step [s] (default 0.001)')
     p.add_argument('--coupling', default='sampled', choices=('sampled', 'internal'),
@@ -68,6 +70,9 @@ def main_run(args: argparse.Namespace) -> int:
     if args.case is not None:
         _check_choice(args.case, sorted(params.damper.cases), 'case')
         params = load_params(args.params, case=args.case)
+    if args.model:
+        from panto_ros.analysis.diagnose_pantograph import load_pantograph_model
+        params = load_pantograph_model(args.model, params)
     if args.damper is not None and args.damper not in DAMPERS and not os.path.exists(args.damper):
         raise PantoError(f'unknown damper {args.damper!r}; valid: {", ".join(DAMPERS)} '
                          'or a model file written by panto diagnose')
