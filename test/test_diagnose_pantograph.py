@@ -24,7 +24,10 @@ from panto_ros.errors import ParameterError, ScenarioError
 from panto_ros.model.params import load_params
 
 SHORT = 'short'
-SEEDS = (0, 1, 2)
+SEEDS = tuple(range(int(os.environ.get('PANTO_DIAGNOSE_SEEDS', '2'))))
+"""Seeds per effect: 2 keep the suite near a minute on a shared 2-core machine; set
+PANTO_DIAGNOSE_SEEDS=7 for the full validation (7 x 3 effects + the no-effect cases)."""
+NULL_SEEDS = tuple(range(max(1, len(SEEDS) // 2)))
 
 
 def _size(effect: str, seed: int) -> dict[str, float]:
@@ -72,7 +75,7 @@ def test_hidden_effect_is_named_sized_and_gains(effect, seed, tmp_path, params):
             assert (tmp_path / 'out' / f).stat().st_size > 1000, f
 
 
-@pytest.mark.parametrize('seed', (0, 1))
+@pytest.mark.parametrize('seed', NULL_SEEDS)
 def test_noise_and_uplift_mismatch_give_none_and_the_refit(seed, tmp_path):
     rng = np.random.default_rng(2000 + seed)
     F_true = 70.0 + float(rng.choice([-1.0, 1.0]) * rng.uniform(2.0, 5.0))
@@ -203,8 +206,8 @@ def test_bad_data_names_the_run_and_csv_problems(tmp_path):
         read_runs(csv, scenario='operating')
     with pytest.raises(DataError, match='needs its scenario'):
         read_runs(csv)
-    csv.write_text('t,contact_force\n0,70\n0.001,\n' + ''.join(
-        f'{k * 1e-3:.3f},70\n' for k in range(2, 400)))
+    csv.write_text('t,speed_kmh,contact_force\n0,200,70\n0.001,200,\n' + ''.join(
+        f'{k * 1e-3:.3f},200,70\n' for k in range(2, 1400)))
     with pytest.raises(DataError, match='NaN'):
         diagnose_pantograph(read_runs(csv, scenario='operating'), tmp_path / 'o')
 

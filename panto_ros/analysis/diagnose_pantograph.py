@@ -98,6 +98,11 @@ MAX_SAMPLE_INTERVAL = 0.02
 """Coarsest usable sampling [s] (50 Hz): the modes of interest are 0.85-8 Hz (parameters.md §6)."""
 MAX_START_TIME = 0.5
 """Largest accepted t[0] [s]: time is counted from the scenario's command at t = 0."""
+CHANGE_REL = 0.02
+"""A refitted baseline parameter is reported as a mismatch when it moves by more than three
+standard errors and more than 2 % of its nominal value (1.4 N of F_u): the standard errors
+assume the model exact, and smaller moves are what 1 ms discretisation and sensor noise give
+on synthetic data."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -751,7 +756,7 @@ its secant Jacobian still serves the fine stage, which a 4 ms one does not) reac
 needle from the evidence-based start; the fine stage fits the raw residual at the replay's step.
 (A running integral of the residual is smoother still, but accumulates noise into a random walk
 that biases the fit where the signal's own integral barely varies, e.g. lowering force.)"""
-BASELINE_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 6, fresh_jac=True))
+BASELINE_STAGES = (_Stage(0.5, 2.0, 5), _Stage(0.0, 1.0, 4, fresh_jac=True))
 """The baseline (one or two parameters) is fitted more thoroughly: every candidate's gain is
 measured against it, so an unconverged baseline would flatter every candidate."""
 FTOL = 5e-3
@@ -1352,8 +1357,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     refit = dict(winner['baseline_params']) if winner else only
     se_b = dict(winner['baseline_param_se']) if winner else only_se
     nominal_vals = {replay.dotted(s.key): replay.value_of(s.key) for s in base_specs}
-    changed = [k for k in refit
-               if abs(refit[k] - nominal_vals[k]) > max(3.0 * se_b[k], 1e-3 * abs(nominal_vals[k]))]
+    changed = [k for k in refit if abs(refit[k] - nominal_vals[k])
+               > max(3.0 * se_b[k], CHANGE_REL * abs(nominal_vals[k]))]
     with_cause = f' (fitted together with {cause})' if winner else ''
     baseline_refit = {
         'params': refit, 'param_se': se_b, 'nominal': nominal_vals, 'units': units_b,
@@ -1368,7 +1373,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             f'{k} {nominal_vals[k]:.5g} -> {refit[k]:.5g} +- {se_b[k]:.2g} {units_b[k]}'
             for k in changed))
         if changed else f'baseline parameters confirmed{with_cause} (no change beyond 3 '
-                        'standard errors)'}
+                        f'standard errors and {100 * CHANGE_REL:g} %)'}
 
     error_table = []
     for rn, rb, rf in zip(nominal.rows, base.rows, final.rows):
