@@ -30,7 +30,7 @@ setup(
     ] + _tree('config'),
     python_requires='>=3.10',
     # Floors are the versions Ubuntu 24.04 (ROS 2 Jazzy) and Debian 12 ship as apt packages.
-    install_requires=['numpy>=1.24', 'scipy>=1.10', 'pyyaml>=5.4', 'matplotlib>=3.6'],
+    install_requires=['numpy>=1.24', 'scipy>=1.10', 'pyyaml>=5.4', 'matplotlib>=3.6', 'tqdm>=4.60'],
     extras_require={
         'dds': ['cyclonedds>=0.10.2'],
         'bag': ['rosbags>=0.11', 'mcap>=1.1'],

@@ -24,10 +24,10 @@ from panto_ros.errors import ParameterError, ScenarioError
 from panto_ros.model.params import load_params
 
 SHORT = 'short'
-SEEDS = tuple(range(int(os.environ.get('PANTO_DIAGNOSE_SEEDS', '2'))))
-"""Seeds per effect: 2 keep the suite near a minute on a shared 2-core machine; set
-PANTO_DIAGNOSE_SEEDS=7 for the full validation (7 x 3 effects + the no-effect cases)."""
-NULL_SEEDS = tuple(range(max(1, len(SEEDS) // 2)))
+SEEDS = tuple(range(int(os.environ.get('PANTO_DIAGNOSE_SEEDS', '3'))))
+"""Seeds per effect: 3 keep the suite near a minute on a shared 2-core machine; set
+PANTO_DIAGNOSE_SEEDS=7 for the full validation (7 x 3 effects + 4 no-effect cases)."""
+NULL_SEEDS = tuple(range(max(2, len(SEEDS) // 2)))
 
 
 def _size(effect: str, seed: int) -> dict[str, float]:
@@ -51,9 +51,8 @@ def test_hidden_effect_is_named_sized_and_gains(effect, seed, tmp_path, params):
     size = _size(effect, seed)
     truth = effect_values(effect, size)
     synth_pantograph(effect, size, seed, tmp_path / 'data', runs=SHORT)
-    figures = effect == 'actuator_lag' and seed == 0
     res = diagnose_pantograph(read_runs(tmp_path / 'data'), tmp_path / 'out', seed=seed,
-                              figures=figures)
+                              figures=False)
     assert res['cause'] == effect, res['ranking']
     for key, value in truth.items():
         assert res['params'][key] == pytest.approx(value, rel=0.25), (key, res['params'])
@@ -69,16 +68,26 @@ def test_hidden_effect_is_named_sized_and_gains(effect, seed, tmp_path, params):
         on_disk = json.load(fh)
     assert on_disk['cause'] == effect and on_disk['level'] == 'pantograph'
     assert {d['name'] for d in on_disk['ranking']} == set(dp.CANDIDATES)
-    if figures:
-        for f in ('overlay.png', 'residuals.png', 'residual_psd.png', 'error_table.png',
-                  'report.md'):
-            assert (tmp_path / 'out' / f).stat().st_size > 1000, f
+
+
+def test_report_and_figures_are_written(tmp_path):
+    """One operating run, one candidate: the cheapest diagnosis that writes every output."""
+    synth_pantograph('aero_uplift', 0.001, 3, tmp_path / 'data', runs=[('operating', 200.0, 2.5)])
+    res = diagnose_pantograph(read_runs(tmp_path / 'data'), tmp_path / 'out',
+                              candidates=['aero_uplift'])
+    for f in ('overlay.png', 'residuals.png', 'residual_psd.png', 'error_table.png',
+              'report.md', 'diagnosis.json', 'model.yaml'):
+        assert (tmp_path / 'out' / f).stat().st_size > 500, f
+        assert f in res['files']
+    report = (tmp_path / 'out' / 'report.md').read_text(encoding='utf-8')
+    assert 'aero_uplift' in report and 'Error table' in report
+    assert res['error_table'][0]['channel'] == 'contact_force'
 
 
 @pytest.mark.parametrize('seed', NULL_SEEDS)
 def test_noise_and_uplift_mismatch_give_none_and_the_refit(seed, tmp_path):
     rng = np.random.default_rng(2000 + seed)
-    F_true = 70.0 + float(rng.choice([-1.0, 1.0]) * rng.uniform(2.0, 5.0))
+    F_true = 70.0 + (-1.0) ** seed * float(rng.uniform(2.0, 5.0))   # both signs
     synth_pantograph('none', None, seed, tmp_path / 'data', runs=SHORT, mismatch={'F_u': F_true})
     res = diagnose_pantograph(read_runs(tmp_path / 'data'), tmp_path / 'out', seed=seed,
                               figures=False)
@@ -94,7 +103,11 @@ def test_noise_and_uplift_mismatch_give_none_and_the_refit(seed, tmp_path):
 
 
 def test_replay_shares_the_table_without_changing_the_result(params):
-    """The replay's fast path (shared kinematics table) equals a plain build + run."""
+    """The replay's fast path (shared kinematics table) equals a plain build + run.
+
+    To rounding only: replace() passes the angles through degrees, so a fresh table differs
+    from the shared one in the last bits.
+    """
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
     t = np.arange(1500) * 1e-3
@@ -111,9 +124,10 @@ def test_replay_shares_the_table_without_changing_the_result(params):
     p = params.replace(**{rp.dotted(k): v for k, v in values.items()})
     for k, r in enumerate(runs):
         ref = run(build(r.scenario, p, speed_kmh=r.speed_kmh, duration=r.duration + 2e-3), h=1e-3)
-        np.testing.assert_array_equal(sims[k]['contact_force'], np.interp(t, ref['t'], ref['F_c']))
-        np.testing.assert_array_equal(sims[k]['collector_height'],
-                                      np.interp(t, ref['t'], ref['y_h']))
+        np.testing.assert_allclose(sims[k]['contact_force'], np.interp(t, ref['t'], ref['F_c']),
+                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(sims[k]['collector_height'],
+                                   np.interp(t, ref['t'], ref['y_h']), rtol=1e-12, atol=1e-12)
     # parameters that cannot affect a run are not re-simulated (cache): aero at 0 km/h
     n = rp.n_sim
     rp.simulate({**values, 'actuator.aero_c2': 0.002})

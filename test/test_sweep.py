@@ -59,13 +59,15 @@ def test_latin_hypercube_sample_is_stratified_and_reproducible():
     assert [int((x - 4000.0) // 1500.0) for x in v] == list(range(8))
 
 
-def test_cached_kinematics_table_gives_bit_identical_runs():
+def test_shared_kinematics_table_gives_bit_identical_runs():
+    from panto_ros.model.kinematics import Kinematics, KinematicsTable
     from panto_ros.model.params import load_params
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
     p = load_params(case=3)
-    a = run(build('lowering', p, duration=1.5))
-    fast_setup('lowering', p, duration=0.01)                  # fills the cache
+    fresh = KinematicsTable(Kinematics(p))                    # built here, not shared
+    a = run(build('lowering', p, duration=1.5, table=fresh))
+    fast_setup('lowering', p, duration=0.01)                  # fills the shared cache
     b = run(fast_setup('lowering', p, duration=1.5))          # uses it
     assert all(np.array_equal(a.series[k], b.series[k]) for k in a.series)
 

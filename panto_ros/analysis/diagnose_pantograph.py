@@ -487,7 +487,7 @@ def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
     damper parameters builds it once.  Pantograph offers no public way to pass a prebuilt table
     yet (proposed to the lead: ``table: bool | KinematicsTable``), so this installs it and
     re-makes the closures that capture it; test_diagnose_pantograph checks the result against
-    a plain build() to the last bit.
+    a plain build() (equal to rounding).
 
     Raises
     ------

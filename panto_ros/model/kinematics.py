@@ -280,3 +280,23 @@ class KinematicsTable:
             return -self.kin.eval(alpha).k10
         c = self.cells[i]
         return c[14] + (u - i) * c[15]
+
+
+_TABLES: dict[tuple, KinematicsTable] = {}
+_TABLES_MAX = 8
+
+
+def shared_table(kin: Kinematics, n: int = 40001) -> KinematicsTable:
+    """The :class:`KinematicsTable` for this geometry, mass set and mounting, built once.
+
+    Building a table costs about 0.4 s (n exact evaluations), more than a 20 s run; every model
+    with the same kinematic parameters (all damper cases, speeds and scenarios) shares one.
+    """
+    p = kin.params
+    key = (p.geometry, p.masses, p.mounting, n)
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) >= _TABLES_MAX:
+            _TABLES.pop(next(iter(_TABLES)))
+        table = _TABLES[key] = KinematicsTable(kin, n)
+    return table

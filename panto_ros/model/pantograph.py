@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from panto_ros.model.kinematics import Kinematics, KinematicsTable
+from panto_ros.model.kinematics import Kinematics, KinematicsTable, shared_table
 from panto_ros.model.params import G, PantographParams
 
 State = tuple  # (alpha, alpha_dot, y_h, y_h_dot)
@@ -72,17 +72,23 @@ class Pantograph:
         External vertical force on the head F_ext(t) [N] (force-pulse scenario).
     dy_c : callable, optional
         Wire-height disturbance dy_c(t) [m] (displacement-pulse scenario).
-    table : bool
-        Use the dense kinematics table (fast) instead of the exact evaluation.
+    table : bool or KinematicsTable
+        Use the dense kinematics table (fast; shared between models of the same kinematics, see
+        :func:`~panto_ros.model.kinematics.shared_table`) instead of the exact evaluation, or
+        this table.
     """
 
     def __init__(self, params: PantographParams, y_c: float, speed: float = 0.0,
                  command: ActuatorCommand | None = None,
                  F_ext: Optional[Callable[[float], float]] = None,
-                 dy_c: Optional[Callable[[float], float]] = None, table: bool = True) -> None:
+                 dy_c: Optional[Callable[[float], float]] = None,
+                 table: bool | KinematicsTable = True) -> None:
         self.params = params
         self.kin = Kinematics(params)
-        self._table = KinematicsTable(self.kin) if table else None
+        if isinstance(table, KinematicsTable):
+            self._table = table
+        else:
+            self._table = shared_table(self.kin) if table else None
         h, a, b = params.head, params.actuator, params.base_stop
         self.m_h, self.k_h, self.c_h, self.l_h = h.m_h, h.k_h, h.c_h, h.l_h
         self.F_u = a.F_u
@@ -184,33 +190,40 @@ class Pantograph:
 
         return rhs
 
-    def _make_out(self) -> Callable[[float, State, State, float, float], tuple]:
-        """Closure building the output row of :class:`~panto_ros.sim.stepper.Sample`."""
+    def _make_out(self) -> Callable[..., tuple]:
+        """Closure building the output row of :class:`~panto_ros.sim.stepper.Sample`.
+
+        ``out(t, y, dy, F_d, k_c, pr)`` takes ``pr = out.probe(alpha)``, the kinematic
+        quantities (y_e, k4, s, k5, dk4/dalpha) at the state's alpha, which the stepper computes
+        once per step and also uses for the damper kinematics of the next step.
+        """
         y_c0, dy_c = self.y_c, self.dy_c
         tab = self._table
         lookup, dk4 = self.lookup, self.dk4
+        if tab is not None:
+            cells, a0, inv_da, n_last = tab.cells, tab.a0, tab.inv_da, tab.n - 1
 
-        def out(t: float, y: State, dy: State, F_d: float, k_c: float) -> tuple:
-            alpha, w, y_h, v_h = y
+        def probe(alpha: float) -> tuple:
             if tab is not None:
-                u = (alpha - tab.a0) * tab.inv_da
+                u = (alpha - a0) * inv_da
                 i = int(u)
-                if u >= 0.0 and i < tab.n - 1:
-                    cl = tab.cells[i]
+                if u >= 0.0 and i < n_last:
+                    cl = cells[i]
                     r = u - i
-                    y_e, k4, s, k5 = cl[0] + r * cl[1], cl[2] + r * cl[3], cl[4] + r * cl[5], cl[6] + r * cl[7]
-                    d4 = cl[14] + r * cl[15]
-                else:
-                    y_e, k4, s, k5 = lookup(alpha)[:4]
-                    d4 = dk4(alpha)
-            else:
-                y_e, k4, s, k5 = lookup(alpha)[:4]
-                d4 = dk4(alpha)
+                    return (cl[0] + r * cl[1], cl[2] + r * cl[3], cl[4] + r * cl[5],
+                            cl[6] + r * cl[7], cl[14] + r * cl[15])
+            y_e, k4, s, k5 = lookup(alpha)[:4]
+            return (y_e, k4, s, k5, dk4(alpha))
+
+        def out(t: float, y: State, dy: State, F_d: float, k_c: float, pr: tuple) -> tuple:
+            alpha, w, y_h, v_h = y
+            y_e, k4, s, k5, d4 = pr
             pen = y_h - y_c0 if dy_c is None else y_h - y_c0 - dy_c(t)
             F_c = k_c * pen if pen > 0.0 else 0.0
             return (t, alpha, w, dy[1], y_e, k4 * w, k4 * dy[1] + d4 * w * w, y_h, v_h, dy[3],
                     F_c, F_d, k_c, s, k5 * w)
 
+        out.probe = probe  # type: ignore[attr-defined]
         return out
 
     def dk4(self, alpha: float) -> float:

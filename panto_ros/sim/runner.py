@@ -66,12 +66,20 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
     if coupling == 'sampled':
         kin = stepper.damper_kinematics
         step = stepper.step
-        dstep = model.step
         k_c = cat.k_c
-        for _ in range(n_steps):
-            t = stepper.t
-            _, _, x, x_dot = kin()
-            append(step(dstep(t, x, x_dot, temp), k_c(t)))
+        h, t0 = stepper.h, stepper.t0
+        if model.stateful:
+            dstep = model.step
+            for n in range(n_steps):
+                t = t0 + n * h
+                _, _, x, x_dot = kin()
+                append(step(dstep(t, x, x_dot, temp), k_c(t)))
+        else:                                   # stateless: the force law directly
+            force = model.force
+            for n in range(n_steps):
+                t = t0 + n * h
+                _, _, x, x_dot = kin()
+                append(step(force(x, x_dot, temp), k_c(t)))
     else:
         for _ in range(n_steps):
             append(stepper.step_internal(model, cat.k_c, temp))

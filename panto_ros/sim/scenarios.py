@@ -121,7 +121,7 @@ def _pulse(p: Mapping[str, Any]) -> Callable[[float], float]:
 
 
 def build(scenario: Scenario | str, params: PantographParams, *, speed_kmh: float | None = None,
-          duration: float | None = None, table: bool = True) -> Setup:
+          duration: float | None = None, table: Any = True) -> Setup:
     """Model, catenary and initial state for a scenario.
 
     The wire height y_c is chosen so that the collector rests at ``wire_collector_height`` with

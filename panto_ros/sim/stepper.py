@@ -82,6 +82,9 @@ class CoupledStepper:
         self._row: tuple | None = None
         self._rhs = model._rhs
         self._out = model._out
+        self._probe = model._out.probe
+        self._pr = self._probe(self.y[0])      # kinematics at the current state, once per step
+        self._s0 = model.params.damper.s0
         self._ode3 = method == 'ode3'
 
     @property
@@ -91,8 +94,9 @@ class CoupledStepper:
 
     def damper_kinematics(self) -> tuple[float, float, float, float]:
         """(s [m], s_dot [m/s], x [m], x_dot [m/s]) at the current state (Eqs. 10, 43)."""
-        s, s_dot = self.model.damper_kinematics(self.y)
-        return s, s_dot, s - self.model.params.damper.s0, s_dot
+        s = self._pr[2]
+        s_dot = self._pr[3] * self.y[1]
+        return s, s_dot, s - self._s0, s_dot
 
     def step(self, F_d: float, k_c: float) -> tuple:
         """Advance one step with F_d [N] and k_c [N/m] held; return the outputs at its start.
@@ -128,9 +132,10 @@ class CoupledStepper:
         if not (isfinite(y_new[0]) and isfinite(y_new[1]) and isfinite(y_new[2])
                 and isfinite(y_new[3])):
             raise ModelError(f'state became non-finite at t = {t:.4f} s (F_d = {F_d}, k_c = {k_c})')
-        row = self._out(t, y, k1, F_d, k_c)
+        row = self._out(t, y, k1, F_d, k_c, self._pr)
         self._row = row
         self.y = y_new
+        self._pr = self._probe(y_new[0])
         self.n = n + 1
         return row
 
@@ -158,7 +163,8 @@ class CoupledStepper:
         y_new = integ(f, t, y, self.h)
         if not all(math.isfinite(v) for v in y_new):
             raise ModelError(f'state became non-finite at t = {t:.4f} s')
-        self._row = self._out(t, y, k1, F_d, k_c)
+        self._row = self._out(t, y, k1, F_d, k_c, self._pr)
         self.y = y_new
+        self._pr = self._probe(y_new[0])
         self.n += 1
         return self._row

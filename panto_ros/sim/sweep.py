@@ -73,48 +73,12 @@ def _base_params(params_file: str | None) -> Any:
     return load_params(params_file)
 
 
-_TABLES: dict[tuple, Any] = {}
-
-
-def _table_key(params: Any) -> tuple:
-    return (dataclasses.astuple(params.geometry), dataclasses.astuple(params.masses),
-            dataclasses.astuple(params.mounting))
-
-
 def fast_setup(scenario: Any, params: Any, **kwargs: Any) -> Any:
-    """:func:`panto_ros.sim.scenarios.build` with the kinematics table cached per process.
-
-    Building the dense table costs ~0.5 s, more than a 20 s operating run; it depends only on
-    the geometry, masses and mounting, which a damper or speed sweep does not change.  The
-    set-up is built without a table and the cached one attached (the numbers are identical:
-    same table, same lookups; checked in ``test_sweep``).
-    """
-    from panto_ros.model.kinematics import KinematicsTable
+    """:func:`panto_ros.sim.scenarios.build`; the kinematics table (about 0.4 s to build, more
+    than a 20 s run) is shared per process by :func:`panto_ros.model.kinematics.shared_table`,
+    since a damper or speed sweep does not change geometry, masses or mounting."""
     from panto_ros.sim.scenarios import build
-    setup = build(scenario, params, table=False, **kwargs)
-    key = _table_key(params)
-    table = _TABLES.get(key)
-    if table is None:
-        if len(_TABLES) >= 4:
-            _TABLES.clear()
-        table = _TABLES[key] = KinematicsTable(setup.model.kin)
-    _attach_table(setup.model, table)
-    return setup
-
-
-def _attach_table(model: Any, table: Any) -> None:
-    """Give a Pantograph built with ``table=False`` a ready table.
-
-    Pantograph keeps its table in ``_table`` and inlines it into the closures ``_rhs``/``_out``
-    built at construction; both are rebuilt here, which is exactly what ``table=True`` does.
-    (Private API: ``test_sweep`` checks the result is bit-identical to a normal build; a public
-    ``Pantograph(table=<KinematicsTable>)`` would make this official -- asked of the lead.)
-    """
-    model._table = table
-    if hasattr(model, '_make_rhs'):
-        model._rhs = model._make_rhs()
-    if hasattr(model, '_make_out'):
-        model._out = model._make_out()
+    return build(scenario, params, **kwargs)
 
 
 @lru_cache(maxsize=8)
