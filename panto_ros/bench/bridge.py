@@ -38,7 +38,7 @@ import math
 import threading
 from typing import Any, Mapping
 
-from panto_ros.bench.canio import BusConfig, CanEndpoint, Throttle
+from panto_ros.bench.canio import BusConfig, CanEndpoint, EndpointOwner, Throttle
 from panto_ros.bench.codec import (
     COUNTER_MODULO, FAULT_SIGNALS, PROTOCOL_VERSION, BenchCodec, BenchState, CmdMode,
     DecodedFrame, EstopReason, FrameError, HostState, RxMonitor, TxCounters,
@@ -203,7 +203,7 @@ def _smoothstep(u: float) -> tuple[float, float]:
     return u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
 
 
-class BenchBridge:
+class BenchBridge(EndpointOwner):
     """Host-side bench bridge: safety, watchdogs, soft start, delay measurement/compensation.
 
     All methods except :meth:`trigger_estop` must be called from one thread (the control loop).
@@ -336,34 +336,15 @@ class BenchBridge:
             self._dt, p['compensation.order'], p['compensation.max_delay_s'],
             p['compensation.delay_rate_s_per_s'], p['compensation.accel_filter_s'])
 
+    _what = 'bench bridge'
+
     def close(self) -> None:
         """Stop the notifier and shut the bus down (idempotent); state UNCONFIGURED.
 
         No further frame is sent: the bench's command watchdog then stops it.
         """
-        endpoint, self._endpoint = self._endpoint, None
         self._state = BridgeState.UNCONFIGURED
-        if endpoint is not None:
-            endpoint.close()
-
-    def __enter__(self) -> BenchBridge:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    @property
-    def endpoint(self) -> CanEndpoint:
-        """The open CAN endpoint.
-
-        Raises
-        ------
-        BenchOperationError
-            If not configured (or closed).
-        """
-        if self._endpoint is None:
-            raise BenchOperationError('bench bridge is not configured (or closed)')
-        return self._endpoint
+        super().close()
 
     # ---- operator actions ----------------------------------------------------------------------
 

@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import can
 
-from panto_ros.errors import BenchInitializationError
+from panto_ros.errors import BenchInitializationError, BenchOperationError
 
 _log = logging.getLogger(__name__)
 
@@ -300,3 +300,39 @@ def run_periodic(step: Callable[[float], Any], period_s: float, stop: threading.
         if remaining > 0:
             sleep(remaining)
     return stats
+
+
+class EndpointOwner:
+    """Lifecycle shared by the bridge and the emulator: one CAN endpoint, closed idempotently.
+
+    Subclasses set ``_endpoint`` when configured and ``_what`` (for error messages); usable as a
+    context manager.
+    """
+
+    _endpoint: CanEndpoint | None = None
+    _what = 'CAN device'
+
+    def close(self) -> None:
+        """Stop the notifier and shut the bus down (idempotent)."""
+        endpoint, self._endpoint = self._endpoint, None
+        if endpoint is not None:
+            endpoint.close()
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def endpoint(self) -> CanEndpoint:
+        """The open CAN endpoint.
+
+        Raises
+        ------
+        BenchOperationError
+            If not configured (or closed).
+        """
+        if self._endpoint is None:
+            raise BenchOperationError(f'{self._what} is not configured (or closed)')
+        return self._endpoint

@@ -43,7 +43,7 @@ import signal
 import threading
 from typing import Any, Mapping, Sequence
 
-from panto_ros.bench.canio import BusConfig, CanEndpoint, LoopStats, Throttle, run_periodic
+from panto_ros.bench.canio import BusConfig, CanEndpoint, EndpointOwner, LoopStats, Throttle, run_periodic
 from panto_ros.bench.codec import (
     FAULT_SIGNALS, PROTOCOL_VERSION, BenchCodec, BenchState, CmdMode, DecodedFrame, EstopReason,
     RxMonitor, TxCounters,
@@ -180,7 +180,7 @@ class SecondOrderActuator:
         self.v = phi[2] * e + phi[3] * self.v
 
 
-class BenchEmulator:
+class BenchEmulator(EndpointOwner):
     """The emulated bench: protocol, state machine, actuator, damper, sensors, watchdog.
 
     Typical use::
@@ -297,30 +297,7 @@ class BenchEmulator:
         self.monitor = RxMonitor(self.codec, ('HOST_CMD', 'HOST_HEARTBEAT', 'HOST_ESTOP'),
                                  self.p['watchdog.max_counter_delta'])
 
-    def close(self) -> None:
-        """Stop the notifier and shut the bus down (idempotent)."""
-        endpoint, self._endpoint = self._endpoint, None
-        if endpoint is not None:
-            endpoint.close()
-
-    def __enter__(self) -> BenchEmulator:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    @property
-    def endpoint(self) -> CanEndpoint:
-        """The open CAN endpoint.
-
-        Raises
-        ------
-        BenchOperationError
-            If not configured or closed.
-        """
-        if self._endpoint is None:
-            raise BenchOperationError('bench emulator is not configured (or closed)')
-        return self._endpoint
+    _what = 'bench emulator'
 
     # ---- local operator inputs (thread-safe) -----------------------------------------------------
 
