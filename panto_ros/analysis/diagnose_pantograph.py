@@ -39,10 +39,29 @@ Procedure (:func:`diagnose_pantograph`)
 Scores
 ------
 The residual of run r, channel c is ``e = simulated - measured``; its NRMSE is
-``RMS(e) / std(measured)`` over the held-out samples (:func:`~panto_ros.analysis.fitting.nrmse`,
-std over the whole run so that training and held-out use the same scale).  The total NRMSE
-is the RMS over the (run, channel) pairs, each pair weighted equally; the fits minimise the
-same quantity over the training samples.
+``RMS(e) / std(measured)`` over the held-out samples -- as
+:func:`~panto_ros.analysis.fitting.nrmse`, but with the std of the whole run, so that training
+and held-out parts share a scale (a held-out block of a raising run may hold only the steady
+contact).  The total NRMSE is the RMS over the (run, channel) pairs, each pair weighted equally;
+the fits minimise the same quantity over the training samples.  ``gain = 1 - after / before``
+with *before* the refitted baseline and *after* the named extension (both held out).
+
+Fitting (why it looks the way it does)
+--------------------------------------
+A simulation of a run costs 0.05-0.3 s, so each fit is a bounded Levenberg-Marquardt with one
+forward-difference Jacobian and Broyden updates (:func:`_fit_model`), whose difference columns
+re-simulate only the runs a parameter can affect (:meth:`Replay.affects`: ``aero_c2`` nothing
+at 0 km/h, tau and dead time nothing in operation).  The raising contact force has sharp
+impacts that make the raw cost a needle a few 10 ms wide in every timing parameter (dead time,
+tau, friction, F_u); hence (a) a coarse stage on residuals averaged over 0.5 s, at a 2 ms step,
+before the fine stage (:data:`FIT_STAGES`); (b) starts from the data, not from a baseline that
+has absorbed the effect: the static uplift held at rest, the nominal C0, and per candidate the
+evidence (regression of the mean force on v^2 for ``aero_uplift``) or a pre-fit (tau and dead
+time on the smooth lowering run, then with the raising height, for ``actuator_lag``);
+(c) candidates whose linearised or coarse optimum promises no gain stop early
+(:data:`SCREEN_RATIO`) and are scored where they stopped; (d) the reference is the best
+baseline found: a promising candidate's baseline values with its effect switched off replace
+the baseline refit if their training cost is lower.
 
 Model file (``model.yaml``)
 ---------------------------
@@ -74,9 +93,9 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from panto_ros.analysis.fitting import (DEFAULT_RULE, Fit, SignificanceRule, block_split,
-                                        effective_n, gain, information_criteria, nrmse)
+                                        effective_n, gain, information_criteria)
 from panto_ros.errors import DataError, ModelError, ParameterError
-from panto_ros.model.params import PantographParams, load_params, to_raw, from_raw
+from panto_ros.model.params import PantographParams, from_raw, load_params, to_raw
 
 __all__ = ['diagnose_pantograph', 'validate_runs', 'read_runs', 'load_pantograph_model',
            'write_pantograph_model', 'CANDIDATES', 'BASELINE_PARAMS', 'MODEL_FILE_KIND',
@@ -158,7 +177,8 @@ class Candidate:
 
 BASELINE_PARAMS = {
     'F_u': FitParam('actuator.F_u', 'N', 20.0, 200.0, 0.1, 10.0, 70.0,
-                    'D: 0.02-0.2 kN covers any air-bag setting (about 1 N/kPa, DSA200, parameters.md §3)'),
+                    'D: 0.02-0.2 kN covers any air-bag setting (about 1 N/kPa, DSA200, '
+                    'parameters.md §3)'),
     'C0': FitParam('damper.C0', 'N s/m', 0.3, 3.0, 2e-3, 0.1, 1.0,
                    'D: factor 0.3-3 on the nominal case (the three cases span 4.0-15.6 kN s/m, P)'),
 }
@@ -1066,7 +1086,8 @@ def _evidence_lag(replay: Replay, data: _Data, base: _ModelFit) -> dict[str, Any
             y0 = float(np.median(y[:n0]))
             t_m = _first_time(r.t, sign * (y - y0) > thr)
             t_s = _first_time(r.t, sign * (ys - float(ys[0])) > thr)
-            ev['delays'].append({'run': r.index, 'signal': f'collector height moves {thr * 1e3:.0f} mm',
+            ev['delays'].append({'run': r.index,
+                                 'signal': f'collector height moves {thr * 1e3:.0f} mm',
                                  'measured_s': t_m, 'model_s': t_s, 'delay_s': t_m - t_s})
             ev['text'].append(f'{r.label}: collector moves by {thr * 1e3:.0f} mm at {t_m:.3f} s, '
                               f'the model at {t_s:.3f} s (delay {t_m - t_s:.3f} s)')
@@ -1479,7 +1500,8 @@ def write_pantograph_model(path: str | os.PathLike[str], overrides: Mapping[str,
         yaml.safe_dump(doc, fh, sort_keys=False)
 
 
-def load_pantograph_model(path: str | os.PathLike[str], params: PantographParams) -> PantographParams:
+def load_pantograph_model(path: str | os.PathLike[str],
+                          params: PantographParams) -> PantographParams:
     """Apply a pantograph model file to parameters.
 
     Parameters
@@ -1590,7 +1612,8 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
         ps = ', '.join(f'{k.split(".")[-1]} = {v:.4g} +- {d["param_se"][k]:.2g} {d["units"][k]}'
                        for k, v in d['params'].items())
         L.append(f'| {d["name"]} | {ps} | {d["nrmse_held_out"]:.4f} | {100 * d["gain"]:.1f} % | '
-                 f'{d["delta_bic"]:.1f} | {d["z_size"]:.1f} | {"yes" if d["significant"] else "no"} |')
+                 f'{d["delta_bic"]:.1f} | {d["z_size"]:.1f} | '
+                 f'{"yes" if d["significant"] else "no"} |')
     L += ['', f'Rule: {rule.describe()}.', '', '### Evidence', '']
     for d in res['ranking']:
         L.append(f'- **{d["name"]}** ({d["reason"]}):')

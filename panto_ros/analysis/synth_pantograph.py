@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -48,7 +48,8 @@ NOISE = {
 }
 """Default sensor noise per channel: (sigma, quantisation step, bandwidth [Hz], source)."""
 
-EFFECT_PRIMARY = {'actuator_lag': 'tau', 'aero_uplift': 'aero_c2', 'hinge_friction': 'hinge_friction'}
+EFFECT_PRIMARY = {'actuator_lag': 'tau', 'aero_uplift': 'aero_c2',
+                  'hinge_friction': 'hinge_friction'}
 """The parameter a bare number ``size`` sets, per effect."""
 
 LAG_DEAD_RATIO = 0.3
@@ -105,7 +106,8 @@ def effect_values(effect: str, size: float | Mapping[str, float] | None) -> dict
     return out
 
 
-def _mismatch_values(mismatch: Mapping[str, float] | None, params: PantographParams) -> dict[str, float]:
+def _mismatch_values(mismatch: Mapping[str, float] | None,
+                     params: PantographParams) -> dict[str, float]:
     if not mismatch:
         return {}
     case = params.damper.case
