@@ -51,7 +51,11 @@ def main() -> None:
     err_i = float(np.max(np.abs(r_i['F_c'] - ref['F_c'][:n])))
     def equal_accuracy(target):
         for rtol in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
-            wall_b, rb = best_of(lambda: run_reference(st, rtol=rtol, atol=rtol * 1e-2, exact=False), repeat=1)
+            try:
+                wall_b, rb = best_of(lambda: run_reference(st, rtol=rtol, atol=rtol * 1e-2, exact=False),
+                                     repeat=1)
+            except Exception:            # too loose: a trial step leaves the working range
+                continue
             err_b = float(np.max(np.abs(rb['F_c'][:n] - ref['F_c'][:n])))
             if err_b <= target:
                 return {'method': 'DOP853', 'rtol': rtol, 'wall_time_s': wall_b, 'error_N': err_b,

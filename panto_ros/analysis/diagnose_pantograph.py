@@ -38,7 +38,8 @@ Procedure (:func:`diagnose_pantograph`)
 
 Scores
 ------
-The residual of run r, channel c is ``e = simulated - measured``; its NRMSE is
+The residual of run r, channel c is ``e = simulated - measured``, both low-passed at
+:data:`EVAL_BAND_HZ` (20 Hz, zero phase); its NRMSE is
 ``RMS(e) / std(measured)`` over the held-out samples -- as
 :func:`~panto_ros.analysis.fitting.nrmse`, but with the std of the whole run, so that training
 and held-out parts share a scale (a held-out block of a raising run may hold only the steady
@@ -117,6 +118,12 @@ MAX_SAMPLE_INTERVAL = 0.02
 """Coarsest usable sampling [s] (50 Hz): the modes of interest are 0.85-8 Hz (parameters.md §6)."""
 MAX_START_TIME = 0.5
 """Largest accepted t[0] [s]: time is counted from the scenario's command at t = 0."""
+EVAL_BAND_HZ = 20.0
+"""Residuals are compared in the 0-20 Hz band (4th-order Butterworth, zero phase, on measured
+and simulated signals alike): contact forces are assessed low-passed at 20 Hz in the EN
+50317/50318/50367 family (L: as commonly cited; clause not checked here), and the lumped model's
+modes lie below 15 Hz (parameters.md §1), so the band holds all it can explain and little of
+the sensor noise."""
 CHANGE_REL = 0.02
 """A refitted baseline parameter is reported as a mismatch when it moves by more than three
 standard errors and more than 2 % of its nominal value (1.4 N of F_u): the standard errors
@@ -196,6 +203,11 @@ def _moving(run: 'MeasuredRun', setup: Any) -> bool:
 
 def _always(run: 'MeasuredRun', setup: Any) -> bool:
     return True
+
+
+BLIND_REASON = {'actuator_lag': 'no raising or lowering run: the uplift command never changes',
+                'aero_uplift': 'every run at 0 km/h',
+                'hinge_friction': 'never'}
 
 
 CANDIDATES: dict[str, Candidate] = {
@@ -611,7 +623,8 @@ class Replay:
         Returns
         -------
         list of dict
-            Per run: ``{'contact_force': F_c [N], 'collector_height': y_h [m]}`` at run.t.
+            Per run: ``{'contact_force': F_c [N], 'collector_height': y_h [m]}`` at run.t,
+            in the evaluation band (:func:`band_limit`).
         """
         h = self.h if h is None else float(h)
         out: list[dict[str, np.ndarray] | None] = [None] * len(self.runs)
@@ -646,7 +659,8 @@ class Replay:
         self.n_sim += 1
         self.n_steps += int(round(setup.duration / h))
         ts = res.series['t']
-        return {name: np.interp(r.t, ts, res.series[var]) for name, (var, _) in CHANNELS.items()}
+        return {name: band_limit(r.t, np.interp(r.t, ts, res.series[var]))
+                for name, (var, _) in CHANNELS.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -662,6 +676,7 @@ class _Data:
     held: list[np.ndarray]
     pairs: list[tuple[int, str]]              # (run index, channel)
     scale: dict[tuple[int, str], float]       # std of the measured channel [N or m]
+    meas: dict[tuple[int, str], np.ndarray]   # measured channel in the evaluation band
     n_blocks_held: int = 0
 
 
@@ -679,20 +694,38 @@ def _make_data(runs: list[MeasuredRun], seed: int) -> _Data:
         held.append(he)
         n_blocks += int(np.count_nonzero(np.diff(he.astype(int)) == 1) + int(he[0]))
     pairs = [(k, c) for k, r in enumerate(runs) for c in CHANNELS if c in r.channels]
-    scale = {}
+    scale, meas = {}, {}
     for k, c in pairs:
-        s = float(np.std(runs[k].channels[c]))
+        meas[(k, c)] = band_limit(runs[k].t, runs[k].channels[c])
+        s = float(np.std(meas[(k, c)]))
         if not s > 0.0:
             raise DataError(f'run {runs[k].index} ({runs[k].label}): {c} is constant; nothing '
                             'to compare')
         scale[(k, c)] = s
-    return _Data(runs, train, held, pairs, scale, n_blocks)
+    return _Data(runs, train, held, pairs, scale, meas, n_blocks)
+
+
+def band_limit(t: np.ndarray, y: np.ndarray, f_hz: float = EVAL_BAND_HZ) -> np.ndarray:
+    """Zero-phase 4th-order Butterworth low-pass at ``f_hz`` (0.45 of the sample rate at most).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Time [s] (sample rate from its median step).
+    y : ndarray, shape (n,)
+        Signal (any unit).
+    """
+    from scipy.signal import butter, sosfiltfilt
+    fs = 1.0 / float(np.median(np.diff(t)))
+    fc = min(f_hz, 0.45 * fs)
+    sos = butter(4, fc, fs=fs, output='sos')
+    return sosfiltfilt(sos, y)
 
 
 def _pair_scores(data: _Data, sims: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:
     rows = []
     for k, c in data.pairs:
-        y = data.runs[k].channels[c]
+        y = data.meas[(k, c)]
         p = sims[k][c]
         s = data.scale[(k, c)]
         row = {'run': data.runs[k].index, 'label': data.runs[k].label,
@@ -811,7 +844,7 @@ class _Problem:
             self.slices.append(slice(pos, pos + n))
             pos += n
         self.n = pos
-        self.meas = np.concatenate([data.runs[k].channels[c] for k, c in self.pairs])
+        self.meas = np.concatenate([data.meas[(k, c)] for k, c in self.pairs])
         self.dt = [float(np.median(np.diff(data.runs[k].t))) for k, _ in self.pairs]
 
     def raw(self, values: Mapping[str, float], h: float | None = None) -> np.ndarray:
@@ -1307,8 +1340,13 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     # 5. candidates
     coarse_ref = base.state['stage_costs'][0]     # the baseline's coarse-stage optimum
     fits: dict[str, _ModelFit] = {}
+    blind: dict[str, str] = {}
     for name in names:
         cand = CANDIDATES[name]
+        if not any(cand.affects(r, su) for r, su in zip(mruns, replay.setups)):
+            blind[name] = (f'{name} cannot change any of these runs ({BLIND_REASON[name]}): '
+                           'not identifiable')
+            continue
         ev = EVIDENCE[name](replay, data, base)
         # Start from the data's static uplift and the nominal C0, not from the refitted
         # baseline: a baseline without the effect absorbs what it can of it (a slow raising
@@ -1361,8 +1399,18 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             'nrmse_train': mf.nrmse_train, 'nrmse_held_out': mf.nrmse_held,
             'nrmse_val': mf.nrmse_held, 'gain': g, 'aic': ic['aic'], 'bic': ic['bic'],
             'delta_bic': ic_base['bic'] - ic['bic'], 'z_size': z, 'significant': ok,
-            'reason': reason, 'fit': mf.fit.message, 'evidence': _jsonable(mf.evidence),
+            'identifiable': True, 'reason': reason, 'fit': mf.fit.message,
+            'evidence': _jsonable(mf.evidence),
             'n_sim': mf.n_sim, 'nfev': mf.fit.nfev})
+    for name, why in blind.items():
+        ranking.append({
+            'name': name, 'description': CANDIDATES[name].description, 'params': {},
+            'param_se': {}, 'units': {p.key: p.unit for p in CANDIDATES[name].params},
+            'baseline_params': {}, 'baseline_param_se': {}, 'nrmse_train': base.nrmse_train,
+            'nrmse_held_out': base.nrmse_held, 'nrmse_val': base.nrmse_held, 'gain': 0.0,
+            'aic': math.nan, 'bic': math.nan, 'delta_bic': 0.0, 'z_size': 0.0,
+            'significant': False, 'identifiable': False, 'reason': why, 'fit': 'not fitted',
+            'evidence': {'text': [why]}, 'n_sim': 0, 'nfev': 0})
     ranking.sort(key=lambda d: d['nrmse_held_out'])
     sig = [d for d in ranking if d['significant']]
     winner = max(sig, key=lambda d: d['gain']) if sig else None
@@ -1604,8 +1652,11 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
     for k in b['params']:
         L.append(f'| {k} [{b["units"][k]}] | {b["nominal"][k]:.5g} | {b["params"][k]:.5g} | '
                  f'{b["param_se"][k]:.2g} |')
-    L += ['', f'NRMSE nominal {b["nrmse_nominal"]:.4f} -> refit {b["nrmse_refit"]:.4f} '
-          f'(gain {100 * b["gain"]:.1f} %).', '', '## Candidates', '',
+    only = b['baseline_only']
+    L += ['', 'Baseline-only refit (no effect): ' + ', '.join(
+        f'{k} = {v:.5g} {b["units"][k]}' for k, v in only['params'].items())
+        + f' ({only["note"]}); held-out NRMSE nominal {b["nrmse_nominal"]:.4f} -> refit '
+        f'{b["nrmse_refit"]:.4f} (gain {100 * b["gain"]:.1f} %).', '', '## Candidates', '',
           '| candidate | parameters | held-out NRMSE | gain | dBIC | z | significant |',
           '|---|---|---|---|---|---|---|']
     for d in res['ranking']:
@@ -1635,6 +1686,8 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
           'NRMSE = RMS(residual) / std(measured) per run and channel, total = RMS over them. '
           f'Simulation: ODE3, h = {res["h"] * 1e3:g} ms, {res["timing"]["n_sim"]} run simulations '
           f'in {res["timing"]["sim_time_s"]:.1f} s.', '']
+    L += ['The extended model is `model.yaml` (kind panto_ros/pantograph_model): parameter '
+          'overrides loaded by `load_pantograph_model(path, params)`.', '']
     if res.get('files'):
         L += ['## Files', ''] + [f'- `{f}`' for f in res['files']] + ['']
         for f in res['files']:
@@ -1677,9 +1730,9 @@ def _figures(out_dir: str, data: _Data, nominal: _ModelFit, base: _ModelFit,
     for ax, (k, c) in zip(axes[:, 0], pairs):
         r = data.runs[k]
         s = scale[c]
-        ax.plot(r.t, (base.sims[k][c] - r.channels[c]) * s, color='C0', lw=0.7,
+        ax.plot(r.t, (base.sims[k][c] - data.meas[(k, c)]) * s, color='C0', lw=0.7,
                 label='before (baseline)')
-        ax.plot(r.t, (final.sims[k][c] - r.channels[c]) * s, color='C3', lw=0.7,
+        ax.plot(r.t, (final.sims[k][c] - data.meas[(k, c)]) * s, color='C3', lw=0.7,
                 label=f'after ({cause})')
         lim = ax.get_ylim()
         ax.fill_between(r.t, lim[0], lim[1], where=data.held[k], color='0.9', zorder=0)
@@ -1704,7 +1757,7 @@ def _figures(out_dir: str, data: _Data, nominal: _ModelFit, base: _ModelFit,
                     continue
                 r = data.runs[k]
                 fs = 1.0 / float(np.median(np.diff(r.t)))
-                f, P = welch((mf.sims[k][c] - r.channels[c]) * scale[c], fs=fs,
+                f, P = welch((mf.sims[k][c] - data.meas[(k, c)]) * scale[c], fs=fs,
                              nperseg=min(1024, r.t.size))
                 if f_ref is None:
                     f_ref, acc = f, P
@@ -1713,6 +1766,7 @@ def _figures(out_dir: str, data: _Data, nominal: _ModelFit, base: _ModelFit,
             ax.loglog(f_ref[1:], acc[1:], color=col, label=lab)
         ax.set_xlabel('f [Hz]')
         ax.set_ylabel(f'PSD of {c} residual [{ylab[c]}^2/Hz]', fontsize=8)
+        ax.set_title(f'in the 0-{EVAL_BAND_HZ:g} Hz evaluation band', fontsize=9)
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'residual_psd.png'), dpi=80)
