@@ -22,9 +22,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-cantools</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
+  <!-- cantools (bench protocol) and rosbags (recorder, analysis) come from PyPI:
+       `pip install cantools rosbags` (README); no rosdep key was verified for them, and an
+       unknown key would break `rosdep install`. -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -106,7 +106,7 @@ def test_replay_shares_the_table_without_changing_the_result(params):
     """The replay's fast path (shared kinematics table) equals a plain build + run.
 
     To rounding only: replace() passes the angles through degrees, so a fresh table differs
-    from the shared one in the last bits.
+    from the shared one in the last bits.  The replay compares in the 20 Hz evaluation band.
     """
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
@@ -124,10 +124,9 @@ def test_replay_shares_the_table_without_changing_the_result(params):
     p = params.replace(**{rp.dotted(k): v for k, v in values.items()})
     for k, r in enumerate(runs):
         ref = run(build(r.scenario, p, speed_kmh=r.speed_kmh, duration=r.duration + 2e-3), h=1e-3)
-        np.testing.assert_allclose(sims[k]['contact_force'], np.interp(t, ref['t'], ref['F_c']),
-                                   rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(sims[k]['collector_height'],
-                                   np.interp(t, ref['t'], ref['y_h']), rtol=1e-12, atol=1e-12)
+        for chan, var, tol in (('contact_force', 'F_c', 1e-9), ('collector_height', 'y_h', 1e-12)):
+            expect = dp.band_limit(t, np.interp(t, ref['t'], ref[var]))
+            np.testing.assert_allclose(sims[k][chan], expect, rtol=tol, atol=tol)
     # parameters that cannot affect a run are not re-simulated (cache): aero at 0 km/h
     n = rp.n_sim
     rp.simulate({**values, 'actuator.aero_c2': 0.002})
@@ -238,3 +237,13 @@ def test_synth_refuses_bad_arguments(tmp_path):
     assert effect_values('actuator_lag', 1.0) == {'actuator.tau': 1.0,
                                                   'actuator.dead_time': pytest.approx(0.3)}
     assert math.isclose(effect_values('aero_uplift', 0.001)['actuator.aero_c2'], 0.001)
+
+
+def test_evaluation_band_keeps_the_dynamics_and_drops_sensor_noise():
+    """band_limit: a 2.6 Hz mode passes unchanged (zero phase), 100 Hz noise is removed."""
+    t = np.arange(4000) * 1e-3
+    slow = 10.0 * np.sin(2 * np.pi * 2.6 * t)
+    fast = 3.0 * np.sin(2 * np.pi * 100.0 * t)
+    out = dp.band_limit(t, slow + fast)
+    inner = slice(500, -500)
+    np.testing.assert_allclose(out[inner], slow[inner], atol=0.05)

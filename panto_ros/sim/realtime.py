@@ -10,9 +10,14 @@ them, rather than running a burst of catch-up ticks.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from typing import Callable
+
+
+SWITCH_INTERVAL_S = 1e-4
+"""GIL switch interval set while a periodic loop runs [s] (see :meth:`PeriodicLoop.start`)."""
 
 
 class TimingStats:
@@ -83,6 +88,11 @@ class PeriodicLoop:
         self.error: BaseException | None = None
 
     def start(self) -> 'PeriodicLoop':
+        # The interpreter hands the GIL to a waiting thread only every switch interval (5 ms by
+        # default): a loop thread woken at its deadline would wait up to 5 ms for a callback
+        # thread. 0.1 ms bounds that hand-off at a small cost in throughput.
+        if sys.getswitchinterval() > SWITCH_INTERVAL_S:
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._thread.start()
         return self
 
