@@ -10,7 +10,6 @@ import argparse
 import importlib
 import json
 import logging
-import math
 import os
 import sys
 from typing import Any, Sequence

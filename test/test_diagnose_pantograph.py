@@ -16,11 +16,11 @@ import pytest
 import yaml
 
 from panto_ros.analysis import diagnose_pantograph as dp
-from panto_ros.analysis.diagnose_pantograph import (DataError, diagnose_pantograph,
-                                                    load_pantograph_model, read_runs,
-                                                    validate_runs, write_pantograph_model)
+from panto_ros.analysis.diagnose_pantograph import (diagnose_pantograph, load_pantograph_model,
+                                                    read_runs, validate_runs,
+                                                    write_pantograph_model)
 from panto_ros.analysis.synth_pantograph import NOISE, effect_values, synth_pantograph
-from panto_ros.errors import ParameterError, ScenarioError
+from panto_ros.errors import DataError, ParameterError, ScenarioError
 from panto_ros.model.params import load_params
 
 SHORT = 'short'
@@ -97,7 +97,7 @@ def test_noise_and_uplift_mismatch_give_none_and_the_refit(seed, tmp_path):
     assert 'actuator.F_u' in refit['changed'] and refit['mismatch']
     assert res['gain'] == 0.0 and res['params'] == {}
     assert all(not d['significant'] for d in res['ranking'])
-    doc = yaml.safe_load(open(tmp_path / 'out' / 'model.yaml', encoding='utf-8'))
+    doc = yaml.safe_load((tmp_path / 'out' / 'model.yaml').read_text(encoding='utf-8'))
     assert doc['cause'] == 'none'
     assert doc['overrides']['actuator.F_u']['value'] == pytest.approx(F_true, abs=0.5)
 
@@ -147,7 +147,7 @@ def test_synth_noise_and_quantisation_match_the_declared_sensor(tmp_path, params
         q = data[name] / lsb
         np.testing.assert_allclose(q, np.round(q), atol=1e-6)
     np.testing.assert_allclose(data['speed_kmh'], 160.0)
-    index = yaml.safe_load(open(tmp_path / 'runs.yaml', encoding='utf-8'))
+    index = yaml.safe_load((tmp_path / 'runs.yaml').read_text(encoding='utf-8'))
     assert index['runs'][0]['scenario'] == 'operating'
     assert 'effect' not in index and os.path.exists(tmp_path / 'truth.yaml')
 
@@ -215,7 +215,7 @@ def test_bad_data_names_the_run_and_csv_problems(tmp_path):
         validate_runs([])
     csv = tmp_path / 'r.csv'
     csv.write_text('time,contact_force\n0,70\n0.001,70\n')
-    with pytest.raises(DataError, match='missing column t'):
+    with pytest.raises(DataError, match="missing column 't'"):
         read_runs(csv, scenario='operating')
     with pytest.raises(DataError, match='needs its scenario'):
         read_runs(csv)

@@ -1,7 +1,6 @@
 """Parameter files are validated: every refusal names the key and the value."""
 from __future__ import annotations
 
-import copy
 import math
 
 import pytest

@@ -807,7 +807,9 @@ def main(args: argparse.Namespace) -> int:
             raise ScenarioError(f'pantograph level not available ({err})') from None
         runs = recording.read_pantograph_runs(args.data, scenario=args.scenario,
                                               speed_kmh=args.speed, allow_partial=args.allow_partial)
-        d = diagnose_pantograph(runs, args.out, seed=args.seed)
+        d = diagnose_pantograph(runs, args.out, seed=args.seed,
+                                params=load_params(args.params, case=args.case),
+                                figures=not args.no_figures)
     else:
         data = args.data
         if os.path.isdir(data) and os.path.exists(os.path.join(data, 'damper.csv')):

@@ -82,7 +82,6 @@ Model file (``model.yaml``)
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -423,67 +422,8 @@ def read_runs(path: str | os.PathLike[str], scenario: str | None = None) -> list
     ``collector_height`` [m]; either channel may be absent.  Bags are read by
     :mod:`panto_ros.analysis.recording` (shared infrastructure).
     """
-    import yaml
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        path = os.path.join(path, 'runs.yaml')
-    if path.endswith(('.yaml', '.yml')):
-        try:
-            with open(path, encoding='utf-8') as fh:
-                index = yaml.safe_load(fh)
-        except OSError as err:
-            raise DataError(f'runs index {path!r}: {err.strerror}') from err
-        if not isinstance(index, Mapping) or index.get('kind') != RUNS_FILE_KIND:
-            raise DataError(f'runs index {path!r}: expected kind: {RUNS_FILE_KIND}')
-        entries = index.get('runs')
-        if not isinstance(entries, list) or not entries:
-            raise DataError(f'runs index {path!r}: expected a non-empty list under runs')
-        base = os.path.dirname(path)
-        out = []
-        for k, e in enumerate(entries):
-            if not isinstance(e, Mapping) or 'file' not in e or 'scenario' not in e:
-                raise DataError(f'runs index {path!r}: entry {k} needs file and scenario')
-            run = _read_csv(os.path.join(base, str(e['file'])))
-            run['scenario'] = e['scenario']
-            if 'speed_kmh' in e:
-                run['speed_kmh'] = float(e['speed_kmh'])
-            out.append(run)
-        return out
-    if scenario is None:
-        raise DataError(f'{path!r}: a single CSV needs its scenario (raising, operating, lowering)')
-    run = _read_csv(path)
-    run['scenario'] = scenario
-    return [run]
-
-
-def _read_csv(path: str) -> dict[str, Any]:
-    try:
-        with open(path, encoding='utf-8') as fh:
-            header = fh.readline().strip()
-            data = np.genfromtxt(fh, delimiter=',', dtype=float, ndmin=2)
-    except OSError as err:
-        raise DataError(f'CSV {path!r}: {err.strerror}') from err
-    except ValueError as err:
-        raise DataError(f'CSV {path!r}: {err}') from err
-    names = [h.strip() for h in header.split(',')]
-    if 't' not in names:
-        raise DataError(f'CSV {path!r}: missing column t (header: {header!r})')
-    if data.size == 0:
-        raise DataError(f'CSV {path!r}: no data rows')
-    if data.shape[1] != len(names):
-        raise DataError(f'CSV {path!r}: {data.shape[1]} columns per row, header names {len(names)}')
-    col = {n: data[:, i] for i, n in enumerate(names)}
-    run: dict[str, Any] = {'t': col['t'], 'contact_force': col.get('contact_force'),
-                           'collector_height': col.get('collector_height')}
-    if 'speed_kmh' in col:
-        v = col['speed_kmh']
-        if not np.all(np.isfinite(v)):
-            raise DataError(f'CSV {path!r}: speed_kmh has NaN values')
-        if np.ptp(v) > 1.0:
-            raise DataError(f'CSV {path!r}: speed_kmh varies by {np.ptp(v):.3g} km/h; a run is '
-                            'at one speed')
-        run['speed_kmh'] = float(np.median(v))
-    return run
+    from panto_ros.analysis.recording import read_pantograph_runs   # the one reader of files
+    return read_pantograph_runs(path, scenario=scenario)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -502,12 +442,9 @@ def _same_kinematics(p: PantographParams, q: PantographParams) -> bool:
     return True
 
 
-@functools.lru_cache(maxsize=1)
 def table_sharing_supported() -> bool:
-    """Whether :func:`build_sharing_table` can install a table (else plain builds are used)."""
-    from panto_ros.sim.scenarios import build
-    probe = build('operating', load_params(), duration=0.01, table=False).model
-    return all(hasattr(probe, a) for a in ('_table', '_rhs', '_out', '_make_rhs', '_make_out'))
+    """Whether :func:`build_sharing_table` can share a table (always: ``build(table=...)``)."""
+    return True
 
 
 def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
@@ -516,10 +453,8 @@ def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
 
     Building the dense table costs about 0.4 s, a simulation of a run 0.05-0.3 s; the table
     depends only on geometry, masses and mounting, so a diagnosis that varies actuator and
-    damper parameters builds it once.  Pantograph offers no public way to pass a prebuilt table
-    yet (proposed to the lead: ``table: bool | KinematicsTable``), so this installs it and
-    re-makes the closures that capture it; test_diagnose_pantograph checks the result against
-    a plain build() (equal to rounding).
+    damper parameters builds it once and passes it to ``build(table=...)``;
+    test_diagnose_pantograph checks the result against a plain build().
 
     Raises
     ------
@@ -529,12 +464,7 @@ def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
     from panto_ros.sim.scenarios import build
     if not _same_kinematics(params, table.kin.params):
         raise ModelError('the shared kinematics table needs the same geometry, masses, mounting')
-    setup = build(scenario, params, speed_kmh=speed_kmh, duration=duration, table=False)
-    model = setup.model
-    model._table = table
-    model._rhs = model._make_rhs()
-    model._out = model._make_out()
-    return setup
+    return build(scenario, params, speed_kmh=speed_kmh, duration=duration, table=table)
 
 
 class Replay:
@@ -903,6 +833,22 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
     :func:`panto_ros.analysis.fitting.fit_least_squares` (Jacobian, inflated by n / n_eff),
     from the updated Jacobian, or from a fresh difference Jacobian with ``exact_se``.
 
+    Parameters
+    ----------
+    specs : sequence of FitParam
+        Fitted parameters (empty: evaluate ``fixed`` only).
+    x0, fixed : mapping of fit key to value
+        Start of the fitted and values of the held parameters (SI; damper.C0 in N s/m).
+    stages : sequence of _Stage
+    exact_se : bool
+        Standard errors from a fresh difference Jacobian at the optimum.
+    trace : list, optional
+        Receives (smooth_s, x, cost, trial cost, mu) per trial step (for debugging).
+    pairs : sequence of (run, channel), optional
+        Fit a subset of the pairs (pre-fits); with ``score=False`` nothing is scored.
+    coarse_ref : float, optional
+        See below.
+
     ``coarse_ref`` is the refitted baseline's optimum in the first stage: a candidate whose
     linearised optimum at the start, or whose coarse-stage result, does not lower it by
     :data:`SCREEN_RATIO` stops there (its raw-residual gain could not reach the significance
@@ -935,6 +881,7 @@ def _fit_model(replay: Replay, data: _Data, name: str, specs: Sequence[FitParam]
     nfev = 0
     screened = False
     stage_costs: list[float] = []
+    cost = math.inf                                    # of the previous stage
     for i_stage, stage in enumerate(stages):
         if i_stage == 1 and coarse_ref is not None and cost > SCREEN_RATIO * coarse_ref:
             screened = True
@@ -1321,7 +1268,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     params = params or load_params()
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
-    data = _make_data(mruns, seed)
+    data = _make_data(mruns, seed)          # 3. the split (and the evaluation band)
     replay = Replay(mruns, params, h=h)
 
     # 2. nominal replay
@@ -1333,7 +1280,6 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         base_specs.append(BASELINE_PARAMS['C0'])
     F_u0 = _initial_F_u(data, replay.value_of('actuator.F_u'))
     x0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
-    n_sim_nominal = replay.n_sim
     base = _fit_model(replay, data, 'baseline', base_specs, x0, {}, stages=BASELINE_STAGES)
     ref_n_eff = base.fit.n_eff
 
@@ -1374,7 +1320,6 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         if alt.fit.rss < base.fit.rss:
             base, base_note = alt, (f'improved from the {name} fit with its effect switched '
                                     'off (lower training cost)')
-    base.n_sim = replay.n_sim - n_sim_nominal
     ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=ref_n_eff)
     ranking = []
     for name, mf in fits.items():
@@ -1468,6 +1413,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         'nrmse_before': base.nrmse_held, 'nrmse_after': final.nrmse_held,
         'gain': gain(base.nrmse_held, final.nrmse_held),
         'nrmse_nominal': nominal.nrmse_held,
+        'gain_vs_nominal': gain(nominal.nrmse_held, final.nrmse_held),
         'baseline_refit': baseline_refit, 'ranking': ranking,
         'significance_rule': rule.as_dict(),
         'split': {'method': 'fitting.block_split', 'every': HELD_OUT_EVERY, 'seed': seed,
@@ -1645,7 +1591,8 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
         L.append(f'**Cause: {res["cause"]}** ({ps}).')
     L += ['', f'Held-out NRMSE: nominal {res["nrmse_nominal"]:.4f}, refitted baseline '
           f'(before) {res["nrmse_before"]:.4f}, extended (after) {res["nrmse_after"]:.4f}: '
-          f'gain {100 * res["gain"]:.1f} %.', '']
+          f'gain {100 * res["gain"]:.1f} % ({100 * res["gain_vs_nominal"]:.1f} % over the '
+          'nominal model).', '']
     b = res['baseline_refit']
     L += ['## Baseline re-fit', '', b['text'], '', '| parameter | nominal | refit | s.e. |',
           '|---|---|---|---|']
@@ -1763,7 +1710,8 @@ def _figures(out_dir: str, data: _Data, nominal: _ModelFit, base: _ModelFit,
                     f_ref, acc = f, P
                 else:
                     acc = acc + np.interp(f_ref, f, P)
-            ax.loglog(f_ref[1:], acc[1:], color=col, label=lab)
+            keep = (f_ref > 0) & (f_ref <= 5.0 * EVAL_BAND_HZ)
+            ax.loglog(f_ref[keep], acc[keep], color=col, label=lab)
         ax.set_xlabel('f [Hz]')
         ax.set_ylabel(f'PSD of {c} residual [{ylab[c]}^2/Hz]', fontsize=8)
         ax.set_title(f'in the 0-{EVAL_BAND_HZ:g} Hz evaluation band', fontsize=9)

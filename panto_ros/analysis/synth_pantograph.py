@@ -117,7 +117,7 @@ def _mismatch_values(mismatch: Mapping[str, float] | None,
     for k, v in mismatch.items():
         if k not in alias:
             raise ParameterError(f'mismatch.{k}', v, 'only baseline parameters can be '
-                                 f'mismatched: F_u, C0 (true values; an unmodelled effect is '
+                                 'mismatched: F_u, C0 (true values; an unmodelled effect is '
                                  'the effect argument)')
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise ParameterError(f'mismatch.{k}', v, 'must be a finite number > 0 (the true value)')

@@ -50,7 +50,6 @@ from panto_ros.bench.codec import (
 )
 from panto_ros.bench.dampers import DamperLike, check_damper, damper_force, resolve_damper
 from panto_ros.bench.params import Spec, free, require, resolve, unflatten
-from panto_ros.errors import BenchOperationError
 
 _log = logging.getLogger(__name__)
 
