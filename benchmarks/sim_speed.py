@@ -64,6 +64,15 @@ def main() -> None:
 
     baseline = equal_accuracy(err_i)
     baseline_s = equal_accuracy(err_s)
+    # work-precision: monolithic ODE3 at coarser steps against solve_ivp at each one's accuracy
+    ladder = []
+    for h in (2e-3, 4e-3):
+        wall_h, r_h = best_of(lambda: run(st, coupling='internal', h=h))
+        idx = np.rint(r_h['t'] / 1e-3).astype(int)
+        err_h = float(np.max(np.abs(r_h['F_c'] - ref['F_c'][idx])))
+        b = equal_accuracy(err_h)
+        ladder.append({'h_s': h, 'ode3_wall_s': wall_h, 'ode3_error_N': err_h, 'solve_ivp': b,
+                       'speedup_vs_solve_ivp': (b['wall_time_s'] / wall_h) if b else None})
     out = {
         'benchmark': 'sim_speed', 'scenario': 'operating', 'case': 2, 'speed_kmh': 200,
         'simulated_s': T, 'step_s': 1e-3,
@@ -75,6 +84,7 @@ def main() -> None:
         'speedup_monolithic_vs_solve_ivp': (baseline['wall_time_s'] / wall_internal) if baseline else None,
         'solve_ivp_at_cosim_accuracy': baseline_s,
         'speedup_cosim_vs_solve_ivp': (baseline_s['wall_time_s'] / wall_sampled) if baseline_s else None,
+        'work_precision_monolithic': ladder,
         'paper_simulink_wall_s_for_20s': 11.46,
         'goal_rtf': 100.0,
     }

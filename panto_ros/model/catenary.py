@@ -32,13 +32,25 @@ class Catenary:
         self._wd = 2.0 * math.pi / params.L_d
 
     def k_at(self, x: float) -> float:
-        """k_c [N/m] at position x [m] along the line (Eq. 23 with x = v t)."""
+        """k_c [N/m] at position x [m] along the line (Eq. 23 with x = v t).
+
+        Evaluated with cos^2(u/2) = (1 + cos u)/2, so two cosines instead of four (the
+        identity that also makes Eq. 23 over-parameterised); ``test_catenary`` checks it
+        against Eq. 23 as printed.
+        """
         p = self.p
         cc = math.cos(self._wc * x)
-        ch = math.cos(0.5 * self._wc * x)
-        chd = math.cos(0.5 * self._wd * x)
-        return p.k0 * (1.0 + p.a1 * cc + p.a2 * math.cos(self._wd * x) + p.a3 * cc * cc
-                       + p.a4 * ch * ch + p.a5 * chd * chd)
+        cd = math.cos(self._wd * x)
+        return p.k0 * (1.0 + p.a1 * cc + p.a2 * cd + p.a3 * cc * cc
+                       + 0.5 * p.a4 * (1.0 + cc) + 0.5 * p.a5 * (1.0 + cd))
+
+    def k_eq23(self, x: float) -> float:
+        """Eq. 23 term by term as printed (the reference for :meth:`k_at`)."""
+        p = self.p
+        wc, wd = self._wc, self._wd
+        return p.k0 * (1.0 + p.a1 * math.cos(wc * x) + p.a2 * math.cos(wd * x)
+                       + p.a3 * math.cos(wc * x) ** 2 + p.a4 * math.cos(0.5 * wc * x) ** 2
+                       + p.a5 * math.cos(0.5 * wd * x) ** 2)
 
     def k_c(self, t: float) -> float:
         """k_c [N/m] at time t [s]."""

@@ -136,7 +136,17 @@ class Pantograph:
         """
         return self._rhs(t, y, F_d, k_c)
 
-    def _make_rhs(self) -> Callable[[float, State, float, float], State]:
+    def _make_rhs(self, damper_force: Optional[Callable[..., float]] = None,
+                  k_c_of_t: Optional[Callable[[float], float]] = None,
+                  temperature_c: float | None = None) -> Callable[[float, State, float, float], State]:
+        """The right-hand side as a closure.
+
+        With ``damper_force`` (a stateless F_d(x, x_dot, T)) and ``k_c_of_t`` given, the damper
+        and the catenary are evaluated inside, at every call (the monolithic model); the F_d and
+        k_c arguments are then ignored.
+        """
+        internal = damper_force is not None
+        s0 = self.params.damper.s0
         k_h, c_h, l_h, m_h, W_h = self.k_h, self.c_h, self.l_h, self.m_h, self.W_h
         F_up = self.F_u + self.W_h
         F_aero = self.F_aero
@@ -166,9 +176,14 @@ class Pantograph:
                 J = cl[8] + r * cl[9]
                 U_f = cl[10] + r * cl[11]
                 G_f = cl[12] + r * cl[13]
+                if internal:
+                    s = cl[4] + r * cl[5]
             else:
                 st = exact(alpha)
-                y_e, k4, k5, J, U_f, G_f = st.y_e, st.k4, st.k5, st.J_f, st.U_f, st.G_f
+                y_e, k4, k5, J, U_f, G_f, s = st.y_e, st.k4, st.k5, st.J_f, st.U_f, st.G_f, st.s
+            if internal:
+                F_d = damper_force(s - s0, k5 * w, temperature_c)
+                k_c = k_c_of_t(t)
             v_e = k4 * w
             F_s = k_h * (y_h - y_e - l_h) + c_h * (v_h - v_e)
             pen = y_h - y_c0 if dy_c is None else y_h - y_c0 - dy_c(t)

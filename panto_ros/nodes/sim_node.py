@@ -109,12 +109,15 @@ def _run(node: Any) -> int:
     rtt: list[float] = []
     lock = threading.Lock()
 
+    keep_history = mode == 'lockstep'       # realtime uses only the latest samples
+
     def on_force(msg: Any) -> None:
         t_ns = header_ns(msg)
         F = msg.wrench.force.z
         now = time.perf_counter()
         with lock:
-            forces[t_ns] = F
+            if keep_history:
+                forces[t_ns] = F
             latest['F_d'] = F
             latest['F_wall'] = now
             w = sent_wall.pop(t_ns, None)
@@ -129,7 +132,8 @@ def _run(node: Any) -> int:
             node.logger.error("catenary stiffness without a 'k_c' joint: ignored")
             return
         with lock:
-            stiffness[t_ns] = k
+            if keep_history:
+                stiffness[t_ns] = k
             latest['k_c'] = k
 
     node.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name, on_force,
@@ -311,10 +315,10 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
 
     loop = PeriodicLoop(h, tick).start()
 
-    def publish_timing() -> None:
-        s = loop.stats.summary(h)
+    def publish_timing(window: int | None = 2000) -> None:
+        s = loop.stats.summary(h, last=window)
         with lock:
-            r = sorted(rtt[-5000:])
+            r = sorted(rtt[-(window or 5000):])
         s['rtt_p50'] = r[len(r) // 2] if r else math.nan
         s['rtt_p99'] = r[min(len(r) - 1, int(0.99 * len(r)))] if r else math.nan
         pubs[topics.SIM_TIMING.name].publish(diagnostic(node, stamp_ns(stepper.t), 'panto/sim/timing',
@@ -326,7 +330,7 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
     loop.stop()
     loop.join(2.0)
     timing_timer.cancel()
-    publish_timing()
+    publish_timing(None)
     if loop.error is not None:
         fault.append(f'loop error: {loop.error!r}')
     path = node.get_parameter('timing_log')

@@ -45,9 +45,13 @@ class TimingStats:
         v = sorted(values)
         return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
-    def summary(self, nominal: float) -> dict[str, float]:
-        """Mean/p50/p99/max period [s], p99 |period error| [s], lateness p50/p99 [s], counters."""
-        p = self.periods
+    def summary(self, nominal: float, last: int | None = None) -> dict[str, float]:
+        """Mean/p50/p99/max period [s], p99 |period error| [s], lateness p50/p99 [s], counters.
+
+        ``last``: only the most recent ``last`` ticks (the 10 Hz diagnostics use a window, so
+        their cost -- sorting -- does not grow with the run and stall the loop).
+        """
+        p = self.periods if last is None else self.periods[-last:]
         err = [abs(x - nominal) for x in p]
         return {
             'ticks': self.ticks, 'overruns': self.overruns, 'skipped': self.skipped,
@@ -55,7 +59,8 @@ class TimingStats:
             'period_p50': self._pct(p, 50), 'period_p99': self._pct(p, 99),
             'period_max': max(p) if p else math.nan,
             'period_error_p99': self._pct(err, 99),
-            'lateness_p50': self._pct(self.lateness, 50), 'lateness_p99': self._pct(self.lateness, 99),
+            'lateness_p50': self._pct(self.lateness[-len(p):], 50),
+            'lateness_p99': self._pct(self.lateness[-len(p):], 99),
         }
 
 

@@ -86,6 +86,8 @@ class CoupledStepper:
         self._pr = self._probe(self.y[0])      # kinematics at the current state, once per step
         self._s0 = model.params.damper.s0
         self._ode3 = method == 'ode3'
+        self._internal_key: tuple | None = None
+        self._internal_rhs: Callable[..., tuple] | None = None
 
     @property
     def t(self) -> float:
@@ -98,7 +100,7 @@ class CoupledStepper:
         s_dot = self._pr[3] * self.y[1]
         return s, s_dot, s - self._s0, s_dot
 
-    def step(self, F_d: float, k_c: float) -> tuple:
+    def step(self, F_d: float, k_c: float, rhs: Callable[..., tuple] | None = None) -> tuple:
         """Advance one step with F_d [N] and k_c [N/m] held; return the outputs at its start.
 
         Returns the row of :class:`Sample` fields as a plain tuple (fast); :attr:`sample`
@@ -109,11 +111,13 @@ class CoupledStepper:
         ModelError
             If an input or the new state is not finite (the state is left unchanged).
         """
-        if not (isfinite(F_d) and isfinite(k_c)):
+        chk = F_d + k_c
+        if chk - chk != 0.0:                 # NaN or inf (x - x is NaN only for those)
             raise ModelError(f'non-finite input at t = {self.t:.4f} s: F_d = {F_d!r}, k_c = {k_c!r}')
         n, h, y = self.n, self.h, self.y
         t = self.t0 + n * h
-        rhs = self._rhs
+        if rhs is None:
+            rhs = self._rhs
         k1 = rhs(t, y, F_d, k_c)
         if self._ode3:
             hh = 0.5 * h
@@ -129,8 +133,8 @@ class CoupledStepper:
                      y[3] + h9 * (2.0 * k1[3] + 3.0 * k2[3] + 4.0 * k3[3]))
         else:
             y_new = METHODS[self.method](lambda tt, yy: rhs(tt, yy, F_d, k_c), t, y, h)
-        if not (isfinite(y_new[0]) and isfinite(y_new[1]) and isfinite(y_new[2])
-                and isfinite(y_new[3])):
+        chk = y_new[0] + y_new[1] + y_new[2] + y_new[3]
+        if chk - chk != 0.0:
             raise ModelError(f'state became non-finite at t = {t:.4f} s (F_d = {F_d}, k_c = {k_c})')
         row = self._out(t, y, k1, F_d, k_c, self._pr)
         self._row = row
@@ -147,24 +151,10 @@ class CoupledStepper:
     def step_internal(self, damper: Any, k_c_of_t: Callable[[float], float],
                       temperature_c: float | None = None) -> tuple:
         """Advance one step evaluating the (stateless) damper and k_c at every stage."""
-        m = self.model
-        s0 = m.params.damper.s0
-        integ = METHODS[self.method]
-        force = damper.force
-
-        def f(tt: float, yy: tuple) -> tuple:
-            s, s_dot = m.damper_kinematics(yy)
-            return m.rhs(tt, yy, force(s - s0, s_dot, temperature_c), k_c_of_t(tt))
-
-        t, y = self.t, self.y
-        s, s_dot = m.damper_kinematics(y)
-        F_d, k_c = force(s - s0, s_dot, temperature_c), k_c_of_t(t)
-        k1 = m.rhs(t, y, F_d, k_c)
-        y_new = integ(f, t, y, self.h)
-        if not all(math.isfinite(v) for v in y_new):
-            raise ModelError(f'state became non-finite at t = {t:.4f} s')
-        self._row = self._out(t, y, k1, F_d, k_c, self._pr)
-        self.y = y_new
-        self._pr = self._probe(y_new[0])
-        self.n += 1
-        return self._row
+        key = (id(damper), id(k_c_of_t), temperature_c)
+        if self._internal_key != key:
+            self._internal_rhs = self.model._make_rhs(damper.force, k_c_of_t, temperature_c)
+            self._internal_key = key
+        s, s_dot, x, x_dot = self.damper_kinematics()
+        t = self.t
+        return self.step(damper.force(x, x_dot, temperature_c), k_c_of_t(t), rhs=self._internal_rhs)
