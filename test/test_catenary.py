@@ -17,8 +17,10 @@ def cat():
 
 
 def test_fast_form_equals_eq23_as_printed(cat):
+    k = cat.k_c_function()
     for x in np.linspace(0.0, 400.0, 4001):
         assert cat.k_at(x) == pytest.approx(cat.k_eq23(x), rel=1e-13)
+        assert k(x / cat.v) == cat.k_c(x / cat.v)
 
 
 def test_support_and_midspan_values(cat):

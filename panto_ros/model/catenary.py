@@ -30,6 +30,10 @@ class Catenary:
         self.p, self.v, self.x0 = params, v, x0
         self._wc = 2.0 * math.pi / params.L_c
         self._wd = 2.0 * math.pi / params.L_d
+        p = params
+        # Eq. 23 with cos^2(u/2) = (1 + cos u)/2 collected: K0 + Kc c + Kd d + Kcc c^2
+        self._K = (p.k0 * (1.0 + 0.5 * p.a4 + 0.5 * p.a5), p.k0 * (p.a1 + 0.5 * p.a4),
+                   p.k0 * (p.a2 + 0.5 * p.a5), p.k0 * p.a3)
 
     def k_at(self, x: float) -> float:
         """k_c [N/m] at position x [m] along the line (Eq. 23 with x = v t).
@@ -38,11 +42,9 @@ class Catenary:
         identity that also makes Eq. 23 over-parameterised); ``test_catenary`` checks it
         against Eq. 23 as printed.
         """
-        p = self.p
+        K0, Kc, Kd, Kcc = self._K
         cc = math.cos(self._wc * x)
-        cd = math.cos(self._wd * x)
-        return p.k0 * (1.0 + p.a1 * cc + p.a2 * cd + p.a3 * cc * cc
-                       + 0.5 * p.a4 * (1.0 + cc) + 0.5 * p.a5 * (1.0 + cd))
+        return K0 + (Kc + Kcc * cc) * cc + Kd * math.cos(self._wd * x)
 
     def k_eq23(self, x: float) -> float:
         """Eq. 23 term by term as printed (the reference for :meth:`k_at`)."""
@@ -55,6 +57,19 @@ class Catenary:
     def k_c(self, t: float) -> float:
         """k_c [N/m] at time t [s]."""
         return self.k_at(self.x0 + self.v * t)
+
+    def k_c_function(self):
+        """k_c(t) as a closure over the constants: the same numbers as :meth:`k_c`, fewer
+        attribute look-ups (the monolithic integrator evaluates it three times a step)."""
+        K0, Kc, Kd, Kcc = self._K
+        wc, wd, x0, v = self._wc, self._wd, self.x0, self.v
+        cos = math.cos
+
+        def k_c(t: float) -> float:
+            x = x0 + v * t
+            cc = cos(wc * x)
+            return K0 + (Kc + Kcc * cc) * cc + Kd * cos(wd * x)
+        return k_c
 
     def span_frequencies(self) -> dict[str, float]:
         """Span and dropper passing frequencies v/L_c and v/L_d [Hz]."""

@@ -66,7 +66,7 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
     if coupling == 'sampled':
         kin = stepper.damper_kinematics
         step = stepper.step
-        k_c = cat.k_c
+        k_c = cat.k_c_function()
         h, t0 = stepper.h, stepper.t0
         if model.stateful:
             dstep = model.step
@@ -81,8 +81,9 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
                 _, _, x, x_dot = kin()
                 append(step(force(x, x_dot, temp), k_c(t)))
     else:
+        k_c_fn = cat.k_c_function()
         for _ in range(n_steps):
-            append(stepper.step_internal(model, cat.k_c, temp))
+            append(stepper.step_internal(model, k_c_fn, temp))
     wall = time.perf_counter() - t_wall
     arr = np.array(rows, dtype=float)
     series = {name: arr[:, i] for i, name in enumerate(SAMPLE_FIELDS)}
