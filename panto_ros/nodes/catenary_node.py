@@ -11,7 +11,7 @@ import sys
 from typing import Any, Sequence
 
 from panto_ros.middleware import create_node, run_main, stamp_to_ns, topics
-from panto_ros.nodes.common import MODEL_PARAMETERS, joint_state, model_params, speed_or_none
+from panto_ros.nodes.common import freeze_startup_objects, MODEL_PARAMETERS, joint_state, model_params, speed_or_none
 from panto_ros.sim.scenarios import build
 
 PARAMETERS = {
@@ -39,6 +39,7 @@ def body(args: Sequence[str] | None) -> int:
 
         node.create_subscription(topics.CLOCK.type, topics.CLOCK.name, on_clock, qos=topics.CLOCK.qos)
         node.logger.info(f'catenary_node ready: v = {cat.v * 3.6:.1f} km/h, L_c = {cat.p.L_c} m')
+        freeze_startup_objects()
         node.spin()
     finally:
         node.shutdown()

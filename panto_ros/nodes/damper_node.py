@@ -19,7 +19,7 @@ from typing import Any, Sequence
 from panto_ros.errors import ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.model.damper import make_damper
-from panto_ros.nodes.common import MODEL_PARAMETERS, header_ns, model_params, wrench_z
+from panto_ros.nodes.common import freeze_startup_objects, MODEL_PARAMETERS, header_ns, model_params, wrench_z
 
 PARAMETERS = {
     'params_file': MODEL_PARAMETERS['params_file'],
@@ -88,6 +88,7 @@ def body(args: Sequence[str] | None) -> int:
         node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
                                  on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)
         node.logger.info(f'damper_node ready: {model.describe()}')
+        freeze_startup_objects()
         node.spin()
     finally:
         node.shutdown()

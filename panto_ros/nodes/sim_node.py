@@ -315,7 +315,7 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
 
     loop = PeriodicLoop(h, tick).start()
 
-    def publish_timing(window: int | None = 2000) -> None:
+    def publish_timing(window: int | None = 500) -> None:
         s = loop.stats.summary(h, last=window)
         with lock:
             r = sorted(rtt[-(window or 5000):])

@@ -9,6 +9,7 @@ them, rather than running a burst of catch-up ticks.
 """
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -39,10 +40,10 @@ class TimingStats:
         self.lateness.append(late)
 
     @staticmethod
-    def _pct(values: list[float], q: float) -> float:
+    def _pct(values: list[float], q: float, presorted: bool = False) -> float:
         if not values:
             return math.nan
-        v = sorted(values)
+        v = values if presorted else sorted(values)
         return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
     def summary(self, nominal: float, last: int | None = None) -> dict[str, float]:
@@ -52,15 +53,16 @@ class TimingStats:
         their cost -- sorting -- does not grow with the run and stall the loop).
         """
         p = self.periods if last is None else self.periods[-last:]
-        err = [abs(x - nominal) for x in p]
+        ps = sorted(p)
+        err = sorted(abs(x - nominal) for x in p)
+        late = sorted(self.lateness[-len(p):]) if p else []
         return {
             'ticks': self.ticks, 'overruns': self.overruns, 'skipped': self.skipped,
             'period_mean': sum(p) / len(p) if p else math.nan,
-            'period_p50': self._pct(p, 50), 'period_p99': self._pct(p, 99),
-            'period_max': max(p) if p else math.nan,
-            'period_error_p99': self._pct(err, 99),
-            'lateness_p50': self._pct(self.lateness[-len(p):], 50),
-            'lateness_p99': self._pct(self.lateness[-len(p):], 99),
+            'period_p50': self._pct(ps, 50, True), 'period_p99': self._pct(ps, 99, True),
+            'period_max': ps[-1] if p else math.nan,
+            'period_error_p99': self._pct(err, 99, True),
+            'lateness_p50': self._pct(late, 50, True), 'lateness_p99': self._pct(late, 99, True),
         }
 
 
@@ -98,6 +100,10 @@ class PeriodicLoop:
         # thread. 0.1 ms bounds that hand-off at a small cost in throughput.
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             sys.setswitchinterval(SWITCH_INTERVAL_S)
+        # Everything allocated so far (modules, model, tables) is long-lived: move it out of the
+        # cyclic collector's reach, so a full collection during the run stays short.
+        gc.collect()
+        gc.freeze()
         self._thread.start()
         return self
 
