@@ -306,11 +306,12 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
             fault.append(str(err))
             done.set()
             return False
-        publish_outputs(row)
         if stepper.n >= n_steps:
+            publish_outputs(row)
             done.set()
             return False
-        publish_request(stepper.t)
+        publish_request(stepper.t)      # the damper's next input first, telemetry after
+        publish_outputs(row)
         return True
 
     loop = PeriodicLoop(h, tick).start()
