@@ -30,8 +30,11 @@ def pct(v, q):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
+    ap.add_argument('--rt-priority', type=int, default=0,
+                    help='SCHED_FIFO priority of the node processes (PANTO_RT_PRIORITY); 0 = normal')
     args = ap.parse_args()
-    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''),
+               PANTO_RT_PRIORITY=str(args.rt_priority))
     log = os.path.join(tempfile.mkdtemp(prefix='panto_timing_'), 'timing.json')
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=env),
@@ -49,7 +52,8 @@ def main() -> None:
     per, rtt = data['periods'], data['rtt']
     mean = sum(per) / len(per)
     out = {
-        'benchmark': 'loop_timing', 'duration_s': args.duration, 'sim_node_exit': res.returncode,
+        'benchmark': 'loop_timing', 'duration_s': args.duration, 'rt_priority': args.rt_priority,
+        'sim_node_exit': res.returncode,
         'ticks': data['summary']['ticks'], 'achieved_rate_hz': 1.0 / mean,
         'period_mean_ms': mean * 1e3, 'period_p50_ms': pct(per, 50) * 1e3, 'period_p99_ms': pct(per, 99) * 1e3,
         'period_max_ms': max(per) * 1e3, 'period_error_p99_ms': pct([abs(p - 1e-3) for p in per], 99) * 1e3,

@@ -669,6 +669,7 @@ def create_node(name: str, args: Sequence[str] | None = None,
     # every 1 kHz round trip. 0.1 ms bounds that hand-off (all panto nodes are latency-bound).
     if sys.getswitchinterval() > SWITCH_INTERVAL_S:
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+    _apply_rt_priority()
     chosen = backend or select_backend()
     if chosen == 'dds':
         from panto_ros.middleware import dds_backend
@@ -684,6 +685,29 @@ def create_node(name: str, args: Sequence[str] | None = None,
         # mirrors them: the signal requests shutdown, spin() returns, the caller's finally runs.
         _install_signal_handlers(node)
     return node
+
+
+#: Environment variable: SCHED_FIFO priority (1-99) for node processes; unset or 0 = off.
+RT_PRIORITY_ENV = 'PANTO_RT_PRIORITY'
+
+
+def _apply_rt_priority() -> None:
+    """Run this process's threads (and every thread started later) under SCHED_FIFO.
+
+    Opt-in through ``PANTO_RT_PRIORITY`` (the usual deployment of a 1 kHz HIL loop); a host that
+    refuses it (no privilege, no RT support) gets a warning and the normal scheduler.
+    """
+    value = os.environ.get(RT_PRIORITY_ENV, '').strip()
+    if not value or value == '0':
+        return
+    try:
+        prio = int(value)
+        if not 1 <= prio <= 99:
+            raise ValueError(value)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except (ValueError, AttributeError, PermissionError, OSError) as err:
+        logging.getLogger('panto_ros').warning(
+            f'{RT_PRIORITY_ENV}={value!r}: SCHED_FIFO not applied ({err}); normal scheduling')
 
 
 def _install_signal_handlers(node: Node) -> None:
