@@ -782,20 +782,6 @@ class BenchBridge(EndpointOwner):
         """The command of the last cycle."""
         return self._last_cmd
 
-    @property
-    def tx_frame_count(self) -> int:
-        """Frames handed to the driver."""
-        return self.endpoint.tx_frames
-
-    @property
-    def rx_frame_count(self) -> int:
-        """Frames received by the notifier (before checks)."""
-        return self.endpoint.rx.received
-
-    def wait_for_rx(self, count: int, timeout: float) -> bool:
-        """Block until ``rx_frame_count >= count`` (lock-step simulation); ``False`` on timeout."""
-        return self.endpoint.rx.wait_received(count, timeout)
-
     def status(self) -> dict[str, Any]:
         """Monitoring snapshot (plain types), e.g. for ``diagnostic_msgs/DiagnosticStatus``.
 

@@ -336,3 +336,17 @@ class EndpointOwner:
         if self._endpoint is None:
             raise BenchOperationError(f'{self._what} is not configured (or closed)')
         return self._endpoint
+
+    @property
+    def tx_frame_count(self) -> int:
+        """Frames handed to the driver."""
+        return self.endpoint.tx_frames
+
+    @property
+    def rx_frame_count(self) -> int:
+        """Frames received by the notifier (before any check)."""
+        return self.endpoint.rx.received
+
+    def wait_for_rx(self, count: int, timeout: float) -> bool:
+        """Block until ``rx_frame_count >= count`` (lock-step simulation); ``False`` on timeout."""
+        return self.endpoint.rx.wait_received(count, timeout)

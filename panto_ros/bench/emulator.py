@@ -611,20 +611,6 @@ class BenchEmulator(EndpointOwner):
     # ---- introspection ----------------------------------------------------------------------
 
     @property
-    def tx_frame_count(self) -> int:
-        """Frames actually handed to the driver."""
-        return self.endpoint.tx_frames
-
-    @property
-    def rx_frame_count(self) -> int:
-        """Frames received by the notifier (before any check or injected drop)."""
-        return self.endpoint.rx.received
-
-    def wait_for_rx(self, count: int, timeout: float) -> bool:
-        """Block until ``rx_frame_count >= count`` (lock-step simulation); ``False`` on timeout."""
-        return self.endpoint.rx.wait_received(count, timeout)
-
-    @property
     def stroke_m(self) -> float:
         """True actuator/damper stroke [m]."""
         return self.actuator.x
