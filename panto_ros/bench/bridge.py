@@ -44,19 +44,14 @@ from panto_ros.bench.codec import (
     DecodedFrame, EstopReason, FrameError, HostState, RxMonitor, TxCounters,
 )
 from panto_ros.bench.delay import DelayEstimator, ForwardPredictor
-from panto_ros.bench.params import Spec, require, resolve
+from panto_ros.bench.params import CAN_SCHEMA, Spec, require, resolve
 from panto_ros.errors import BenchOperationError, BenchTimeoutError
 
 _log = logging.getLogger(__name__)
 
 #: Parameters of the ``damper_bridge_node`` (dotted names, SI units).
 BRIDGE_SCHEMA: dict[str, Spec | object] = {
-    'can.interface': Spec('virtual', doc='python-can interface name'),
-    'can.channel': Spec('panto_bench', doc='python-can channel'),
-    'can.bitrate': Spec(1_000_000, lo=10_000, hi=1_000_000, doc='bit/s'),
-    'can.receive_own_messages': Spec(False),
-    'can.tx_timeout_s': Spec(0.0, lo=0.0, hi=0.01, doc='s'),
-    'dbc_path': Spec('', doc='empty: the installed config/bench.dbc'),
+    **CAN_SCHEMA,
     'cycle_period_s': Spec(0.001, lo=1e-4, hi=0.01, doc='nominal control period, s'),
     'limits.stroke_m': Spec(0.065, lo=0.0, hi=0.08, lo_open=True, doc='|stroke| clamp, m'),
     'limits.velocity_m_s': Spec(1.5, lo=0.0, hi=1.6, lo_open=True, doc='|velocity| clamp, m/s'),

@@ -49,18 +49,13 @@ from panto_ros.bench.codec import (
     RxMonitor, TxCounters,
 )
 from panto_ros.bench.dampers import DamperLike, check_damper, damper_force, resolve_damper
-from panto_ros.bench.params import Spec, free, require, resolve, unflatten
+from panto_ros.bench.params import CAN_SCHEMA, Spec, free, require, resolve, unflatten
 
 _log = logging.getLogger(__name__)
 
 #: Parameters of the ``bench_emulator`` node (dotted names, SI units).
 EMULATOR_SCHEMA: dict[str, Spec | object] = {
-    'can.interface': Spec('virtual', doc='python-can interface name'),
-    'can.channel': Spec('panto_bench', doc='python-can channel'),
-    'can.bitrate': Spec(1_000_000, lo=10_000, hi=1_000_000, doc='bit/s'),
-    'can.receive_own_messages': Spec(False),
-    'can.tx_timeout_s': Spec(0.0, lo=0.0, hi=0.01, doc='s'),
-    'dbc_path': Spec('', doc='empty: the installed config/bench.dbc'),
+    **CAN_SCHEMA,
     'step_period_s': Spec(0.001, lo=1e-4, hi=0.01, doc='s'),
     'actuator.bandwidth_hz': Spec(80.0, lo=1.0, hi=2000.0, doc='Hz, natural frequency'),
     'actuator.damping_ratio': Spec(0.7, lo=0.1, hi=5.0),

@@ -54,6 +54,17 @@ class Spec:
         return self.kind if self.kind is not None else type(self.default)
 
 
+#: The CAN bus and protocol keys that the bridge and the emulator share (dotted names).
+CAN_SCHEMA: dict[str, Spec] = {
+    'can.interface': Spec('virtual', doc='python-can interface name'),
+    'can.channel': Spec('panto_bench', doc='python-can channel'),
+    'can.bitrate': Spec(1_000_000, lo=10_000, hi=1_000_000, doc='bit/s'),
+    'can.receive_own_messages': Spec(False),
+    'can.tx_timeout_s': Spec(0.0, lo=0.0, hi=0.01, doc='s'),
+    'dbc_path': Spec('', doc='empty: the installed config/bench.dbc'),
+}
+
+
 def flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     """Flatten nested mappings into dotted keys (``{'a': {'b': 1}}`` -> ``{'a.b': 1}``).
 
