@@ -6,6 +6,10 @@ catenary_node and damper_node, then reports from sim_node's timing log: achieved
 p50/p99/max, p99 period error, overruns, skipped deadlines, and the sim -> damper -> sim round
 trip p50/p99. Goals here: mean period 1.000 ms, p99 period error <= 0.3 ms, round trip p99 <= 1 ms.
 Every DDS participant uses the project's loopback-only configuration.
+
+It also reports the share of CPU time the hypervisor stole from this VM during the run
+(``cpu_steal_pct``, from /proc/stat): on a shared host the tail latencies follow it, so a
+figure is only comparable with another at a similar steal.
 Prints one JSON object on its last line.
 """
 from __future__ import annotations
@@ -27,6 +31,24 @@ def pct(v, q):
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float('nan')
 
 
+def cpu_times() -> list[int] | None:
+    """Aggregate CPU jiffies from /proc/stat (user nice system idle iowait irq softirq steal)."""
+    try:
+        with open('/proc/stat', encoding='ascii') as fh:
+            fields = fh.readline().split()
+    except OSError:
+        return None
+    return [int(v) for v in fields[1:9]] if fields and fields[0] == 'cpu' else None
+
+
+def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None:
+    if before is None or after is None:
+        return None
+    delta = [b - a for a, b in zip(before, after)]
+    total = sum(delta)
+    return 100.0 * delta[7] / total if total > 0 else None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
@@ -39,11 +61,13 @@ def main() -> None:
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=env),
              subprocess.Popen(node('panto_ros.nodes.damper_node'), env=env)]
+    cpu0 = cpu_times()
     try:
         res = subprocess.run(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
                                   f'timing_log:={log}', 'realtime_timeout_s:=0.5'),
                              env=env, timeout=args.duration + 120)
     finally:
+        cpu1 = cpu_times()
         for p in peers:
             p.send_signal(signal.SIGINT)
             p.wait(20)
@@ -59,6 +83,7 @@ def main() -> None:
         'period_max_ms': max(per) * 1e3, 'period_error_p99_ms': pct([abs(p - 1e-3) for p in per], 99) * 1e3,
         'overruns': data['summary']['overruns'], 'skipped': data['summary']['skipped'],
         'rtt_p50_ms': pct(rtt, 50) * 1e3, 'rtt_p99_ms': pct(rtt, 99) * 1e3, 'rtt_samples': len(rtt),
+        'cpu_steal_pct': steal_pct(cpu0, cpu1),
         'goals': {'period_mean_ms': 1.0, 'period_error_p99_ms': 0.3, 'rtt_p99_ms': 1.0},
     }
     print(json.dumps(out))

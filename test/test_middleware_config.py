@@ -123,7 +123,8 @@ def test_markdown_table_lists_every_topic_with_its_rate() -> None:
         assert f'`{spec.type}`' in row
         sim = spec.name in ('/clock',) or spec.name.split('/')[2] in (
             'catenary', 'framework', 'head', 'contact', 'damper')
-        assert ('1 kHz' if sim else '10 Hz') in row
+        rate = '1 kHz' if sim else '1 Hz' if spec is topics.SIM_TIMING else '10 Hz'
+        assert f'| {rate} |' in row
 
 
 def test_by_name_rejects_unknown_topics() -> None:

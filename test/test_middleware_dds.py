@@ -137,6 +137,83 @@ def test_callbacks_run_in_the_thread_that_spins(node) -> None:
     assert threads and set(threads) == {spinner.ident}
 
 
+def test_thread_executor_runs_its_callbacks_in_its_own_thread_and_never_in_spin(node) -> None:
+    inputs = node.create_thread_executor()
+    pub = node.create_publisher('std_msgs/msg/Float64', '/test/loop_input')
+    loop_threads: list[int] = []
+    got: list[float] = []
+
+    def on_input(msg) -> None:
+        loop_threads.append(threading.get_ident())
+        got.append(msg.data)
+
+    node.create_subscription('std_msgs/msg/Float64', '/test/loop_input', on_input,
+                             qos=QosProfile(depth=100), executor=inputs)
+    Float64 = node.msg_type('std_msgs/msg/Float64')
+    for i in range(5):
+        pub.publish(Float64(data=float(i)))
+    node.spin_once(0.1)
+    assert node.drain() == 0 and got == []      # the node's spin never serves them
+
+    def loop() -> None:
+        t_end = time.monotonic() + 5.0
+        while len(got) < 5 and time.monotonic() < t_end:
+            inputs.spin_once(0.01)
+
+    worker = threading.Thread(target=loop)
+    worker.start()
+    worker.join(10.0)
+    assert got == [float(i) for i in range(5)]
+    assert set(loop_threads) == {worker.ident}
+
+
+def test_thread_executor_wait_returns_when_a_sample_arrives(node) -> None:
+    inputs = node.create_thread_executor()
+    pub = node.create_publisher('std_msgs/msg/Float64', '/test/wake')
+    got: list[float] = []
+    node.create_subscription('std_msgs/msg/Float64', '/test/wake', lambda m: got.append(m.data),
+                             executor=inputs)
+    assert inputs.spin_once(0.05) == 0          # nothing there: waits, then returns 0
+    Float64 = node.msg_type('std_msgs/msg/Float64')
+    threading.Timer(0.05, lambda: pub.publish(Float64(data=7.0))).start()
+    t0 = time.monotonic()
+    ran = 0
+    while not ran and time.monotonic() - t0 < 5.0:
+        ran = inputs.spin_once(1.0)
+    assert ran == 1 and got == [7.0]
+    assert time.monotonic() - t0 < 0.9          # woke on the sample, not at the timeout
+
+
+def test_executor_of_another_node_is_refused(node) -> None:
+    other = create_node('other_node', args=[], install_signal_handlers=False)
+    try:
+        with pytest.raises(MiddlewareError, match='create_thread_executor'):
+            node.create_subscription('std_msgs/msg/Float64', '/x', print,
+                                     executor=other.create_thread_executor())
+    finally:
+        other.shutdown()
+
+
+def test_wait_for_acked_times_out_with_false_when_a_reader_vanished(node) -> None:
+    script = (
+        'import time\n'
+        'from panto_ros.middleware import create_node\n'
+        'n = create_node("vanishing_reader", args=[])\n'
+        'n.create_subscription("std_msgs/msg/Float64", "/test/acks", lambda m: None)\n'
+        'time.sleep(60)\n')
+    pub = node.create_publisher('std_msgs/msg/Float64', '/test/acks')
+    child = helpers.start_python(['-c', script])
+    try:
+        assert node.wait_for_subscribers(pub, 1, timeout_s=10.0)
+        child.kill()                            # no goodbye: stays matched until its lease ends
+        child.wait(10.0)
+        Float64 = node.msg_type('std_msgs/msg/Float64')
+        pub.publish(Float64(data=1.0))
+        assert pub.wait_for_acked(0.2) is False  # cyclonedds 11.0.1 itself raises AttributeError
+    finally:
+        helpers.stop(child)
+
+
 def test_best_effort_writer_does_not_match_a_reliable_reader(node) -> None:
     pub = node.create_publisher('std_msgs/msg/Float64', '/test/qos', qos='sensor')
     sub = node.create_subscription('std_msgs/msg/Float64', '/test/qos', lambda m: None,

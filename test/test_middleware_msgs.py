@@ -211,6 +211,16 @@ def _random_sample(cls: type, rng: random.Random) -> object:
         return msgs.Bool(data=rng.random() < 0.5)
     if cls is msgs.Clock:
         return msgs.Clock(clock=msgs.Time(rng.randint(0, 2**31 - 1), rng.randint(0, 999_999_999)))
+    if cls is msgs.String:
+        return msgs.String(data=_random_text(rng))
+    if cls is msgs.DiagnosticArray:
+        return msgs.DiagnosticArray(header=_random_header(rng), status=[
+            msgs.DiagnosticStatus(
+                level=rng.randint(0, 3), name=_random_text(rng), message=_random_text(rng),
+                hardware_id=_random_text(rng),
+                values=[msgs.KeyValue(key=_random_text(rng), value=_random_text(rng))
+                        for _ in range(rng.randint(0, 4))])
+            for _ in range(rng.randint(0, 3))])
     raise AssertionError(cls)
 
 
@@ -218,3 +228,9 @@ def test_fast_decoder_rejects_truncated_data_instead_of_inventing_content() -> N
     data = SAMPLES['sensor_msgs/msg/JointState'].serialize()
     with pytest.raises(Exception):
         msgs.JointState.deserialize(data[:-9])
+    diag = _random_sample(msgs.DiagnosticArray, random.Random(3))
+    diag.status = diag.status or [msgs.DiagnosticStatus(name='x', values=[msgs.KeyValue('k', 'v')])]
+    data = diag.serialize()
+    for cut in (1, 5, len(data) // 2):
+        with pytest.raises(Exception):
+            msgs.DiagnosticArray.deserialize(data[:-cut])

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from panto_ros.errors import ParameterError
+from panto_ros.errors import MiddlewareError, ParameterError
 from panto_ros.middleware import MessageInfo, create_node
 
 CALLS: list[tuple] = []
@@ -33,6 +33,7 @@ class ExternalShutdownException(Exception):
 class Context:
     def __init__(self) -> None:
         self._ok = False
+        self.nodes: list = []   # every node of the context (a publisher reaches all of them)
 
     def ok(self) -> bool:
         return self._ok
@@ -82,12 +83,13 @@ class _Publisher:
     def publish(self, msg: object) -> None:
         if not isinstance(msg, self.msg_type):
             raise TypeError('wrong type')
-        for sub in self.node.subs:
-            if sub.topic == self.topic:
-                self.node.queue.append((sub, msg))
+        for node in self.node.context.nodes:
+            for sub in node.subs:
+                if sub.topic == self.topic:
+                    node.queue.append((sub, msg))
 
     def get_subscription_count(self) -> int:
-        return sum(1 for s in self.node.subs if s.topic == self.topic)
+        return sum(1 for n in self.node.context.nodes for s in n.subs if s.topic == self.topic)
 
     def wait_for_all_acked(self, timeout) -> bool:
         CALLS.append(('wait_for_all_acked', timeout.nanoseconds))
@@ -128,10 +130,17 @@ class _Guard:
         self.triggered += 1
 
 
+#: Keyword arguments of rclpy.node.Node.__init__ (Jazzy) that the backend may pass.
+_NODE_KWARGS = {'namespace', 'use_global_arguments', 'start_parameter_services', 'enable_rosout'}
+
+
 class _Node:
     def __init__(self, node_name: str, *, context=None, **kwargs) -> None:
-        assert not kwargs, kwargs
+        assert set(kwargs) <= _NODE_KWARGS, kwargs
         self.name, self.context = node_name, context
+        self.namespace = kwargs.get('namespace', '/')
+        context.nodes.append(self)
+        CALLS.append(('Node.kwargs', node_name, kwargs))
         self.params: dict[str, _Param] = {'use_sim_time': _Param(False)}
         self.subs: list[_Subscription] = []
         self.timers: list[_Timer] = []
@@ -158,6 +167,12 @@ class _Node:
 
     def get_logger(self) -> _Logger:
         return self.logger
+
+    def get_name(self) -> str:
+        return self.name
+
+    def get_namespace(self) -> str:
+        return self.namespace
 
     def resolve_topic_name(self, topic: str, *, only_expand: bool = False) -> str:
         return topic if topic.startswith('/') else f'/{topic}'
@@ -186,6 +201,7 @@ class _Node:
 
     def destroy_node(self) -> None:
         CALLS.append(('destroy_node',))
+        CALLS.append(('destroy_node', self.name))
 
 
 class SingleThreadedExecutor:
@@ -338,3 +354,39 @@ def test_importing_the_backend_needs_no_rclpy() -> None:
     sys.modules.pop('panto_ros.middleware.rclpy_backend', None)
     import panto_ros.middleware.rclpy_backend as backend
     assert hasattr(backend, 'RclpyNode')
+
+
+def test_thread_executor_serves_its_subscriptions_on_a_hidden_helper_node_only(fake_rclpy) -> None:
+    node = create_node('sim_node', args=[], backend='rclpy', install_signal_handlers=False)
+    Float64_ = node.msg_type('std_msgs/msg/Float64')
+    inputs = node.create_thread_executor()
+    helper = [c for c in CALLS if c[0] == 'Node'][-1]
+    assert helper == ('Node', '_sim_node_rt0')  # leading underscore: hidden from ros2 node list
+    kwargs = [c[2] for c in CALLS if c[:2] == ('Node.kwargs', '_sim_node_rt0')][0]
+    assert kwargs['use_global_arguments'] is False and kwargs['namespace'] == '/'
+    main_got: list[object] = []
+    loop_got: list[object] = []
+    node.create_subscription('std_msgs/msg/Float64', 'panto/damper/force', loop_got.append,
+                             executor=inputs)
+    node.create_subscription('std_msgs/msg/Float64', '/panto/damper/force', main_got.append)
+    pub = node.create_publisher('std_msgs/msg/Float64', '/panto/damper/force')
+    pub.publish(Float64_(data=1.5))
+    pub.publish(Float64_(data=2.5))
+    node.drain()
+    assert [m.data for m in main_got] == [1.5, 2.5] and loop_got == []
+    assert inputs.spin_once(0.0) == 2          # every ready callback, not only rclpy's one
+    assert [m.data for m in loop_got] == [1.5, 2.5]
+    # the helper got the name resolved by the main node, and ignores the command line
+    sub_topics = [c[1] for c in CALLS if c[0] == 'create_subscription']
+    assert sub_topics[0] == '/panto/damper/force'
+    node.shutdown()
+    assert ('destroy_node', '_sim_node_rt0') in CALLS and ('destroy_node', 'sim_node') in CALLS
+
+
+def test_a_thread_executor_of_another_node_is_refused(fake_rclpy) -> None:
+    a = create_node('a', args=[], backend='rclpy', install_signal_handlers=False)
+    b = create_node('b', args=[], backend='rclpy', install_signal_handlers=False)
+    with pytest.raises(MiddlewareError, match='create_thread_executor'):
+        b.create_subscription('std_msgs/msg/Float64', '/x', print, executor=a.create_thread_executor())
+    a.shutdown()
+    b.shutdown()

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 from panto_ros.middleware import topics
 from panto_ros.middleware.base import (
-    QOS_PROFILES, MessageInfo, Node, Publisher, QosProfile, Subscription, Timer, create_node,
-    run_main, select_backend, set_stamp, stamp_to_ns,
+    QOS_PROFILES, MessageInfo, Node, Publisher, QosProfile, Subscription, ThreadExecutor,
+    Timer, create_node, run_main, select_backend, set_stamp, stamp_to_ns,
 )
 
 __all__ = [
-    'QOS_PROFILES', 'MessageInfo', 'Node', 'Publisher', 'QosProfile', 'Subscription', 'Timer',
+    'QOS_PROFILES', 'MessageInfo', 'Node', 'Publisher', 'QosProfile', 'Subscription',
+    'ThreadExecutor', 'Timer',
     'create_node', 'run_main', 'select_backend', 'set_stamp', 'stamp_to_ns', 'topics',
 ]

@@ -251,6 +251,22 @@ class Timer(abc.ABC):
         """Return True once :meth:`cancel` was called."""
 
 
+class ThreadExecutor(abc.ABC):
+    """Runs the callbacks of its subscriptions in the one thread that calls :meth:`spin_once`.
+
+    Returned by :meth:`Node.create_thread_executor`.  Subscriptions created with
+    ``executor=`` this are never served by the node's own :meth:`Node.spin`: a realtime loop
+    thread waits for its inputs itself, so a sample that arrives wakes the loop thread directly
+    instead of being handed over from the spinning thread (one wake-up and one GIL hand-off
+    fewer on the latency path).
+    """
+
+    @abc.abstractmethod
+    def spin_once(self, timeout_s: float = 0.0) -> int:
+        """Wait up to ``timeout_s`` [s] for a sample (0: do not wait), run the callbacks of
+        everything received, in arrival order, and return how many ran."""
+
+
 class Node(abc.ABC):
     """A ROS-style node on one backend.
 
@@ -407,7 +423,8 @@ class Node(abc.ABC):
     @abc.abstractmethod
     def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
                             qos: str | QosProfile = 'reliable', *, raw: bool = False,
-                            with_info: bool = False) -> Subscription:
+                            with_info: bool = False,
+                            executor: ThreadExecutor | None = None) -> Subscription:
         """Create a subscription.
 
         Parameters
@@ -418,7 +435,7 @@ class Node(abc.ABC):
             Topic name.
         callback : callable
             ``callback(msg)``, or ``callback(msg, info)`` with ``with_info=True`` where ``info``
-            is a :class:`MessageInfo`.  Runs in the spinning thread.
+            is a :class:`MessageInfo`.  Runs in the spinning thread (or the ``executor``'s).
         qos : str or QosProfile, optional
             Requested QoS; must be compatible with the publishers' (see the module docstring).
         raw : bool, optional
@@ -426,11 +443,20 @@ class Node(abc.ABC):
             rosbag2) instead of a message object.
         with_info : bool, optional
             Pass a :class:`MessageInfo` as the second argument.
+        executor : ThreadExecutor, optional
+            Serve this subscription from that executor's thread instead of the node's spin.
 
         Returns
         -------
         Subscription
             The subscription.
+        """
+
+    @abc.abstractmethod
+    def create_thread_executor(self) -> ThreadExecutor:
+        """Create a :class:`ThreadExecutor` (for the inputs of a realtime loop thread).
+
+        Its owner must stop calling :meth:`ThreadExecutor.spin_once` before :meth:`shutdown`.
         """
 
     @abc.abstractmethod

@@ -21,6 +21,10 @@ skips invalid samples (a writer going away), and runs the callbacks, then the du
 callbacks run only in the spinning thread and node code is single-threaded unless it starts
 its own threads (publishing from any thread is safe).  Waits are cut into slices of
 ``_WAIT_SLICE_NS`` so Python signal handlers run promptly.
+
+A :class:`ThreadExecutor` (``node.create_thread_executor()``) is a second WaitSet with its own
+readers: the thread that calls its ``spin_once`` (a realtime loop) blocks in it and runs those
+readers' callbacks itself; the node's spin never sees them.
 """
 from __future__ import annotations
 
@@ -34,7 +38,8 @@ from typing import Any
 from panto_ros.errors import MiddlewareError
 from panto_ros.middleware import loopback
 from panto_ros.middleware.base import (
-    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, Timer, resolve_qos,
+    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, ThreadExecutor, Timer,
+    resolve_qos,
 )
 from panto_ros.middleware.params import ParamValue, RosArgs
 
@@ -232,6 +237,10 @@ class _DdsPublisher(Publisher):
             return bool(writer.wait_for_acks(timeout_ns))
         except DDSException:
             return False
+        except AttributeError:
+            # cyclonedds-python 11.0.1 (pub.py) compares the timeout return code with
+            # ``Exception.DDS_RETCODE_TIMEOUT``, which does not exist: a timeout raises this
+            return False
 
     def _release(self) -> None:
         self._writer = None
@@ -318,6 +327,56 @@ class _DdsTimer(Timer):
         return True
 
 
+def _deliver_samples(subscriptions: list[_DdsSubscription]) -> int:
+    """Take all available samples of ``subscriptions`` and run their callbacks in arrival order."""
+    received_ns = time.time_ns()
+    batch: list[tuple[int, int, Any, _DdsSubscription]] = []
+    for subscription in subscriptions:
+        condition = subscription._condition
+        if condition is not None and condition.triggered:
+            subscription._take(received_ns, batch)
+    if len(batch) > 1:
+        batch.sort(key=lambda item: item[0])
+    for source_ns, recv_ns, payload, subscription in batch:
+        subscription._deliver(payload, source_ns, recv_ns)
+    return len(batch)
+
+
+class _DdsThreadExecutor(ThreadExecutor):
+    """A WaitSet of its own; its readers are served only by the thread calling spin_once."""
+
+    def __init__(self, participant: DomainParticipant) -> None:
+        self._waitset: WaitSet | None = WaitSet(participant)
+        self._subscriptions: list[_DdsSubscription] = []
+        self._lock = threading.Lock()
+
+    def _attach(self, subscription: _DdsSubscription) -> None:
+        with self._lock:
+            if self._waitset is None:
+                raise MiddlewareError('thread executor is shut down')
+            self._waitset.attach(subscription._condition)
+            self._subscriptions.append(subscription)
+
+    def spin_once(self, timeout_s: float = 0.0) -> int:
+        with self._lock:
+            waitset = self._waitset
+            if waitset is None:
+                return 0
+            if timeout_s > 0.0:
+                waitset.wait(min(_WAIT_SLICE_NS, int(timeout_s * 1e9)))
+            return _deliver_samples(self._subscriptions)
+
+    def _close(self) -> None:
+        with self._lock:
+            for subscription in self._subscriptions:
+                try:
+                    self._waitset.detach(subscription._condition)
+                except DDSException:
+                    pass
+            self._subscriptions.clear()
+            self._waitset = None
+
+
 class DdsNode(Node):
     """A node on Cyclone DDS (see the module docstring for the execution model).
 
@@ -349,7 +408,9 @@ class DdsNode(Node):
             raise MiddlewareError(f'cannot create the DDS participant: {err}') from err
         self._topics: dict[str, Topic] = {}
         self._publishers: list[_DdsPublisher] = []
-        self._subscriptions: list[_DdsSubscription] = []
+        self._subscriptions: list[_DdsSubscription] = []   # served by spin()
+        self._executors: list[_DdsThreadExecutor] = []
+        self._all_subscriptions: list[_DdsSubscription] = []
         self._timers: list[_DdsTimer] = []
         self._stop = threading.Event()
         self._closed = False
@@ -413,7 +474,10 @@ class DdsNode(Node):
 
     def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
                             qos: str | QosProfile = 'reliable', *, raw: bool = False,
-                            with_info: bool = False) -> Subscription:
+                            with_info: bool = False,
+                            executor: ThreadExecutor | None = None) -> Subscription:
+        if executor is not None and executor not in self._executors:
+            raise MiddlewareError('executor= must come from this node\'s create_thread_executor()')
         full = self.resolve_topic_name(topic)
         profile = resolve_qos(qos)
         name = _msgs.normalize_type_name(ros_type)
@@ -423,14 +487,28 @@ class DdsNode(Node):
             try:
                 reader = DataReader(self._participant, dds_topic, qos=dds_qos(profile, name))
                 condition = ReadCondition(reader, _ANY_STATE)
-                self._waitset.attach(condition)
+                subscription = _DdsSubscription(reader, condition, cls, full, name, callback, raw,
+                                                with_info)
+                if executor is None:
+                    self._waitset.attach(condition)
+                    self._subscriptions.append(subscription)
+                else:
+                    executor._attach(subscription)  # type: ignore[attr-defined]
             except DDSException as err:
                 raise MiddlewareError(f'cannot create a reader on {full}: {err}') from err
-            subscription = _DdsSubscription(reader, condition, cls, full, name, callback, raw,
-                                            with_info)
-            self._subscriptions.append(subscription)
+            self._all_subscriptions.append(subscription)
         self._guard.set(True)  # let a blocked spinner pick the new reader up
         return subscription
+
+    def create_thread_executor(self) -> ThreadExecutor:
+        with self._entity_lock:
+            self._check_open()
+            try:
+                executor = _DdsThreadExecutor(self._participant)
+            except DDSException as err:
+                raise MiddlewareError(f'cannot create a wait set: {err}') from err
+            self._executors.append(executor)
+        return executor
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         timer = _DdsTimer(period_s, callback)
@@ -513,16 +591,7 @@ class DdsNode(Node):
 
     def _deliver_samples(self) -> int:
         """Take all available samples and run their callbacks in arrival order."""
-        received_ns = time.time_ns()
-        batch: list[tuple[int, int, Any, _DdsSubscription]] = []
-        for subscription in list(self._subscriptions):
-            if subscription._condition.triggered:
-                subscription._take(received_ns, batch)
-        if len(batch) > 1:
-            batch.sort(key=lambda item: item[0])
-        for source_ns, recv_ns, payload, subscription in batch:
-            subscription._deliver(payload, source_ns, recv_ns)
-        return len(batch)
+        return _deliver_samples(list(self._subscriptions))
 
     def _execute_ready(self) -> bool:
         """Take all available samples, run their callbacks in arrival order, then due timers."""
@@ -570,9 +639,13 @@ class DdsNode(Node):
                     self._waitset.detach(subscription._condition)
                 except DDSException:
                     pass
-            for endpoint in (*self._subscriptions, *self._publishers):
+            for executor in self._executors:
+                executor._close()
+            for endpoint in (*self._all_subscriptions, *self._publishers):
                 endpoint._release()  # wrappers held by node code must not keep DDS entities
             self._subscriptions.clear()
+            self._all_subscriptions.clear()
+            self._executors.clear()
             self._publishers.clear()
             self._timers.clear()
             self._topics.clear()

@@ -504,6 +504,61 @@ def _dec_temperature(data: memoryview, pos: int) -> tuple[Temperature, int]:
     return Temperature(header=header, temperature=temperature, variance=variance), pos + 16
 
 
+def _enc_string(msg: String, buf: bytearray) -> None:
+    _put_string(buf, msg.data)
+
+
+def _dec_string(data: memoryview, pos: int) -> tuple[String, int]:
+    text, pos = _get_string(data, pos)
+    return String(data=text), pos
+
+
+def _enc_diagnostic_array(msg: DiagnosticArray, buf: bytearray) -> None:
+    _put_header(buf, msg.header)
+    _pad(buf, 4)
+    buf += _U32.pack(len(msg.status))
+    for st in msg.status:
+        buf.append(int(st.level) & 0xFF)     # byte: no alignment
+        _put_string(buf, st.name)
+        _put_string(buf, st.message)
+        _put_string(buf, st.hardware_id)
+        _pad(buf, 4)
+        buf += _U32.pack(len(st.values))
+        for kv in st.values:
+            _put_string(buf, kv.key)
+            _put_string(buf, kv.value)
+
+
+def _get_count(data: memoryview, pos: int) -> tuple[int, int]:
+    pos += (-pos) % 4
+    (count,) = _U32.unpack_from(data, pos)
+    if count > len(data):
+        raise ValueError('bad CDR sequence length')
+    return count, pos + 4
+
+
+def _dec_diagnostic_array(data: memoryview, pos: int) -> tuple[DiagnosticArray, int]:
+    header, pos = _get_header(data, pos)
+    count, pos = _get_count(data, pos)
+    status = []
+    for _ in range(count):
+        if pos >= len(data):
+            raise ValueError('short CDR data')
+        level = data[pos]
+        name, pos = _get_string(data, pos + 1)
+        message, pos = _get_string(data, pos)
+        hardware_id, pos = _get_string(data, pos)
+        n_values, pos = _get_count(data, pos)
+        values = []
+        for _ in range(n_values):
+            key, pos = _get_string(data, pos)
+            value, pos = _get_string(data, pos)
+            values.append(KeyValue(key=key, value=value))
+        status.append(DiagnosticStatus(level=level, name=name, message=message,
+                                       hardware_id=hardware_id, values=values))
+    return DiagnosticArray(header=header, status=status), pos
+
+
 def _install_fast_codec(cls: type[IdlStruct], encode: Callable, decode: Callable) -> None:
     generic_serialize = cls.serialize
     generic_deserialize = cls.deserialize.__func__  # classmethod -> function
@@ -540,10 +595,12 @@ def _install_fast_codec(cls: type[IdlStruct], encode: Callable, decode: Callable
     cls._generic_deserialize = classmethod(generic_deserialize)
 
 
-#: Types that have a fast codec (the 1 kHz and /clock path).
+#: Types that have a fast codec (the 1 kHz and /clock path, and the status types that the
+#: 1 kHz loops publish themselves: a generic DiagnosticArray costs about 0.2 ms).
 FAST_CODEC_TYPES = ('std_msgs/msg/Float64', 'std_msgs/msg/Bool', 'sensor_msgs/msg/JointState',
                     'sensor_msgs/msg/Temperature', 'geometry_msgs/msg/WrenchStamped',
-                    'rosgraph_msgs/msg/Clock')
+                    'rosgraph_msgs/msg/Clock', 'std_msgs/msg/String',
+                    'diagnostic_msgs/msg/DiagnosticArray')
 
 _install_fast_codec(Float64, _enc_float64, _dec_float64)
 _install_fast_codec(Bool, _enc_bool, _dec_bool)
@@ -551,3 +608,5 @@ _install_fast_codec(JointState, _enc_joint_state, _dec_joint_state)
 _install_fast_codec(Temperature, _enc_temperature, _dec_temperature)
 _install_fast_codec(WrenchStamped, _enc_wrench_stamped, _dec_wrench_stamped)
 _install_fast_codec(Clock, _enc_clock, _dec_clock)
+_install_fast_codec(String, _enc_string, _dec_string)
+_install_fast_codec(DiagnosticArray, _enc_diagnostic_array, _dec_diagnostic_array)

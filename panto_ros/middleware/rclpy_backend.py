@@ -25,7 +25,8 @@ from typing import Any
 
 from panto_ros.errors import MiddlewareError, ParameterError
 from panto_ros.middleware.base import (
-    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, Timer, resolve_qos,
+    MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, ThreadExecutor, Timer,
+    resolve_qos,
 )
 from panto_ros.middleware.params import ParamValue, RosArgs
 
@@ -125,6 +126,37 @@ class _RclpyTimer(Timer):
         return bool(self._timer.is_canceled())
 
 
+class _RclpyThreadExecutor(ThreadExecutor):
+    """A hidden helper node (name ``_<node>_rt<k>``, hidden from ``ros2 node list`` by the leading
+    underscore) with its own ``SingleThreadedExecutor``: rclpy executors serve whole nodes, so
+    subscriptions that one thread must serve itself live on a node of their own."""
+
+    def __init__(self, owner: 'RclpyNode', node: Any, executor: Any) -> None:
+        self._owner = owner
+        self._node = node
+        self._executor = executor
+        self._dispatched = 0
+
+    def spin_once(self, timeout_s: float = 0.0) -> int:
+        if not self._owner.ok():
+            return 0
+        before = self._dispatched
+        try:
+            self._executor.spin_once(timeout_sec=max(0.0, timeout_s))
+            for _ in range(1000):  # rclpy runs one callback per spin_once: take the rest
+                count = self._dispatched
+                self._executor.spin_once(timeout_sec=0.0)
+                if self._dispatched == count:
+                    break
+        except self._owner._shutdown_errors:
+            self._owner._stop.set()
+        return self._dispatched - before
+
+    def _close(self) -> None:
+        self._executor.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+
+
 class RclpyNode(Node):
     """A node on rclpy.
 
@@ -195,6 +227,9 @@ class RclpyNode(Node):
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
         self._wake = self._node.create_guard_condition(lambda: None)
+        self._thread_executors: list[_RclpyThreadExecutor] = []
+        self._make_node = _RosNode
+        self._make_executor = SingleThreadedExecutor
 
     # -- identity / parameters -------------------------------------------------------------------
     @property
@@ -233,19 +268,42 @@ class RclpyNode(Node):
 
     def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
                             qos: str | QosProfile = 'reliable', *, raw: bool = False,
-                            with_info: bool = False) -> Subscription:
+                            with_info: bool = False,
+                            executor: ThreadExecutor | None = None) -> Subscription:
+        if executor is not None and executor not in self._thread_executors:
+            raise MiddlewareError("executor= must come from this node's create_thread_executor()")
+        counter: Any = self if executor is None else executor
         if with_info:
             def deliver(msg: Any, info: Any) -> None:  # two parameters: rclpy passes MessageInfo
-                self._dispatched += 1
+                counter._dispatched += 1
                 callback(msg, MessageInfo(int(info['source_timestamp']),
                                           int(info['received_timestamp'])))
         else:
             def deliver(msg: Any) -> None:  # type: ignore[misc]
-                self._dispatched += 1
+                counter._dispatched += 1
                 callback(msg)
-        subscription = self._node.create_subscription(
-            self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
-        return _RclpySubscription(subscription, self.resolve_topic_name(topic), ros_type)
+        full = self.resolve_topic_name(topic)
+        if executor is None:
+            subscription = self._node.create_subscription(
+                self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
+        else:  # the helper node ignores the command line: give it the name resolved here
+            subscription = executor._node.create_subscription(  # type: ignore[attr-defined]
+                self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
+        return _RclpySubscription(subscription, full, ros_type)
+
+    def create_thread_executor(self) -> ThreadExecutor:
+        name = f'_{self._node.get_name()}_rt{len(self._thread_executors)}'
+        try:
+            helper = self._make_node(name, namespace=self._node.get_namespace(),
+                                     context=self._context, use_global_arguments=False,
+                                     start_parameter_services=False)
+        except Exception as err:  # noqa: BLE001 - rclpy raises RCLError/ValueError here
+            raise MiddlewareError(f'rclpy could not create helper node {name}: {err}') from err
+        executor = self._make_executor(context=self._context)
+        executor.add_node(helper)
+        thread_executor = _RclpyThreadExecutor(self, helper, executor)
+        self._thread_executors.append(thread_executor)
+        return thread_executor
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         if not period_s > 0.0:
@@ -310,6 +368,8 @@ class RclpyNode(Node):
         self._stop.set()
         self._run_shutdown_hooks()
         try:
+            for thread_executor in getattr(self, '_thread_executors', ()):
+                thread_executor._close()
             executor = getattr(self, '_executor', None)
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)

@@ -94,8 +94,9 @@ SIM_STATUS = TopicSpec(
     '/panto/sim/status', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', _STATUS_RATE,
     'sim_node', 'simulation state (scenario, case, step count, faults) as key/values')
 SIM_TIMING = TopicSpec(
-    '/panto/sim/timing', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', _STATUS_RATE,
-    'sim_node', 'loop timing: period mean/std/max [s], overruns, round-trip delay [s]')
+    '/panto/sim/timing', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', '1 Hz',
+    'sim_node', 'realtime loop timing over the last 1 s: period mean/p50/p99/max [s], overruns, '
+    'round-trip delay p50/p99 [s]')
 BENCH_STATUS = TopicSpec(
     '/panto/bench/status', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', _STATUS_RATE,
     'damper_bridge_node', 'bench link: state, alive counters, CRC errors, watchdogs')

@@ -99,8 +99,12 @@ def body(args: Sequence[str] | None) -> int:
                 bridge.trigger_estop()
                 node.logger.error('e-stop requested on /panto/estop')
 
+        # the bench loop waits for its target itself between cycles (no hand-off from the
+        # spinning thread); the e-stop and the status timer stay on the main thread
+        loop_inputs = node.create_thread_executor()
         node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
-                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)
+                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos,
+                                 executor=loop_inputs)
         node.create_subscription(topics.ESTOP.type, topics.ESTOP.name, on_estop, qos=topics.ESTOP.qos)
         t0 = time.perf_counter()
         last_fault = ['']
@@ -142,7 +146,7 @@ def body(args: Sequence[str] | None) -> int:
                 pubs[topics.DAMPER_FORCE.name].publish(wrench_z(W, stamp, f.force_n, frame_id='bench'))
             return not stop.is_set()
 
-        loop = PeriodicLoop(period, tick, name='bench-1kHz').start()
+        loop = PeriodicLoop(period, tick, name='bench-1kHz', idle=loop_inputs.spin_once).start()
 
         def publish_status() -> None:
             st = bridge.status()

@@ -3,7 +3,7 @@
 Publishes, per step n at sim time t_n (stamps are sim time): ``/clock``, the damper kinematics
 the damper needs (``/panto/damper/kinematics``), and the outputs of the step
 (``/panto/framework/state``, ``/panto/head/state``, ``/panto/contact/force``); at 10 Hz
-``/panto/sim/status`` (and ``/panto/sim/timing`` in realtime mode). Subscribes
+``/panto/sim/status`` (and at 1 Hz ``/panto/sim/timing`` in realtime mode). Subscribes
 ``/panto/damper/force`` (from damper_node or damper_bridge_node: the same topic and type) and
 ``/panto/catenary/stiffness``.
 
@@ -17,7 +17,8 @@ Loop modes (parameter ``mode``):
 ``realtime``
     A dedicated thread steps at 1 kHz of wall time with absolute deadlines, using the latest
     F_d and k_c; it counts overruns, measures the sim -> damper -> sim round trip and publishes
-    timing diagnostics.
+    timing diagnostics. Between ticks it waits for F_d and k_c itself (a
+    :class:`~panto_ros.middleware.base.ThreadExecutor`), so an answer wakes it directly.
 
 Safe state: when the damper force stops arriving for ``lockstep_timeout_s`` (lockstep, default
 1.0 s) or ``realtime_timeout_s`` (realtime, default 0.02 s = 20 cycles), sim_node freezes the
@@ -33,7 +34,7 @@ import math
 import sys
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from panto_ros.errors import ModelError, ParameterError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
@@ -61,6 +62,14 @@ PARAMETERS.update({
     'exit_when_done': True,        # leave after `duration`
     'safe_hold_s': 0.0,            # in the safe state: exit (code 3) after this long; 0 = stay until stopped
 })
+
+
+STATUS_PERIOD_S = 0.1
+"""Period of /panto/sim/status [s] (10 Hz; a change to SAFE_STATE is published at once)."""
+RTT_CAPACITY = 120_000
+"""Round-trip samples kept [-] (2 min at 1 kHz; the oldest tenth is dropped beyond)."""
+TIMING_PERIOD_S = 1.0
+"""Period of /panto/sim/timing [s] (1 Hz, the ROS diagnostics convention; a 1 s window)."""
 
 
 class SimState:
@@ -104,7 +113,7 @@ def _run(node: Any) -> int:
 
     forces: dict[int, float] = {}
     stiffness: dict[int, float] = {}
-    latest = {'F_d': None, 'k_c': None, 'F_wall': 0.0}
+    latest = {'F_d': None, 'k_c': None, 'F_wall': 0.0, 'request_ns': -1, 'answered_ns': -2}
     sent_wall: dict[int, float] = {}
     rtt: list[float] = []
     lock = threading.Lock()
@@ -122,7 +131,10 @@ def _run(node: Any) -> int:
             latest['F_wall'] = now
             w = sent_wall.pop(t_ns, None)
             if w is not None:
+                if len(rtt) >= RTT_CAPACITY:
+                    del rtt[: RTT_CAPACITY // 10]
                 rtt.append(now - w)
+            latest['answered_ns'] = t_ns
 
     def on_stiffness(msg: Any) -> None:
         t_ns = header_ns(msg)
@@ -136,10 +148,13 @@ def _run(node: Any) -> int:
                 stiffness[t_ns] = k
             latest['k_c'] = k
 
+    # realtime: the loop thread waits for its inputs itself (an answer wakes it directly, with
+    # no hand-off from the spinning thread); lockstep: the main thread spins for them
+    inputs = node.create_thread_executor() if mode == 'realtime' else None
     node.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name, on_force,
-                             qos=topics.DAMPER_FORCE.qos)
+                             qos=topics.DAMPER_FORCE.qos, executor=inputs)
     node.create_subscription(topics.CATENARY_STIFFNESS.type, topics.CATENARY_STIFFNESS.name,
-                             on_stiffness, qos=topics.CATENARY_STIFFNESS.qos)
+                             on_stiffness, qos=topics.CATENARY_STIFFNESS.qos, executor=inputs)
 
     status = {'state': SimState.STARTING, 'reason': '', 'fault_t': math.nan}
 
@@ -154,6 +169,7 @@ def _run(node: Any) -> int:
             set_stamp(c.clock, t_ns)
             pubs[topics.CLOCK.name].publish(c)
         with lock:
+            latest['request_ns'] = t_ns
             sent_wall[t_ns] = time.perf_counter()
             if len(sent_wall) > 4096:
                 for key in sorted(sent_wall)[:2048]:
@@ -200,14 +216,17 @@ def _run(node: Any) -> int:
                      f'{rate:g} Hz, {setup.duration:g} s')
     status['state'] = SimState.RUNNING
     publish_status()
-    status_timer = node.create_timer(0.1, publish_status)
 
     if mode == 'lockstep':
+        status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
         _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
                   publish_outputs, enter_safe_state, status)
     else:
-        _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, publish_outputs,
-                  enter_safe_state, status, pubs)
+        # the loop thread publishes status itself while it runs: no Python work in the main
+        # thread competes with it for the GIL (see _realtime)
+        _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_request,
+                  publish_outputs, publish_status, enter_safe_state, pubs)
+        status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
     if status['state'] == SimState.SAFE:
         hold = node.create_timer(0.1, lambda: publish_request(stepper.t, frozen=True))
         hold_s = float(node.get_parameter('safe_hold_s'))
@@ -277,8 +296,16 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
         t_req = t_last = time.perf_counter()
 
 
-def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, publish_outputs,
-              enter_safe_state, status, pubs) -> None:
+def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_request,
+              publish_outputs, publish_status, enter_safe_state, pubs) -> None:
+    """Run the wall-clock loop; return when done, stopped or faulted (then in the safe state).
+
+    Everything periodic runs in the loop thread while it runs -- status (10 Hz) and timing
+    (1 Hz) diagnostics included, in the slack after the damper's answer of that cycle arrived
+    (or at the end of the period if it did not): the main thread only waits for the end, so no
+    Python work there competes for the GIL with the loop (a 10 Hz timing diagnostic in the main
+    thread was behind about a third of the round trips above the p99).
+    """
     timeout = float(node.get_parameter('realtime_timeout_s'))
     done = threading.Event()
     fault: list[str] = []
@@ -291,7 +318,14 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
             enter_safe_state('no damper force / catenary stiffness before the realtime start')
             return
         publish_request(stepper.t)
-        node.wait_for(lambda: latest['F_d'] is not None and latest['k_c'] is not None, 0.05)
+        t_retry = time.monotonic() + 0.05
+        while time.monotonic() < t_retry and (latest['F_d'] is None or latest['k_c'] is None):
+            inputs.spin_once(0.01)
+            node.spin_once(0.0)
+
+    status_every = max(1, int(round(STATUS_PERIOD_S / h)))
+    timing_every = max(1, int(round(TIMING_PERIOD_S / h)))
+    due: list[Callable[[], None]] = []
 
     def tick(k: int) -> bool:
         with lock:
@@ -312,25 +346,34 @@ def _realtime(node, stepper, n_steps, h, latest, lock, rtt, publish_request, pub
             return False
         publish_request(stepper.t)      # the damper's next input first, telemetry after
         publish_outputs(row)
+        if k % status_every == 0:
+            due.append(publish_status)
+        if k % timing_every == 0:
+            due.append(publish_timing)
         return True
 
-    loop = PeriodicLoop(h, tick).start()
+    def idle(timeout_s: float) -> None:
+        inputs.spin_once(timeout_s)
+        if due and (timeout_s == 0.0 or latest['answered_ns'] == latest['request_ns']):
+            while due:
+                due.pop()()
 
-    def publish_timing(window: int | None = 500) -> None:
+    loop = PeriodicLoop(h, tick, idle=idle)
+
+    def publish_timing(window: int | None = timing_every) -> None:
         s = loop.stats.summary(h, last=window)
         with lock:
-            r = sorted(rtt[-(window or 5000):])
+            r = sorted(rtt[-window:] if window else rtt)
         s['rtt_p50'] = r[len(r) // 2] if r else math.nan
         s['rtt_p99'] = r[min(len(r) - 1, int(0.99 * len(r)))] if r else math.nan
         pubs[topics.SIM_TIMING.name].publish(diagnostic(node, stamp_ns(stepper.t), 'panto/sim/timing',
                                                         1 if s['overruns'] else 0, 'loop timing', s))
 
-    timing_timer = node.create_timer(0.1, publish_timing)
+    loop.start()
     while node.ok() and not done.is_set():
-        node.spin_once(0.01)
+        done.wait(0.05)                 # signals and shutdown requests are seen here
     loop.stop()
     loop.join(2.0)
-    timing_timer.cancel()
     publish_timing(None)
     if loop.error is not None:
         fault.append(f'loop error: {loop.error!r}')

@@ -2,8 +2,11 @@
 
 The 1 kHz loop of sim_node (realtime mode) and of the bench bridge run here: the next deadline is
 ``t_start + (k + 1) * period`` -- never "now + period" -- so lateness does not accumulate into
-drift. The loop sleeps coarsely with ``time.sleep`` and spins the last ``spin_s`` (default
-0.3 ms) for precision. Overruns (a tick that starts more than one period late) are counted; if
+drift. The loop sleeps coarsely with ``time.sleep`` -- or, given ``idle``, waits for its inputs
+there (a :class:`~panto_ros.middleware.base.ThreadExecutor`'s ``spin_once``, so an answer that
+arrives between ticks wakes this thread and is taken at once) -- and spins the last ``spin_s``
+(default 0.3 ms) for precision, polling ``idle(0)`` while it spins -- and at least once per
+tick, so a loop running late still takes its inputs. Overruns (a tick that starts more than one period late) are counted; if
 the loop falls more than ``max_lag`` periods behind, it skips the missed deadlines and counts
 them, rather than running a burst of catch-up ticks.
 """
@@ -14,7 +17,9 @@ import math
 import sys
 import threading
 import time
-from typing import Callable
+from typing import Callable, Sequence
+
+import numpy as np
 
 
 SWITCH_INTERVAL_S = 1e-4
@@ -40,11 +45,12 @@ class TimingStats:
         self.lateness.append(late)
 
     @staticmethod
-    def _pct(values: list[float], q: float, presorted: bool = False) -> float:
-        if not values:
+    def _pct(values: Sequence[float], q: float, presorted: bool = False) -> float:
+        """Nearest-rank percentile: element round(q/100 (n-1)) of the sorted values."""
+        if len(values) == 0:
             return math.nan
         v = values if presorted else sorted(values)
-        return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
+        return float(v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))])
 
     def summary(self, nominal: float, last: int | None = None) -> dict[str, float]:
         """Mean/p50/p99/max period [s], p99 |period error| [s], lateness p50/p99 [s], counters.
@@ -52,15 +58,17 @@ class TimingStats:
         ``last``: only the most recent ``last`` ticks (the 10 Hz diagnostics use a window, so
         their cost -- sorting -- does not grow with the run and stall the loop).
         """
-        p = self.periods if last is None else self.periods[-last:]
-        ps = sorted(p)
-        err = sorted(abs(x - nominal) for x in p)
-        late = sorted(self.lateness[-len(p):]) if p else []
+        # numpy sorts: this runs in (or next to) a 1 kHz loop, and Python sorts of a 1 s window
+        # cost about a millisecond
+        p = np.asarray(self.periods if last is None else self.periods[-last:], dtype=float)
+        ps = np.sort(p)
+        err = np.sort(np.abs(p - nominal))
+        late = np.sort(np.asarray(self.lateness[-len(p):] if len(p) else [], dtype=float))
         return {
             'ticks': self.ticks, 'overruns': self.overruns, 'skipped': self.skipped,
-            'period_mean': sum(p) / len(p) if p else math.nan,
+            'period_mean': float(p.mean()) if len(p) else math.nan,
             'period_p50': self._pct(ps, 50, True), 'period_p99': self._pct(ps, 99, True),
-            'period_max': ps[-1] if p else math.nan,
+            'period_max': float(ps[-1]) if len(p) else math.nan,
             'period_error_p99': self._pct(err, 99, True),
             'lateness_p50': self._pct(late, 50, True), 'lateness_p99': self._pct(late, 99, True),
         }
@@ -79,16 +87,21 @@ class PeriodicLoop:
         Busy-wait the last ``spin_s`` seconds before a deadline [s].
     max_lag : int
         Deadlines behind which the loop resynchronises (skipping, and counting, the missed ones).
+    idle : callable, optional
+        ``idle(timeout_s)``: waits at most ``timeout_s`` (returning early when work arrived) and
+        does that work; called instead of sleeping between ticks, and with 0 while spinning.
     """
 
     def __init__(self, period: float, tick: Callable[[int], bool], spin_s: float = 3e-4,
-                 max_lag: int = 5, name: str = 'panto-1kHz') -> None:
+                 max_lag: int = 5, name: str = 'panto-1kHz',
+                 idle: Callable[[float], object] | None = None) -> None:
         if not period > 0:
             raise ValueError(f'period {period!r} must be > 0')
         self.period = period
         self.tick = tick
         self.spin_s = spin_s
         self.max_lag = max_lag
+        self.idle = idle
         self.stats = TimingStats()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -118,7 +131,7 @@ class PeriodicLoop:
         return self._thread.is_alive()
 
     def _run(self) -> None:
-        period, stats, clock = self.period, self.stats, time.perf_counter
+        period, stats, clock, idle = self.period, self.stats, time.perf_counter, self.idle
         t0 = clock()
         k = 0
         last = t0
@@ -127,10 +140,18 @@ class PeriodicLoop:
                 deadline = t0 + k * period
                 now = clock()
                 rest = deadline - now - self.spin_s
-                if rest > 0:
-                    time.sleep(rest)
-                while clock() < deadline:
-                    pass
+                if idle is None:
+                    if rest > 0:
+                        time.sleep(rest)
+                    while clock() < deadline:
+                        pass
+                else:
+                    while rest > 0:
+                        idle(rest)
+                        rest = deadline - clock() - self.spin_s
+                    idle(0.0)               # at least once: a late loop must still take inputs
+                    while clock() < deadline:
+                        idle(0.0)
                 now = clock()
                 late = now - deadline
                 if late > period:
