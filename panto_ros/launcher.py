@@ -67,6 +67,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--bench-channel', default='', help='hil: CAN channel (e.g. can0)')
     p.add_argument('--emulator-delay', type=float, default=0.0, help='hil: emulated transport delay [s]')
     p.add_argument('--compensation', action='store_true', help='hil: switch on delay compensation')
+    p.add_argument('--realtime-timeout', type=float, default=None,
+                   help="realtime: sim_node's damper-force watchdog [s] (default: sim_node's 0.02; "
+                        f'{SIM_REALTIME_TIMEOUT_HIL_S} for an emulated bench)')
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
@@ -89,10 +92,12 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
             procs.append(Proc(name, _node_cmd(module, params)))
+    watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S}
+    if getattr(args, 'realtime_timeout', None) is not None:
+        watchdog = {'realtime_timeout_s': float(args.realtime_timeout)}
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
-        wait_for_subscribers=1, safe_hold_s=2.0,
-        **({'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S} if args.graph == 'hil' else {})))))
+        wait_for_subscribers=1, safe_hold_s=2.0, **watchdog))))
     return procs
 
 

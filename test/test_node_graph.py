@@ -175,3 +175,22 @@ def test_realtime_mode_runs_and_reports_timing(tmp_path):
     # sanity only: the figures that matter are measured by benchmarks/loop_timing.py
     assert 0.9e-3 < data['summary']['period_mean'] < 2e-3
     assert len(data['rtt']) > 1000
+
+
+def test_realtime_run_publishes_status_at_10_hz_and_timing_at_1_hz_into_the_bag(tmp_path):
+    """Both diagnostics come from the loop thread in realtime mode: they must still arrive."""
+    out = tmp_path / 'rt'
+    res = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'sim', '--duration', '3',
+                          '--mode', 'realtime', '--realtime-timeout', '0.5', '--out', str(out)],
+                         env=ENV, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    msgs = _read_bag(out / 'bag')
+    status = [m.status[0] for _, m in msgs['/panto/sim/status']]
+    running = [s for s in status if {kv.key: kv.value for kv in s.values}['state'] == 'RUNNING']
+    assert 20 <= len(running) <= 40                      # 10 Hz over a 3 s run
+    timing = [{kv.key: kv.value for kv in m.status[0].values} for _, m in msgs['/panto/sim/timing']]
+    assert 2 <= len(timing) <= 5                          # 1 Hz, plus the final summary
+    last = timing[-1]
+    assert 0.9e-3 < float(last['period_mean']) < 1.1e-3 and int(last['ticks']) >= 2900
+    assert 0.0 < float(last['rtt_p50']) < 0.05

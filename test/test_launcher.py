@@ -1,0 +1,45 @@
+"""`panto launch`: which processes it starts and with which parameters (no process is started)."""
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from panto_ros import launcher
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    launcher.add_arguments(p)
+    return p.parse_args(list(argv))
+
+
+def _params(proc: launcher.Proc) -> dict[str, str]:
+    argv = proc.argv
+    return dict(argv[i + 1].split(':=', 1) for i, a in enumerate(argv) if a == '-p')
+
+
+def test_sim_graph_is_recorder_catenary_damper_then_sim_node(tmp_path) -> None:
+    procs = launcher.build_graph(_args('sim', '--duration', '2'), str(tmp_path))
+    assert [p.name for p in procs] == ['recorder_node', 'catenary_node', 'damper_node', 'sim_node']
+    sim = _params(procs[-1])
+    assert sim['duration'] == '2.0' and sim['mode'] == 'lockstep'
+    assert 'realtime_timeout_s' not in sim          # sim_node's own default (20 ms) applies
+    assert _params(procs[0])['bag_path'] == str(tmp_path / 'bag')
+
+
+@pytest.mark.parametrize('graph, expected', [('sim', '0.5'), ('hil', '0.5')])
+def test_realtime_timeout_option_reaches_sim_node(tmp_path, graph: str, expected: str) -> None:
+    procs = launcher.build_graph(_args(graph, '--mode', 'realtime', '--realtime-timeout', '0.5'),
+                                 str(tmp_path))
+    assert _params(procs[-1])['realtime_timeout_s'] == expected
+
+
+def test_emulated_hil_gets_the_relaxed_watchdogs_and_sim_timeout(tmp_path) -> None:
+    procs = launcher.build_graph(_args('hil', '--mode', 'realtime'), str(tmp_path))
+    sim = _params(procs[-1])
+    assert float(sim['realtime_timeout_s']) == launcher.SIM_REALTIME_TIMEOUT_HIL_S
+    bridge = next(p for p in procs if p.name == 'damper_bridge_node')
+    bp = _params(bridge)
+    for key, value in launcher.EMULATED_HIL_WATCHDOGS.items():
+        assert float(bp[key]) == value
