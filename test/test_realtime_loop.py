@@ -11,7 +11,9 @@ import time
 
 import pytest
 
-from panto_ros.sim.realtime import PeriodicLoop, TimingStats
+import sys
+
+from panto_ros.sim.realtime import TIMER_SLACK_NS, PeriodicLoop, TimingStats
 
 
 def run_loop(loop: PeriodicLoop, timeout_s: float = 10.0) -> None:
@@ -135,3 +137,19 @@ def test_timing_ring_buffer_drops_the_oldest_tenth_when_full() -> None:
         stats.add(float(i), 0.0)
     assert len(stats.periods) <= 100 and stats.periods[-1] == 149.0
     assert stats.periods[0] > 0.0
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='PR_SET_TIMERSLACK is Linux')
+def test_the_loop_thread_runs_with_a_1_us_timer_slack() -> None:
+    import ctypes
+    libc = ctypes.CDLL(None, use_errno=True)
+    seen: list[int] = []
+    before = libc.prctl(30, 0, 0, 0, 0)             # PR_GET_TIMERSLACK of the calling thread
+
+    def tick(k: int) -> bool:
+        seen.append(libc.prctl(30, 0, 0, 0, 0))
+        return False
+
+    run_loop(PeriodicLoop(1e-3, tick))
+    assert seen == [TIMER_SLACK_NS]
+    assert libc.prctl(30, 0, 0, 0, 0) == before     # per thread: the caller keeps its own

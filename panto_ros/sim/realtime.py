@@ -24,6 +24,25 @@ import numpy as np
 
 SWITCH_INTERVAL_S = 1e-4
 """GIL switch interval set while a periodic loop runs [s] (see :meth:`PeriodicLoop.start`)."""
+TIMER_SLACK_NS = 1000
+"""Timer slack of the loop thread [ns] (Linux ``PR_SET_TIMERSLACK``; the default is 50 us)."""
+
+
+def set_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
+    """Let the calling thread's timed sleeps and waits end within ``ns`` of their deadline.
+
+    Linux coalesces the wake-ups of normal (non-RT) threads by up to 50 us; measured here, a
+    0.4 ms sleep overshot by 145 us (median) with that slack and 78 us with 1 us.  Returns False
+    where this is not Linux or the call fails (nothing changes then).
+    """
+    if not sys.platform.startswith('linux'):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(29, int(ns), 0, 0, 0) == 0    # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        return False
 
 
 class TimingStats:
@@ -131,6 +150,7 @@ class PeriodicLoop:
         return self._thread.is_alive()
 
     def _run(self) -> None:
+        set_timer_slack()
         period, stats, clock, idle = self.period, self.stats, time.perf_counter, self.idle
         t0 = clock()
         k = 0
