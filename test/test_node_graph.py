@@ -155,6 +155,10 @@ def test_node_with_a_bad_parameter_file_exits_naming_the_parameter(tmp_path):
     res = subprocess.run([sys.executable, '-m', 'panto_ros.nodes.sim_node', '--ros-args', '--params-file', str(f)],
                          env=ENV, capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and 'ratehz' in res.stderr
+    # a value out of range fails at start, before the node waits for its peers
+    res = subprocess.run([sys.executable, '-m', 'panto_ros.nodes.sim_node', '--ros-args', '-p', 'spin_s:=0.002'],
+                         env=ENV, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'spin_s' in res.stderr and '0.002' in res.stderr
 
 
 def test_realtime_mode_runs_and_reports_timing(tmp_path):

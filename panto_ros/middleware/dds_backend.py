@@ -342,6 +342,15 @@ def _deliver_samples(subscriptions: list[_DdsSubscription]) -> int:
     return len(batch)
 
 
+def _detach_all(waitset: WaitSet, subscriptions: list[_DdsSubscription]) -> None:
+    """Detach every subscription's read condition from ``waitset`` (closing: errors ignored)."""
+    for subscription in subscriptions:
+        try:
+            waitset.detach(subscription._condition)
+        except DDSException:
+            pass
+
+
 class _DdsThreadExecutor(ThreadExecutor):
     """A WaitSet of its own; its readers are served only by the thread calling spin_once."""
 
@@ -368,11 +377,8 @@ class _DdsThreadExecutor(ThreadExecutor):
 
     def _close(self) -> None:
         with self._lock:
-            for subscription in self._subscriptions:
-                try:
-                    self._waitset.detach(subscription._condition)
-                except DDSException:
-                    pass
+            if self._waitset is not None:
+                _detach_all(self._waitset, self._subscriptions)
             self._subscriptions.clear()
             self._waitset = None
 
@@ -634,11 +640,7 @@ class DdsNode(Node):
         for publisher in self._publishers:  # let reliable readers get the last samples
             publisher._wait_for_acks(duration(milliseconds=200))
         with self._entity_lock:
-            for subscription in self._subscriptions:
-                try:
-                    self._waitset.detach(subscription._condition)
-                except DDSException:
-                    pass
+            _detach_all(self._waitset, self._subscriptions)
             for executor in self._executors:
                 executor._close()
             for endpoint in (*self._all_subscriptions, *self._publishers):

@@ -54,6 +54,7 @@ PARAMETERS.update({
     'method': 'ode3',              # ode3 | rk4 | euler
     'lockstep_timeout_s': 1.0,     # no damper force for this long in lockstep -> safe state [s]
     'realtime_timeout_s': 0.02,    # ... in realtime mode [s]
+    'spin_s': 3e-4,                # realtime: busy-wait this long before each deadline [s]
     'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
     'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
     'wait_for_subscribers': 0,     # also wait until the contact-force topic has N readers (recorder)
@@ -94,6 +95,9 @@ def _run(node: Any) -> int:
     if not (math.isfinite(rate) and 1.0 <= rate <= 20000.0):
         raise ParameterError('rate_hz', rate, 'must be within 1..20000 Hz')
     h = 1.0 / rate
+    spin = float(node.get_parameter('spin_s'))
+    if not (math.isfinite(spin) and 0.0 <= spin < h):
+        raise ParameterError('spin_s', spin, f'must be within [0, period = {h:g} s)')
     params = model_params(node)
     duration = float(node.get_parameter('duration'))
     setup = build(node.get_parameter('scenario'), params, speed_kmh=speed_or_none(node),
@@ -358,7 +362,7 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_requ
             while due:
                 due.pop()()
 
-    loop = PeriodicLoop(h, tick, idle=idle)
+    loop = PeriodicLoop(h, tick, idle=idle, spin_s=float(node.get_parameter('spin_s')))
 
     def publish_timing(window: int | None = timing_every) -> None:
         s = loop.stats.summary(h, last=window)
