@@ -12,7 +12,8 @@ transport delay by default, 80 Hz actuator). Reported over ``--duration`` second
 * missed cycles: bridge loop overruns and skipped deadlines, emulator overruns, bridge faults.
 
 python-can ``virtual`` bus by default; ``--interface socketcan --channel vcan0`` on a host with
-vcan. Prints one JSON object on its last line.
+vcan. Also reports the CPU time stolen by the hypervisor during the run (``cpu_steal_pct``).
+Prints one JSON object on its last line.
 """
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ import threading
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _host import StealMeter  # noqa: E402
 
 from panto_ros.bench.bridge import BenchBridge, BridgeState  # noqa: E402
 from panto_ros.bench.emulator import BenchEmulator  # noqa: E402
@@ -72,8 +75,10 @@ def main() -> None:
         if bridge.faults and not faults:
             faults.append(bridge.status()['fault_detail'])
         return time.perf_counter() - t0 < args.duration
+    steal = StealMeter().start()
     loop = PeriodicLoop(1e-3, tick, name='bridge-1kHz').start()
     loop.join(args.duration + 30)
+    steal.stop()
     stop.set()
     emu_thread.join(5)
     bridge.deactivate()
@@ -89,7 +94,7 @@ def main() -> None:
         'bridge_cycles': s['ticks'], 'bridge_overruns': s['overruns'], 'bridge_skipped': s['skipped'],
         'bridge_period_p99_ms': s['period_p99'] * 1e3,
         'emulator_cycles': getattr(es, 'cycles', None), 'emulator_overruns': getattr(es, 'overruns', None),
-        'bridge_faults': faults,
+        'bridge_faults': faults, 'cpu_steal_pct': steal.pct,
     }
     print(json.dumps(out, default=str))
 

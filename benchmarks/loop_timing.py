@@ -22,6 +22,9 @@ import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _host import StealMeter  # noqa: E402
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, '..')
 
@@ -29,24 +32,6 @@ ROOT = os.path.join(HERE, '..')
 def pct(v, q):
     v = sorted(v)
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float('nan')
-
-
-def cpu_times() -> list[int] | None:
-    """Aggregate CPU jiffies from /proc/stat (user nice system idle iowait irq softirq steal)."""
-    try:
-        with open('/proc/stat', encoding='ascii') as fh:
-            fields = fh.readline().split()
-    except OSError:
-        return None
-    return [int(v) for v in fields[1:9]] if fields and fields[0] == 'cpu' else None
-
-
-def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None:
-    if before is None or after is None:
-        return None
-    delta = [b - a for a, b in zip(before, after)]
-    total = sum(delta)
-    return 100.0 * delta[7] / total if total > 0 else None
 
 
 def main() -> None:
@@ -61,13 +46,13 @@ def main() -> None:
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=env),
              subprocess.Popen(node('panto_ros.nodes.damper_node'), env=env)]
-    cpu0 = cpu_times()
+    steal = StealMeter().start()
     try:
         res = subprocess.run(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
                                   f'timing_log:={log}', 'realtime_timeout_s:=0.5'),
                              env=env, timeout=args.duration + 120)
     finally:
-        cpu1 = cpu_times()
+        steal.stop()
         for p in peers:
             p.send_signal(signal.SIGINT)
             p.wait(20)
@@ -83,7 +68,7 @@ def main() -> None:
         'period_max_ms': max(per) * 1e3, 'period_error_p99_ms': pct([abs(p - 1e-3) for p in per], 99) * 1e3,
         'overruns': data['summary']['overruns'], 'skipped': data['summary']['skipped'],
         'rtt_p50_ms': pct(rtt, 50) * 1e3, 'rtt_p99_ms': pct(rtt, 99) * 1e3, 'rtt_samples': len(rtt),
-        'cpu_steal_pct': steal_pct(cpu0, cpu1),
+        'cpu_steal_pct': steal.pct,
         'goals': {'period_mean_ms': 1.0, 'period_error_p99_ms': 0.3, 'rtt_p99_ms': 1.0},
     }
     print(json.dumps(out))
