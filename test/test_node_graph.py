@@ -144,6 +144,59 @@ def test_killing_damper_node_triggers_the_safe_state_and_keeps_the_bag(tmp_path)
     assert np.all(np.diff(stamps) == 1_000_000), 'a step is missing from the bag'
 
 
+def test_killing_damper_node_in_realtime_mode_triggers_the_safe_state_within_the_watchdog(tmp_path):
+    """Stated detection time: realtime_timeout_s (here 0.1 s) + 0.2 s of slack for this host.
+
+    The watchdog runs in the loop thread, which also publishes the status: the ERROR status, the
+    hold command (frozen stroke, zero velocity) and every step up to the fault must be in the bag.
+    """
+    bag = tmp_path / 'bag'
+    ready = tmp_path / 'ready'
+    rec = _start('panto_ros.nodes.recorder_node', f'bag_path:={bag}', f'ready_file:={ready}')
+    procs = [rec]
+    try:
+        t0 = time.monotonic()
+        while not ready.exists():
+            assert time.monotonic() - t0 < 60 and rec.poll() is None, 'recorder did not start'
+            time.sleep(0.05)
+        procs.append(_start('panto_ros.nodes.catenary_node'))
+        damper = _start('panto_ros.nodes.damper_node')
+        procs.append(damper)
+        sim_log = tmp_path / 'sim.log'
+        sim = _start('panto_ros.nodes.sim_node', 'mode:=realtime', 'duration:=600.0',
+                     'realtime_timeout_s:=0.1', 'wait_for_subscribers:=1', log=sim_log)
+        procs.append(sim)
+        assert _wait_for_text(sim_log, 'sim_node running', 60), sim_log.read_text()
+        time.sleep(2.0)
+        assert sim.poll() is None, sim_log.read_text()
+        t_kill = time.time_ns()
+        damper.kill()
+        damper.wait()
+        time.sleep(1.5)
+        assert sim.poll() is None, 'sim_node stays up in its safe state'
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert rec.returncode == 0
+    msgs = _read_bag(bag)
+    errors = [(t, m) for t, m in msgs['/panto/sim/status'] if m.status[0].level == 2]
+    assert errors, 'no ERROR status recorded'
+    t_err, first = errors[0]
+    assert 'stale' in first.status[0].message
+    assert (t_err - t_kill) * 1e-9 < 0.1 + 0.2
+    stamps = sorted(_stamp(m) for _, m in msgs['/panto/contact/force'])
+    assert len(stamps) > 1000
+    assert np.all(np.diff(stamps) == 1_000_000), 'a step is missing from the bag'
+    holds = [m for t, m in msgs['/panto/damper/kinematics'] if t > t_err]
+    assert holds and all(v == 0.0 for m in holds for v in m.velocity)
+
+
 def test_node_with_a_bad_parameter_file_exits_naming_the_parameter(tmp_path):
     f = tmp_path / 'bad.yaml'
     f.write_text('sim_node:\n  ros__parameters:\n    mode: fastest\n')

@@ -375,7 +375,10 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_requ
 
     loop.start()
     while node.ok() and not done.is_set():
-        done.wait(0.05)                 # signals and shutdown requests are seen here
+        # nothing of ours is left on the node's own executor in realtime mode: this waits (in C,
+        # without the GIL) and serves only what the backend keeps there (rclpy: the parameter
+        # services), so signals are seen within 50 ms and no Python work competes with the loop
+        node.spin_once(0.05)
     loop.stop()
     loop.join(2.0)
     publish_timing(None)
