@@ -96,59 +96,11 @@ def _wait_for_text(path, text, timeout):
     return False
 
 
-def test_killing_damper_node_triggers_the_safe_state_and_keeps_the_bag(tmp_path):
-    """Stated detection time: lockstep_timeout_s (here 0.5 s) + one spin of slack."""
-    bag = tmp_path / 'bag'
-    ready = tmp_path / 'ready'
-    rec = _start('panto_ros.nodes.recorder_node', f'bag_path:={bag}', f'ready_file:={ready}')
-    procs = [rec]
-    try:
-        t0 = time.monotonic()
-        while not ready.exists():
-            assert time.monotonic() - t0 < 60 and rec.poll() is None, 'recorder did not start'
-            time.sleep(0.05)
-        procs.append(_start('panto_ros.nodes.catenary_node'))
-        damper = _start('panto_ros.nodes.damper_node')
-        procs.append(damper)
-        sim_log = tmp_path / 'sim.log'
-        sim = _start('panto_ros.nodes.sim_node', 'duration:=600.0', 'lockstep_timeout_s:=0.5',
-                     'wait_for_subscribers:=1', log=sim_log)
-        procs.append(sim)
-        assert _wait_for_text(sim_log, 'sim_node running', 60), sim_log.read_text()
-        time.sleep(3.0)
-        assert sim.poll() is None
-        t_kill = time.time_ns()
-        damper.kill()
-        damper.wait()
-        time.sleep(2.0)
-        assert sim.poll() is None, 'sim_node stays up in its safe state'
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    assert rec.returncode == 0
-    msgs = _read_bag(bag)
-    errors = [(t, m) for t, m in msgs['/panto/sim/status']
-              if (m.status[0].level[0] if isinstance(m.status[0].level, (bytes, bytearray)) else m.status[0].level) == 2]
-    assert errors, 'no ERROR status recorded'
-    t_err, first = errors[0]
-    assert 'SAFE' in first.status[0].message or 'no damper force' in first.status[0].message
-    assert (t_err - t_kill) * 1e-9 < 0.5 + 0.5
-    stamps = sorted(_stamp(m) for _, m in msgs['/panto/contact/force'])
-    assert stamps[0] == 0 and len(stamps) > 100
-    assert np.all(np.diff(stamps) == 1_000_000), 'a step is missing from the bag'
+def _kill_damper_mid_run(tmp_path, *sim_params, run_s, after_s):
+    """Recorder, catenary, damper and sim_node as processes; kill -9 the damper after ``run_s``.
 
-
-def test_killing_damper_node_in_realtime_mode_triggers_the_safe_state_within_the_watchdog(tmp_path):
-    """Stated detection time: realtime_timeout_s (here 0.1 s) + 0.2 s of slack for this host.
-
-    The watchdog runs in the loop thread, which also publishes the status: the ERROR status, the
-    hold command (frozen stroke, zero velocity) and every step up to the fault must be in the bag.
+    Returns the wall time of the kill [ns] and the bag's messages; asserts that sim_node stays up
+    in its safe state and that the recorder closed its bag cleanly.
     """
     bag = tmp_path / 'bag'
     ready = tmp_path / 'ready'
@@ -163,16 +115,16 @@ def test_killing_damper_node_in_realtime_mode_triggers_the_safe_state_within_the
         damper = _start('panto_ros.nodes.damper_node')
         procs.append(damper)
         sim_log = tmp_path / 'sim.log'
-        sim = _start('panto_ros.nodes.sim_node', 'mode:=realtime', 'duration:=600.0',
-                     'realtime_timeout_s:=0.1', 'wait_for_subscribers:=1', log=sim_log)
+        sim = _start('panto_ros.nodes.sim_node', 'duration:=600.0', 'wait_for_subscribers:=1',
+                     *sim_params, log=sim_log)
         procs.append(sim)
         assert _wait_for_text(sim_log, 'sim_node running', 60), sim_log.read_text()
-        time.sleep(2.0)
+        time.sleep(run_s)
         assert sim.poll() is None, sim_log.read_text()
         t_kill = time.time_ns()
         damper.kill()
         damper.wait()
-        time.sleep(1.5)
+        time.sleep(after_s)
         assert sim.poll() is None, 'sim_node stays up in its safe state'
     finally:
         for p in reversed(procs):
@@ -184,15 +136,42 @@ def test_killing_damper_node_in_realtime_mode_triggers_the_safe_state_within_the
             except subprocess.TimeoutExpired:
                 p.kill()
     assert rec.returncode == 0
-    msgs = _read_bag(bag)
-    errors = [(t, m) for t, m in msgs['/panto/sim/status'] if m.status[0].level == 2]
+    return t_kill, _read_bag(bag)
+
+
+def _first_error(msgs):
+    errors = [(t, m.status[0]) for t, m in msgs['/panto/sim/status'] if m.status[0].level == 2]
     assert errors, 'no ERROR status recorded'
-    t_err, first = errors[0]
-    assert 'stale' in first.status[0].message
-    assert (t_err - t_kill) * 1e-9 < 0.1 + 0.2
+    return errors[0]
+
+
+def _assert_every_step_recorded(msgs, at_least):
     stamps = sorted(_stamp(m) for _, m in msgs['/panto/contact/force'])
-    assert len(stamps) > 1000
+    assert stamps[0] == 0 and len(stamps) > at_least
     assert np.all(np.diff(stamps) == 1_000_000), 'a step is missing from the bag'
+
+
+def test_killing_damper_node_triggers_the_safe_state_and_keeps_the_bag(tmp_path):
+    """Stated detection time: lockstep_timeout_s (here 0.5 s) + one spin of slack."""
+    t_kill, msgs = _kill_damper_mid_run(tmp_path, 'lockstep_timeout_s:=0.5', run_s=3.0, after_s=2.0)
+    t_err, status = _first_error(msgs)
+    assert 'SAFE' in status.message or 'no damper force' in status.message
+    assert (t_err - t_kill) * 1e-9 < 0.5 + 0.5
+    _assert_every_step_recorded(msgs, 100)
+
+
+def test_killing_damper_node_in_realtime_mode_triggers_the_safe_state_within_the_watchdog(tmp_path):
+    """Stated detection time: realtime_timeout_s (here 0.1 s) + 0.2 s of slack for this host.
+
+    The watchdog runs in the loop thread, which also publishes the status: the ERROR status, the
+    hold command (frozen stroke, zero velocity) and every step up to the fault must be in the bag.
+    """
+    t_kill, msgs = _kill_damper_mid_run(tmp_path, 'mode:=realtime', 'realtime_timeout_s:=0.1',
+                                        run_s=2.0, after_s=1.5)
+    t_err, status = _first_error(msgs)
+    assert 'stale' in status.message
+    assert (t_err - t_kill) * 1e-9 < 0.1 + 0.2
+    _assert_every_step_recorded(msgs, 1000)
     holds = [m for t, m in msgs['/panto/damper/kinematics'] if t > t_err]
     assert holds and all(v == 0.0 for m in holds for v in m.velocity)
 

@@ -50,6 +50,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from panto_ros.analysis.jsonable import jsonable
 from panto_ros.analysis.fitting import (DEFAULT_RULE, Fit, SignificanceRule, block_split,
                                         effective_n, fit_least_squares, gain,
                                         information_criteria, nrmse)
@@ -339,7 +340,7 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
             result['figures'] = _figures(out, sig, F_nom, F_ref, F_ext, held, result, z0)
         result['timing_s'] = time.perf_counter() - t_start
         with open(os.path.join(out, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
-            json.dump(_jsonable(result), fh, indent=2)
+            json.dump(jsonable(result, nonfinite_as_null=True), fh, indent=2)
         with open(os.path.join(out, 'report.md'), 'w', encoding='utf-8') as fh:
             fh.write(_report(result))
     result['timing_s'] = time.perf_counter() - t_start
@@ -756,20 +757,6 @@ def _report(d: Mapping[str, Any]) -> str:
     L += ['## Method', '', f"{d['scores']}. {d['preprocessing']['split']}.", '']
     return '\n'.join(L)
 
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 # ---------------------------------------------------------------------------------------------

@@ -92,6 +92,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from panto_ros.analysis.jsonable import jsonable
 from panto_ros.analysis.fitting import (DEFAULT_RULE, Fit, SignificanceRule, block_split,
                                         effective_n, gain, information_criteria)
 from panto_ros.errors import DataError, ModelError, ParameterError
@@ -1345,7 +1346,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             'nrmse_val': mf.nrmse_held, 'gain': g, 'aic': ic['aic'], 'bic': ic['bic'],
             'delta_bic': ic_base['bic'] - ic['bic'], 'z_size': z, 'significant': ok,
             'identifiable': True, 'reason': reason, 'fit': mf.fit.message,
-            'evidence': _jsonable(mf.evidence),
+            'evidence': jsonable(mf.evidence),
             'n_sim': mf.n_sim, 'nfev': mf.fit.nfev})
     for name, why in blind.items():
         ranking.append({
@@ -1436,20 +1437,9 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     with open(os.path.join(out_dir, 'report.md'), 'w', encoding='utf-8') as fh:
         fh.write(_report(result, rule))
     with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
-        json.dump(_jsonable(result), fh, indent=2, allow_nan=True)
+        json.dump(jsonable(result), fh, indent=2, allow_nan=True)
     return result
 
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return obj
 
 
 # ---------------------------------------------------------------------------------------------

@@ -34,6 +34,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from panto_ros.analysis.jsonable import jsonable
 from panto_ros.errors import ScenarioError
 
 CASES = (1, 2, 3)
@@ -745,17 +746,6 @@ def write_report(findings: Sequence[Finding], results: Mapping[str, Any], params
     return path
 
 
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return o
-
 
 # -- CLI -------------------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -790,7 +780,7 @@ def main(args: argparse.Namespace) -> int:
             'sim_time': sum(r['metrics']['duration'] for r in results.values())}
     report = write_report(findings, results, params, args.out, figs, meta)
     with open(os.path.join(args.out, 'results.json'), 'w', encoding='utf-8') as fh:
-        json.dump(_jsonable({'meta': meta, 'findings': [f.__dict__ for f in findings],
+        json.dump(jsonable({'meta': meta, 'findings': [f.__dict__ for f in findings],
                              'metrics': {k: r['metrics'] for k, r in results.items()}}), fh, indent=1)
     n = {s: sum(1 for f in findings if f.status == s) for s in STATUS_MARK}
     print(f'reproduce: {len(results)} runs, {len(figs)} figures in {meta["wall_time"]:.1f} s; '

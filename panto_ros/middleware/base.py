@@ -64,9 +64,6 @@ __all__ = [
 
 #: Environment variable that forces the backend: ``dds`` or ``rclpy``.
 BACKEND_ENV = 'PANTO_BACKEND'
-#: GIL switch interval a node process runs with [s] (see :func:`create_node`).
-SWITCH_INTERVAL_S = 1e-4
-
 _NODE_NAME = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')
 
 
@@ -690,11 +687,6 @@ def create_node(name: str, args: Sequence[str] | None = None,
     if not _NODE_NAME.match(ros_args.node_name):
         raise ParameterError('__node', ros_args.node_name, 'invalid node name')
     values = _params.resolve_parameters(parameters or {}, ros_args)
-    # Samples arrive on middleware threads and are handed to the spinning thread; CPython hands
-    # the GIL over only every switch interval (5 ms by default), which would put up to 5 ms into
-    # every 1 kHz round trip. 0.1 ms bounds that hand-off (all panto nodes are latency-bound).
-    if sys.getswitchinterval() > SWITCH_INTERVAL_S:
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
     _apply_rt_priority()
     chosen = backend or select_backend()
     if chosen == 'dds':

@@ -415,8 +415,7 @@ class DdsNode(Node):
         self._topics: dict[str, Topic] = {}
         self._publishers: list[_DdsPublisher] = []
         self._subscriptions: list[_DdsSubscription] = []   # served by spin()
-        self._executors: list[_DdsThreadExecutor] = []
-        self._all_subscriptions: list[_DdsSubscription] = []
+        self._executors: list[_DdsThreadExecutor] = []      # each serves its own
         self._timers: list[_DdsTimer] = []
         self._stop = threading.Event()
         self._closed = False
@@ -502,7 +501,6 @@ class DdsNode(Node):
                     executor._attach(subscription)  # type: ignore[attr-defined]
             except DDSException as err:
                 raise MiddlewareError(f'cannot create a reader on {full}: {err}') from err
-            self._all_subscriptions.append(subscription)
         self._guard.set(True)  # let a blocked spinner pick the new reader up
         return subscription
 
@@ -642,11 +640,11 @@ class DdsNode(Node):
         with self._entity_lock:
             _detach_all(self._waitset, self._subscriptions)
             for executor in self._executors:
+                self._subscriptions.extend(executor._subscriptions)
                 executor._close()
-            for endpoint in (*self._all_subscriptions, *self._publishers):
+            for endpoint in (*self._subscriptions, *self._publishers):
                 endpoint._release()  # wrappers held by node code must not keep DDS entities
             self._subscriptions.clear()
-            self._all_subscriptions.clear()
             self._executors.clear()
             self._publishers.clear()
             self._timers.clear()

@@ -11,7 +11,8 @@ import sys
 from typing import Any, Sequence
 
 from panto_ros.middleware import create_node, run_main, stamp_to_ns, topics
-from panto_ros.nodes.common import freeze_startup_objects, MODEL_PARAMETERS, joint_state, model_params, speed_or_none
+from panto_ros.nodes.common import MODEL_PARAMETERS, joint_state, model_params, speed_or_none
+from panto_ros.sim.realtime import freeze_startup_objects
 from panto_ros.sim.scenarios import build
 
 PARAMETERS = {

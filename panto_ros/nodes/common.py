@@ -92,15 +92,6 @@ def diagnostic(node: Any, t_ns: int, name: str, level: int, message: str,
     return arr
 
 
-def freeze_startup_objects() -> None:
-    """Before spinning at 1 kHz: collect once and move every object allocated during start-up
-    out of the cyclic garbage collector's generations (``gc.freeze``), so that a collection
-    during the run does not walk modules, model and tables (a multi-ms pause otherwise)."""
-    import gc
-    gc.collect()
-    gc.freeze()
-
-
 def header_ns(msg: Any) -> int:
     """Stamp of a stamped message [ns]."""
     return stamp_to_ns(msg.header.stamp)

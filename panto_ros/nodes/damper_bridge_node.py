@@ -37,7 +37,7 @@ from panto_ros.bench.launch import EMULATOR_PREFIX, split_node_parameters
 from panto_ros.bench.params import Spec, unflatten
 from panto_ros.errors import BenchOperationError, BenchTimeoutError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
-from panto_ros.nodes.common import freeze_startup_objects, diagnostic, header_ns, wrench_z
+from panto_ros.nodes.common import diagnostic, header_ns, wrench_z
 from panto_ros.sim.realtime import PeriodicLoop
 
 NODE_PARAMETERS = {
@@ -180,8 +180,7 @@ def body(args: Sequence[str] | None) -> int:
 
         node.create_timer(1.0 / float(node.get_parameter('status_rate_hz')), publish_status)
         node.logger.info(f'damper_bridge_node ready on {bridge_p["can.interface"]}/{bridge_p["can.channel"]}')
-        freeze_startup_objects()
-        node.spin()
+        node.spin()                     # (the loop's start froze the start-up objects)
     finally:
         stop.set()
         if loop is not None:

@@ -19,7 +19,8 @@ from typing import Any, Sequence
 from panto_ros.errors import ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.model.damper import make_damper
-from panto_ros.nodes.common import freeze_startup_objects, MODEL_PARAMETERS, header_ns, model_params, wrench_z
+from panto_ros.nodes.common import MODEL_PARAMETERS, header_ns, model_params, wrench_z
+from panto_ros.sim.realtime import freeze_startup_objects
 
 PARAMETERS = {
     'params_file': MODEL_PARAMETERS['params_file'],

@@ -54,7 +54,8 @@ PARAMETERS.update({
     'method': 'ode3',              # ode3 | rk4 | euler
     'lockstep_timeout_s': 1.0,     # no damper force for this long in lockstep -> safe state [s]
     'realtime_timeout_s': 0.02,    # ... in realtime mode [s]
-    'spin_s': 3e-4,                # realtime: busy-wait this long before each deadline [s]
+    'spin_s': 3e-4,                # realtime: busy-wait before each deadline [s] (calibrated to this VM's
+                                   # sleep overshoot, 78-145 us median; 0.1 ms measured alike)
     'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
     'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
     'wait_for_subscribers': 0,     # also wait until the contact-force topic has N readers (recorder)
@@ -117,7 +118,7 @@ def _run(node: Any) -> int:
 
     forces: dict[int, float] = {}
     stiffness: dict[int, float] = {}
-    latest = {'F_d': None, 'k_c': None, 'F_wall': 0.0, 'request_ns': -1, 'answered_ns': -2}
+    latest = {'F_d': None, 'k_c': None, 'F_wall': 0.0, 'request_ns': -1}
     sent_wall: dict[int, float] = {}
     rtt: list[float] = []
     lock = threading.Lock()
@@ -138,7 +139,6 @@ def _run(node: Any) -> int:
                 if len(rtt) >= RTT_CAPACITY:
                     del rtt[: RTT_CAPACITY // 10]
                 rtt.append(now - w)
-            latest['answered_ns'] = t_ns
 
     def on_stiffness(msg: Any) -> None:
         t_ns = header_ns(msg)
@@ -180,6 +180,10 @@ def _run(node: Any) -> int:
                     del sent_wall[key]
         pubs[topics.DAMPER_KINEMATICS.name].publish(
             joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot]))
+
+    def answered() -> bool:
+        """Whether the damper answered the latest request (its send time was taken)."""
+        return latest['request_ns'] not in sent_wall
 
     def publish_outputs(row: tuple) -> None:
         (t, alpha, w, a, y_e, v_e, a_e, y_h, v_h, a_h, F_c, F_d, k_c, s, s_dot) = row
@@ -228,7 +232,7 @@ def _run(node: Any) -> int:
     else:
         # the loop thread publishes status itself while it runs: no Python work in the main
         # thread competes with it for the GIL (see _realtime)
-        _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_request,
+        _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
                   publish_outputs, publish_status, enter_safe_state, pubs)
         status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
     if status['state'] == SimState.SAFE:
@@ -300,7 +304,7 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
         t_req = t_last = time.perf_counter()
 
 
-def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_request,
+def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
               publish_outputs, publish_status, enter_safe_state, pubs) -> None:
     """Run the wall-clock loop; return when done, stopped or faulted (then in the safe state).
 
@@ -358,7 +362,7 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, publish_requ
 
     def idle(timeout_s: float) -> None:
         inputs.spin_once(timeout_s)
-        if due and (timeout_s == 0.0 or latest['answered_ns'] == latest['request_ns']):
+        if due and (timeout_s == 0.0 or answered()):
             while due:
                 due.pop()()
 

@@ -28,6 +28,20 @@ TIMER_SLACK_NS = 1000
 """Timer slack of the loop thread [ns] (Linux ``PR_SET_TIMERSLACK``; the default is 50 us)."""
 
 
+def freeze_startup_objects() -> None:
+    """Before a 1 kHz loop: collect once and move every object allocated so far (modules, model,
+    tables) out of the cyclic garbage collector's generations (``gc.freeze``), so that a
+    collection during the run does not walk them (a multi-ms pause otherwise)."""
+    gc.collect()
+    gc.freeze()
+
+
+def _sleep(timeout_s: float) -> None:
+    """The default ``idle`` of :class:`PeriodicLoop`: sleep, or return at once for 0 (spin)."""
+    if timeout_s > 0.0:
+        time.sleep(timeout_s)
+
+
 def set_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
     """Let the calling thread's timed sleeps and waits end within ``ns`` of their deadline.
 
@@ -108,7 +122,8 @@ class PeriodicLoop:
         Deadlines behind which the loop resynchronises (skipping, and counting, the missed ones).
     idle : callable, optional
         ``idle(timeout_s)``: waits at most ``timeout_s`` (returning early when work arrived) and
-        does that work; called instead of sleeping between ticks, and with 0 while spinning.
+        does that work; called between ticks, with 0 while spinning and at least once before
+        every tick. Default: sleep.
     """
 
     def __init__(self, period: float, tick: Callable[[int], bool], spin_s: float = 3e-4,
@@ -120,7 +135,7 @@ class PeriodicLoop:
         self.tick = tick
         self.spin_s = spin_s
         self.max_lag = max_lag
-        self.idle = idle
+        self.idle = idle or _sleep
         self.stats = TimingStats()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -132,10 +147,7 @@ class PeriodicLoop:
         # thread. 0.1 ms bounds that hand-off at a small cost in throughput.
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             sys.setswitchinterval(SWITCH_INTERVAL_S)
-        # Everything allocated so far (modules, model, tables) is long-lived: move it out of the
-        # cyclic collector's reach, so a full collection during the run stays short.
-        gc.collect()
-        gc.freeze()
+        freeze_startup_objects()
         self._thread.start()
         return self
 
@@ -160,18 +172,12 @@ class PeriodicLoop:
                 deadline = t0 + k * period
                 now = clock()
                 rest = deadline - now - self.spin_s
-                if idle is None:
-                    if rest > 0:
-                        time.sleep(rest)
-                    while clock() < deadline:
-                        pass
-                else:
-                    while rest > 0:
-                        idle(rest)
-                        rest = deadline - clock() - self.spin_s
-                    idle(0.0)               # at least once: a late loop must still take inputs
-                    while clock() < deadline:
-                        idle(0.0)
+                while rest > 0:
+                    idle(rest)
+                    rest = deadline - clock() - self.spin_s
+                idle(0.0)                   # at least once: a late loop must still take inputs
+                while clock() < deadline:
+                    idle(0.0)
                 now = clock()
                 late = now - deadline
                 if late > period:
