@@ -7,9 +7,16 @@ p50/p99/max, p99 period error, overruns, skipped deadlines, and the sim -> dampe
 trip p50/p99. Goals here: mean period 1.000 ms, p99 period error <= 0.3 ms, round trip p99 <= 1 ms.
 Every DDS participant uses the project's loopback-only configuration.
 
+By default the nodes run in the realtime deployment of ``panto launch --rt-priority 30 --cpus 0``
+(:func:`panto_ros.launcher.realtime_env`: sim_node SCHED_FIFO 30, damper_node 20, catenary_node
+normal, all on CPU 0); ``--rt-priority 0 --cpus ''`` runs them on the plain scheduler. The JSON
+says what the host applied (``sim_policy``, ``sim_cpus``): an unprivileged run falls back to the
+normal scheduler with a warning.
+
 It also reports the share of CPU time the hypervisor stole from this VM during the run
-(``cpu_steal_pct``, from /proc/stat): on a shared host the tail latencies follow it, so a
-figure is only comparable with another at a similar steal.
+(``cpu_steal_pct``, from /proc/stat) and the periods longer than 10 ms (``stalls_over_10ms``:
+here ~22 ms each, when the host deschedules the vCPU): on a shared host the tail latencies
+follow them, so a figure is only comparable with another at a similar steal.
 Prints one JSON object on its last line.
 """
 from __future__ import annotations
@@ -21,12 +28,17 @@ import signal
 import subprocess
 import sys
 import tempfile
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _host import StealMeter  # noqa: E402
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, '..')
+sys.path[:0] = [HERE, ROOT]
+from _host import StealMeter  # noqa: E402
+from panto_ros.launcher import realtime_env  # noqa: E402
+
+
+#: The issue's goals: mean period 1.000 ms (to three decimals), p99 |period - 1 ms| and round trip p99.
+GOALS = {'period_mean_ms': 1.0, 'period_error_p99_ms': 0.3, 'rtt_p99_ms': 1.0}
 
 
 def pct(v, q):
@@ -34,43 +46,69 @@ def pct(v, q):
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float('nan')
 
 
+def _scheduling_of(pid: int) -> dict[str, object]:
+    """The scheduling policy and CPUs sim_node's process actually got (read once it runs)."""
+    time.sleep(1.0)
+    try:
+        policy = os.sched_getscheduler(pid)
+        names = {os.SCHED_OTHER: 'SCHED_OTHER', os.SCHED_FIFO: 'SCHED_FIFO'}
+        return {'sim_policy': names.get(policy, str(policy)), 'sim_cpus': sorted(os.sched_getaffinity(pid))}
+    except OSError:
+        return {'sim_policy': None, 'sim_cpus': None}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
-    ap.add_argument('--rt-priority', type=int, default=0,
-                    help='SCHED_FIFO priority of the node processes (PANTO_RT_PRIORITY); 0 = normal')
+    ap.add_argument('--rt-priority', type=int, default=30,
+                    help="sim_node's SCHED_FIFO priority P (damper P-10, catenary normal); 0 = off")
+    ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list); '' = all")
+    ap.add_argument('-p', '--sim-param', action='append', default=[], metavar='NAME:=VALUE',
+                    help='extra sim_node parameter (repeatable), e.g. spin_s:=0.0')
     args = ap.parse_args()
-    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''),
-               PANTO_RT_PRIORITY=str(args.rt_priority))
+    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    for var in ('PANTO_RT_PRIORITY', 'PANTO_CPUS'):
+        env.pop(var, None)
+    role_env = lambda role: dict(env, **realtime_env(role, args.rt_priority, args.cpus))  # noqa: E731
     log = os.path.join(tempfile.mkdtemp(prefix='panto_timing_'), 'timing.json')
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
-    peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=env),
-             subprocess.Popen(node('panto_ros.nodes.damper_node'), env=env)]
+    peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=role_env('catenary_node')),
+             subprocess.Popen(node('panto_ros.nodes.damper_node'), env=role_env('damper_node'))]
     steal = StealMeter().start()
+    sim = subprocess.Popen(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
+                                f'timing_log:={log}', 'realtime_timeout_s:=0.5', *args.sim_param),
+                           env=role_env('sim_node'))
     try:
-        res = subprocess.run(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
-                                  f'timing_log:={log}', 'realtime_timeout_s:=0.5'),
-                             env=env, timeout=args.duration + 120)
+        applied = _scheduling_of(sim.pid)
+        code = sim.wait(args.duration + 120)
     finally:
         steal.stop()
+        if sim.poll() is None:
+            sim.kill()
         for p in peers:
             p.send_signal(signal.SIGINT)
             p.wait(20)
+    if not os.path.exists(log):
+        sys.exit(f'loop_timing: sim_node exited with {code} and wrote no timing log (see its messages above)')
     with open(log, encoding='utf-8') as fh:
         data = json.load(fh)
     per, rtt = data['periods'], data['rtt']
     mean = sum(per) / len(per)
     out = {
         'benchmark': 'loop_timing', 'duration_s': args.duration, 'rt_priority': args.rt_priority,
-        'sim_node_exit': res.returncode,
+        'cpus': args.cpus, **applied, 'sim_node_exit': code,
         'ticks': data['summary']['ticks'], 'achieved_rate_hz': 1.0 / mean,
         'period_mean_ms': mean * 1e3, 'period_p50_ms': pct(per, 50) * 1e3, 'period_p99_ms': pct(per, 99) * 1e3,
         'period_max_ms': max(per) * 1e3, 'period_error_p99_ms': pct([abs(p - 1e-3) for p in per], 99) * 1e3,
         'overruns': data['summary']['overruns'], 'skipped': data['summary']['skipped'],
         'rtt_p50_ms': pct(rtt, 50) * 1e3, 'rtt_p99_ms': pct(rtt, 99) * 1e3, 'rtt_samples': len(rtt),
+        'stalls_over_10ms': sum(1 for p in per if p > 10e-3),
         'cpu_steal_pct': steal.pct,
-        'goals': {'period_mean_ms': 1.0, 'period_error_p99_ms': 0.3, 'rtt_p99_ms': 1.0},
+        'goals': GOALS,
     }
+    out['goals_met'] = {'period_mean_ms': round(out['period_mean_ms'], 3) == GOALS['period_mean_ms'],
+                        'period_error_p99_ms': out['period_error_p99_ms'] <= GOALS['period_error_p99_ms'],
+                        'rtt_p99_ms': out['rtt_p99_ms'] <= GOALS['rtt_p99_ms']}
     print(json.dumps(out))
 
 

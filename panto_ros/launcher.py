@@ -23,7 +23,8 @@ import time
 from dataclasses import dataclass, field
 
 
-from panto_ros.errors import PantoError
+from panto_ros.errors import PantoError, ParameterError
+from panto_ros.middleware.base import CPUS_ENV, RT_PRIORITY_ENV, parse_cpu_list
 
 READY_TIMEOUT_S = 30.0
 #: Watchdog slack of the emulated bench (see build_graph) [s].
@@ -31,6 +32,43 @@ EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_o
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
 DRAIN_S = 0.5
+
+#: Realtime deployment (``--rt-priority P``): each node role's SCHED_FIFO priority relative to P.
+#: sim_node's loop is highest; the damper that must answer it within the cycle comes next. Roles
+#: whose output is not awaited inside the cycle (catenary_node: realtime sim_node uses the latest
+#: k_c; recorder_node) stay on the normal scheduler, which also keeps their CPU time out of the
+#: kernel's RT budget (``sched_rt_runtime_us``, 95 % of each second): measured with all three
+#: nodes at SCHED_FIFO on one CPU, RT throttling stalled the loop for up to 34 ms.
+RT_PRIORITY_OFFSETS = {'sim_node': 0, 'damper_node': -10, 'damper_bridge_node': -10}
+
+
+def realtime_env(role: str, rt_priority: int = 0, cpus: str = '') -> dict[str, str]:
+    """Environment overrides that put one node process of ``role`` into the realtime deployment.
+
+    ``rt_priority`` P (1..99; 0 = leave the scheduling alone): ``PANTO_RT_PRIORITY`` of the role
+    is P plus its :data:`RT_PRIORITY_OFFSETS` entry (at least 1), or 0 (normal scheduling) for a
+    role not listed there. ``cpus`` (a cpu-list such as ``'0'``; empty = leave alone):
+    ``PANTO_CPUS`` of every role -- on a 2-vCPU VM the whole graph on one vCPU keeps every
+    hand-off on one CPU (no cross-CPU wake-up of a halted vCPU, see the README).
+
+    Raises
+    ------
+    ParameterError
+        ``rt_priority`` out of 0..99 or ``cpus`` not a cpu-list.
+    """
+    env: dict[str, str] = {}
+    if not 0 <= int(rt_priority) <= 99:
+        raise ParameterError('rt_priority', rt_priority, 'must be 0 (off) or 1..99')
+    if rt_priority:
+        offset = RT_PRIORITY_OFFSETS.get(role)
+        env[RT_PRIORITY_ENV] = '0' if offset is None else str(max(1, int(rt_priority) + offset))
+    if cpus:
+        try:
+            parse_cpu_list(cpus)
+        except ValueError as err:
+            raise ParameterError('cpus', cpus, str(err)) from None
+        env[CPUS_ENV] = cpus
+    return env
 
 
 @dataclass
@@ -40,6 +78,7 @@ class Proc:
     popen: subprocess.Popen | None = None
     log: str = ''
     logfile: object = field(default=None, repr=False)
+    env: dict[str, str] = field(default_factory=dict)
 
 
 def _node_cmd(module: str, params: dict[str, object]) -> list[str]:
@@ -70,6 +109,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--realtime-timeout', type=float, default=None,
                    help="realtime: sim_node's damper-force watchdog [s] (default: sim_node's 0.02; "
                         f'{SIM_REALTIME_TIMEOUT_HIL_S} for an emulated bench)')
+    p.add_argument('--rt-priority', type=int, default=0,
+                   help='realtime deployment: SCHED_FIFO priority P of sim_node (damper/bridge P-10, '
+                        'catenary and recorder normal); 0 = off')
+    p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
+                   "(a cpu-list, e.g. '0'); empty = all")
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
@@ -98,13 +142,15 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
         wait_for_subscribers=1, safe_hold_s=2.0, **watchdog))))
+    for p in procs:
+        p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), getattr(args, 'cpus', ''))
     return procs
 
 
 def _start(p: Proc, out: str, env: dict[str, str]) -> None:
     p.log = os.path.join(out, f'{p.name}.log')
     p.logfile = open(p.log, 'w', encoding='utf-8')
-    p.popen = subprocess.Popen(p.argv, stdout=p.logfile, stderr=subprocess.STDOUT, env=env,
+    p.popen = subprocess.Popen(p.argv, stdout=p.logfile, stderr=subprocess.STDOUT, env=dict(env, **p.env),
                                start_new_session=True)
 
 
@@ -132,10 +178,10 @@ def launch(args: argparse.Namespace) -> int:
     out = args.out or time.strftime('panto_launch_%Y%m%d-%H%M%S')
     if os.path.exists(os.path.join(out, 'bag')):
         raise PantoError(f'{os.path.join(out, "bag")} exists: the recorder never overwrites a bag')
+    procs = build_graph(args, out)          # bad options fail here, before anything is created
     os.makedirs(out, exist_ok=True)
     env = dict(os.environ)
     env.setdefault('PYTHONUNBUFFERED', '1')
-    procs = build_graph(args, out)
     recorder, sim, others = procs[0], procs[-1], procs[1:-1]
     interrupted = False
 

@@ -43,3 +43,34 @@ def test_emulated_hil_gets_the_relaxed_watchdogs_and_sim_timeout(tmp_path) -> No
     bp = _params(bridge)
     for key, value in launcher.EMULATED_HIL_WATCHDOGS.items():
         assert float(bp[key]) == value
+
+
+def _env(procs: list[launcher.Proc]) -> dict[str, dict[str, str]]:
+    return {p.name: p.env for p in procs}
+
+
+def test_without_realtime_options_no_process_gets_scheduling_overrides(tmp_path) -> None:
+    procs = launcher.build_graph(_args('sim', '--mode', 'realtime'), str(tmp_path))
+    assert all(p.env == {} for p in procs)
+
+
+def test_rt_priority_ranks_sim_over_damper_and_leaves_unawaited_nodes_normal(tmp_path) -> None:
+    env = _env(launcher.build_graph(_args('sim', '--mode', 'realtime', '--rt-priority', '30',
+                                          '--cpus', '0'), str(tmp_path)))
+    prio = {name: int(e['PANTO_RT_PRIORITY']) for name, e in env.items()}
+    assert prio['sim_node'] == 30 and prio['damper_node'] == 20
+    assert prio['catenary_node'] == 0 and prio['recorder_node'] == 0
+    assert {e['PANTO_CPUS'] for e in env.values()} == {'0'}
+
+
+def test_hil_bridge_is_ranked_like_the_virtual_damper(tmp_path) -> None:
+    env = _env(launcher.build_graph(_args('hil', '--mode', 'realtime', '--rt-priority', '5'),
+                                    str(tmp_path)))
+    assert env['damper_bridge_node']['PANTO_RT_PRIORITY'] == '1'     # P - 10, at least 1
+    assert env['sim_node']['PANTO_RT_PRIORITY'] == '5'
+
+
+@pytest.mark.parametrize('option, value', [('--cpus', '0-'), ('--cpus', '1-0'), ('--rt-priority', '100')])
+def test_bad_realtime_option_is_refused_naming_it(tmp_path, option: str, value: str) -> None:
+    with pytest.raises(launcher.ParameterError, match=option.lstrip('-').replace('-', '_')):
+        launcher.build_graph(_args('sim', option, value), str(tmp_path))

@@ -687,7 +687,7 @@ def create_node(name: str, args: Sequence[str] | None = None,
     if not _NODE_NAME.match(ros_args.node_name):
         raise ParameterError('__node', ros_args.node_name, 'invalid node name')
     values = _params.resolve_parameters(parameters or {}, ros_args)
-    _apply_rt_priority()
+    _apply_process_scheduling()
     chosen = backend or select_backend()
     if chosen == 'dds':
         from panto_ros.middleware import dds_backend
@@ -707,25 +707,65 @@ def create_node(name: str, args: Sequence[str] | None = None,
 
 #: Environment variable: SCHED_FIFO priority (1-99) for node processes; unset or 0 = off.
 RT_PRIORITY_ENV = 'PANTO_RT_PRIORITY'
+#: Environment variable: the CPUs a node process may run on (``'0'``, ``'0,2'``, ``'0-1'``);
+#: unset = all.
+CPUS_ENV = 'PANTO_CPUS'
 
 
-def _apply_rt_priority() -> None:
-    """Run this process's threads (and every thread started later) under SCHED_FIFO.
+def parse_cpu_list(text: str) -> set[int]:
+    """CPU numbers of a Linux cpu-list (``'0'``, ``'0,2'``, ``'0-3'``, ``'0-1,4'``).
 
-    Opt-in through ``PANTO_RT_PRIORITY`` (the usual deployment of a 1 kHz HIL loop); a host that
-    refuses it (no privilege, no RT support) gets a warning and the normal scheduler.
+    Raises
+    ------
+    ValueError
+        The text is not such a list (the message says which part).
     """
+    cpus: set[int] = set()
+    for part in text.split(','):
+        part = part.strip()
+        lo, dash, hi = part.partition('-')
+        if not (lo.isdigit() and (not dash or hi.isdigit())):
+            raise ValueError(f'{part!r} is not a CPU number or range (e.g. 0, 0-1, 0,2)')
+        first, last = int(lo), int(hi) if dash else int(lo)
+        if last < first:
+            raise ValueError(f'range {part!r} runs backwards')
+        cpus.update(range(first, last + 1))
+    return cpus
+
+
+def _apply_process_scheduling() -> None:
+    """Pin this process (``PANTO_CPUS``) and run it under SCHED_FIFO (``PANTO_RT_PRIORITY``).
+
+    Called before the backend starts its threads, so every thread of the process -- the
+    middleware's receive threads included -- inherits both. Opt-in, for the realtime deployment
+    of a 1 kHz loop (``panto launch --rt-priority P --cpus L`` sets them per node role). A
+    malformed value is a :class:`ParameterError` naming the variable; a host that refuses a
+    valid one (no privilege, no RT support, no such CPU) gets a warning and keeps the defaults.
+    """
+    log = logging.getLogger('panto_ros')
+    cpus_text = os.environ.get(CPUS_ENV, '').strip()
+    if cpus_text:
+        try:
+            cpus = parse_cpu_list(cpus_text)
+        except ValueError as err:
+            raise ParameterError(CPUS_ENV, cpus_text, str(err)) from None
+        try:
+            os.sched_setaffinity(0, cpus)
+        except (AttributeError, OSError) as err:
+            log.warning(f'{CPUS_ENV}={cpus_text!r}: CPU affinity not applied ({err}); all CPUs')
     value = os.environ.get(RT_PRIORITY_ENV, '').strip()
     if not value or value == '0':
         return
     try:
         prio = int(value)
-        if not 1 <= prio <= 99:
-            raise ValueError(value)
+    except ValueError:
+        prio = -1
+    if not 1 <= prio <= 99:
+        raise ParameterError(RT_PRIORITY_ENV, value, 'must be an integer 1..99 (0 or unset: off)')
+    try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    except (ValueError, AttributeError, PermissionError, OSError) as err:
-        logging.getLogger('panto_ros').warning(
-            f'{RT_PRIORITY_ENV}={value!r}: SCHED_FIFO not applied ({err}); normal scheduling')
+    except (AttributeError, OSError) as err:
+        log.warning(f'{RT_PRIORITY_ENV}={value!r}: SCHED_FIFO not applied ({err}); normal scheduling')
 
 
 def _install_signal_handlers(node: Node) -> None:

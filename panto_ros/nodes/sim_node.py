@@ -162,24 +162,29 @@ def _run(node: Any) -> int:
 
     status = {'state': SimState.STARTING, 'reason': '', 'fault_t': math.nan}
 
-    def publish_request(t: float, frozen: bool = False) -> None:
-        """Clock and damper kinematics for sim time t (the damper's input for the next step)."""
-        t_ns = stamp_ns(t)
-        s, s_dot, x, x_dot = stepper.damper_kinematics()
-        if frozen:
-            s_dot = x_dot = 0.0
+    def publish_clock_at(t_ns: int) -> None:
         if publish_clock:
             c = T['clock']()
             set_stamp(c.clock, t_ns)
             pubs[topics.CLOCK.name].publish(c)
+
+    def publish_request(t: float, frozen: bool = False, clock: bool = True) -> None:
+        """Damper kinematics for sim time t (the damper's input for the next step), then the
+        clock (which the catenary answers) unless ``clock`` is False."""
+        t_ns = stamp_ns(t)
+        s, s_dot, x, x_dot = stepper.damper_kinematics()
+        if frozen:
+            s_dot = x_dot = 0.0
+        msg = joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot])
         with lock:
             latest['request_ns'] = t_ns
             sent_wall[t_ns] = time.perf_counter()
             if len(sent_wall) > 4096:
                 for key in sorted(sent_wall)[:2048]:
                     del sent_wall[key]
-        pubs[topics.DAMPER_KINEMATICS.name].publish(
-            joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot]))
+        pubs[topics.DAMPER_KINEMATICS.name].publish(msg)
+        if clock:
+            publish_clock_at(t_ns)
 
     def answered() -> bool:
         """Whether the damper answered the latest request (its send time was taken)."""
@@ -233,7 +238,7 @@ def _run(node: Any) -> int:
         # the loop thread publishes status itself while it runs: no Python work in the main
         # thread competes with it for the GIL (see _realtime)
         _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
-                  publish_outputs, publish_status, enter_safe_state, pubs)
+                  publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs)
         status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
     if status['state'] == SimState.SAFE:
         hold = node.create_timer(0.1, lambda: publish_request(stepper.t, frozen=True))
@@ -305,7 +310,7 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
 
 
 def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
-              publish_outputs, publish_status, enter_safe_state, pubs) -> None:
+              publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs) -> None:
     """Run the wall-clock loop; return when done, stopped or faulted (then in the safe state).
 
     Everything periodic runs in the loop thread while it runs -- status (10 Hz) and timing
@@ -313,6 +318,12 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
     (or at the end of the period if it did not): the main thread only waits for the end, so no
     Python work there competes for the GIL with the loop (a 10 Hz timing diagnostic in the main
     thread was behind about a third of the round trips above the p99).
+
+    A tick publishes only the damper's input; the step's ``/clock`` (which wakes the catenary)
+    and its outputs wait in that slack too, so during the round trip the CPU is the damper's:
+    with the graph on one CPU that cut the round trip p50 from 0.42 to 0.30 ms and p99 from 1.6
+    to 1.0 ms (30 s runs, same host state). Every step's messages still leave before the next tick
+    (the loop takes its inputs, and so runs this work, at least once before every tick).
     """
     timeout = float(node.get_parameter('realtime_timeout_s'))
     done = threading.Event()
@@ -352,8 +363,10 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             publish_outputs(row)
             done.set()
             return False
-        publish_request(stepper.t)      # the damper's next input first, telemetry after
-        publish_outputs(row)
+        publish_request(stepper.t, clock=False)     # the damper's input now; the clock and the
+        t_ns = stamp_ns(stepper.t)                   # outputs after its answer (see above)
+        due.append(lambda: publish_clock_at(t_ns))
+        due.append(lambda: publish_outputs(row))
         if k % status_every == 0:
             due.append(publish_status)
         if k % timing_every == 0:
@@ -363,8 +376,9 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
     def idle(timeout_s: float) -> None:
         inputs.spin_once(timeout_s)
         if due and (timeout_s == 0.0 or answered()):
-            while due:
-                due.pop()()
+            for job in due:
+                job()
+            due.clear()
 
     loop = PeriodicLoop(h, tick, idle=idle, spin_s=float(node.get_parameter('spin_s')))
 
@@ -385,6 +399,10 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
         node.spin_once(0.05)
     loop.stop()
     loop.join(2.0)
+    if not loop.running:        # a stop between a tick and its slack: that step's clock and outputs
+        for job in due:
+            job()
+        due.clear()
     publish_timing(None)
     if loop.error is not None:
         fault.append(f'loop error: {loop.error!r}')

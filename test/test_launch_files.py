@@ -1,0 +1,86 @@
+"""launch/*.launch.py against a stand-in of the ROS 2 launch API (no ROS 2 here).
+
+The stand-in records what the documented constructors get (``launch_ros.actions.Node(package,
+executable, name, parameters, output, additional_env)``, ``launch.actions.OpaqueFunction(function)``,
+``LaunchConfiguration(name).perform(context)``), so the test checks what the launch files ask
+ROS 2 to start: the console scripts of setup.py, one node each, and the realtime environment of
+:func:`panto_ros.launcher.realtime_env` per node.
+"""
+from __future__ import annotations
+
+import os
+import re
+import runpy
+import sys
+import types
+
+import pytest
+
+from panto_ros.launcher import realtime_env
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class _Recorded:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class LaunchConfiguration(_Recorded):
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+def _stand_in(monkeypatch) -> None:
+    mods = {name: types.ModuleType(name) for name in (
+        'launch', 'launch.actions', 'launch.conditions', 'launch.substitutions', 'launch_ros',
+        'launch_ros.actions', 'ament_index_python', 'ament_index_python.packages')}
+    mods['launch'].LaunchDescription = lambda entities: list(entities)
+    for name in ('DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction'):
+        setattr(mods['launch.actions'], name, type(name, (_Recorded,), {}))
+    mods['launch.conditions'].IfCondition = type('IfCondition', (_Recorded,), {})
+    mods['launch.substitutions'].LaunchConfiguration = LaunchConfiguration
+    mods['launch.substitutions'].PythonExpression = type('PythonExpression', (_Recorded,), {})
+    mods['launch_ros.actions'].Node = type('Node', (_Recorded,), {})
+    mods['ament_index_python.packages'].get_package_share_directory = lambda pkg: f'/share/{pkg}'
+    for name, mod in mods.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+
+
+def _nodes(monkeypatch, path: str, **values: str) -> list[_Recorded]:
+    _stand_in(monkeypatch)
+    entities = runpy.run_path(os.path.join(ROOT, 'launch', path))['generate_launch_description']()
+    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
+                if type(e).__name__ == 'DeclareLaunchArgument'}
+    opaque = [e for e in entities if type(e).__name__ == 'OpaqueFunction']
+    assert len(opaque) == 1
+    return opaque[0].kwargs['function'](dict(defaults, **values))
+
+
+def _console_scripts() -> set[str]:
+    with open(os.path.join(ROOT, 'setup.py'), encoding='utf-8') as fh:
+        return set(re.findall(r"'(\w+) = panto_ros", fh.read()))
+
+
+@pytest.mark.parametrize('path, expected', [
+    ('sim.launch.py', ['catenary_node', 'damper_node', 'sim_node']),
+    ('hil.launch.py', ['catenary_node', 'damper_bridge_node', 'sim_node'])])
+def test_launch_file_starts_console_scripts_with_their_node_names(monkeypatch, path, expected) -> None:
+    nodes = _nodes(monkeypatch, path)
+    assert [n.kwargs['executable'] for n in nodes] == expected
+    assert [n.kwargs['name'] for n in nodes] == expected
+    assert set(expected) <= _console_scripts()
+
+
+@pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
+def test_launch_file_leaves_scheduling_alone_by_default(monkeypatch, path) -> None:
+    assert all(n.kwargs['additional_env'] == {} for n in _nodes(monkeypatch, path))
+
+
+@pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
+def test_launch_file_realtime_arguments_give_each_node_its_role_environment(monkeypatch, path) -> None:
+    nodes = _nodes(monkeypatch, path, rt_priority='30', cpus='0')
+    for n in nodes:
+        assert n.kwargs['additional_env'] == realtime_env(n.kwargs['name'], 30, '0')
+    sim = next(n for n in nodes if n.kwargs['name'] == 'sim_node')
+    assert sim.kwargs['additional_env']['PANTO_RT_PRIORITY'] == '30'
