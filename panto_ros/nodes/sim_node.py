@@ -373,12 +373,15 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             due.append(publish_timing)
         return True
 
+    def run_due() -> None:
+        for job in due:
+            job()
+        due.clear()
+
     def idle(timeout_s: float) -> None:
         inputs.spin_once(timeout_s)
         if due and (timeout_s == 0.0 or answered()):
-            for job in due:
-                job()
-            due.clear()
+            run_due()
 
     loop = PeriodicLoop(h, tick, idle=idle, spin_s=float(node.get_parameter('spin_s')))
 
@@ -399,10 +402,8 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
         node.spin_once(0.05)
     loop.stop()
     loop.join(2.0)
-    if not loop.running:        # a stop between a tick and its slack: that step's clock and outputs
-        for job in due:
-            job()
-        due.clear()
+    if not loop.running:
+        run_due()               # stopped between a tick and its slack: that step's clock and outputs
     publish_timing(None)
     if loop.error is not None:
         fault.append(f'loop error: {loop.error!r}')
