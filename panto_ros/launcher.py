@@ -124,6 +124,7 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         'bag_path': os.path.join(out, 'bag'), 'ready_file': os.path.join(out, '.recorder_ready')})),
              Proc('catenary_node', _node_cmd('panto_ros.nodes.catenary_node', dict(
                  common, scenario=args.scenario, speed_kmh=args.speed)))]
+    loops = ['sim_node']            # the graph's 1 kHz loop threads (each spins before its deadlines)
     if args.graph == 'sim':
         spec = {'model': args.damper} if not os.path.exists(args.damper) else {'damper_model': args.damper}
         procs.append(Proc('damper_node', _node_cmd('panto_ros.nodes.damper_node', dict(common, **spec))))
@@ -135,6 +136,8 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
+                loops.append('bench emulator')
+            loops.append(name)
             procs.append(Proc(name, _node_cmd(module, params)))
     watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S}
     if getattr(args, 'realtime_timeout', None) is not None:
@@ -142,8 +145,14 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
         wait_for_subscribers=1, safe_hold_s=2.0, **watchdog))))
+    cpus = getattr(args, 'cpus', '')
     for p in procs:
-        p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), getattr(args, 'cpus', ''))
+        p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+    if cpus and len(parse_cpu_list(cpus)) < len(loops):
+        # measured: sim_node, bridge and emulator on one vCPU under --rt-priority 30 -> a 54 ms
+        # bridge cycle overrun and a safe stop within 5 s (the spins alone fill the CPU)
+        raise ParameterError('cpus', cpus, f'{len(loops)} 1 kHz loops ({", ".join(loops)}) need '
+                                           f'at least {len(loops)} CPUs')
     return procs
 
 

@@ -74,3 +74,15 @@ def test_hil_bridge_is_ranked_like_the_virtual_damper(tmp_path) -> None:
 def test_bad_realtime_option_is_refused_naming_it(tmp_path, option: str, value: str) -> None:
     with pytest.raises(launcher.ParameterError, match=option.lstrip('-').replace('-', '_')):
         launcher.build_graph(_args('sim', option, value), str(tmp_path))
+
+
+@pytest.mark.parametrize('argv', [('hil', '--cpus', '0'), ('hil', '--cpus', '0', '--bench-interface', 'socketcan',
+                                                            '--bench-channel', 'can0')])
+def test_hil_graph_is_not_pinned_to_fewer_cpus_than_its_1khz_loops(tmp_path, argv) -> None:
+    with pytest.raises(launcher.ParameterError, match='1 kHz loops'):
+        launcher.build_graph(_args(*argv), str(tmp_path))
+
+
+def test_hil_graph_may_be_pinned_to_one_cpu_per_loop(tmp_path) -> None:
+    procs = launcher.build_graph(_args('hil', '--cpus', '0-2', '--rt-priority', '30'), str(tmp_path))
+    assert all(p.env['PANTO_CPUS'] == '0-2' for p in procs)
