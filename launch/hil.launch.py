@@ -16,7 +16,7 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
-from panto_ros.launcher import realtime_env
+from panto_ros.launcher import realtime_env, require_cpus_for_loops
 
 
 def _nodes(context):
@@ -28,6 +28,8 @@ def _nodes(context):
     cpus = LaunchConfiguration('cpus').perform(context)
     iface = LaunchConfiguration('can_interface')
     emulated = PythonExpression(["'", iface, "' == 'virtual'"])
+    require_cpus_for_loops(cpus, ['sim_node', 'damper_bridge_node']
+                           + (['bench emulator'] if iface.perform(context) == 'virtual' else []))
     common = {'case': LaunchConfiguration('case')}
     return [
         Node(package='panto_ros', executable='catenary_node', name='catenary_node',

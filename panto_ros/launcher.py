@@ -148,12 +148,20 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+    require_cpus_for_loops(cpus, loops)
+    return procs
+
+
+def require_cpus_for_loops(cpus: str, loops: list[str]) -> None:
+    """Refuse a cpu-list with fewer CPUs than the graph has 1 kHz loops (empty: no pinning).
+
+    Each loop spins the last ``spin_s`` (0.3 ms) before its deadlines, so two or three of them on
+    one CPU fill it; measured: sim_node, bridge and emulator on one vCPU under --rt-priority 30
+    -> a 54 ms bridge cycle overrun and a safe stop within 5 s.
+    """
     if cpus and len(parse_cpu_list(cpus)) < len(loops):
-        # measured: sim_node, bridge and emulator on one vCPU under --rt-priority 30 -> a 54 ms
-        # bridge cycle overrun and a safe stop within 5 s (the spins alone fill the CPU)
         raise ParameterError('cpus', cpus, f'{len(loops)} 1 kHz loops ({", ".join(loops)}) need '
                                            f'at least {len(loops)} CPUs')
-    return procs
 
 
 def _start(p: Proc, out: str, env: dict[str, str]) -> None:

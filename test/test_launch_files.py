@@ -79,8 +79,15 @@ def test_launch_file_leaves_scheduling_alone_by_default(monkeypatch, path) -> No
 
 @pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
 def test_launch_file_realtime_arguments_give_each_node_its_role_environment(monkeypatch, path) -> None:
-    nodes = _nodes(monkeypatch, path, rt_priority='30', cpus='0')
+    nodes = _nodes(monkeypatch, path, rt_priority='30', cpus='0-2')
     for n in nodes:
-        assert n.kwargs['additional_env'] == realtime_env(n.kwargs['name'], 30, '0')
+        assert n.kwargs['additional_env'] == realtime_env(n.kwargs['name'], 30, '0-2')
     sim = next(n for n in nodes if n.kwargs['name'] == 'sim_node')
     assert sim.kwargs['additional_env']['PANTO_RT_PRIORITY'] == '30'
+
+
+@pytest.mark.parametrize('iface, cpus', [('virtual', '0-1'), ('socketcan', '0')])
+def test_hil_launch_file_refuses_fewer_cpus_than_its_1khz_loops(monkeypatch, iface, cpus) -> None:
+    from panto_ros.errors import ParameterError
+    with pytest.raises(ParameterError, match='1 kHz loops'):
+        _nodes(monkeypatch, 'hil.launch.py', rt_priority='30', cpus=cpus, can_interface=iface)
