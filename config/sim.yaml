@@ -14,7 +14,7 @@ sim_node:
     method: ode3
     lockstep_timeout_s: 1.0    # safe state after this long without a damper force (lockstep)
     realtime_timeout_s: 0.02   # ... (realtime: 20 cycles)
-    spin_s: 0.0003             # realtime: busy-wait before each deadline [s]; calibrated to this VM's sleep overshoot (78-145 us median); 0.1 ms measured alike
+    spin_s: 0.0003             # realtime: busy-wait before each deadline [s]; calibrated to this VM's sleep overshoot (78-145 us median); on one vCPU 0.1 ms and 0 measured worse (more vCPU halts)
     wait_for_subscribers: 0    # set 1 when recording, so the recorder sees step 0
     publish_clock: true
 catenary_node:

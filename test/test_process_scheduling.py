@@ -2,6 +2,7 @@
 starts (each case runs in a child process, so this test process keeps its own scheduling)."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -51,7 +52,6 @@ def test_panto_cpus_pins_the_process_and_its_later_threads() -> None:
     cpu = min(os.sched_getaffinity(0))
     res = _child(PANTO_CPUS=str(cpu))
     assert res.returncode == 0, res.stderr
-    import json
     assert json.loads(res.stdout)['cpus'] == [cpu]
 
 
@@ -67,7 +67,6 @@ def test_out_of_range_rt_priority_is_an_error_naming_the_variable(value: str) ->
 
 
 def test_rt_priority_applies_to_later_threads_or_warns_where_refused() -> None:
-    import json
     res = _child(PANTO_RT_PRIORITY='1')
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)

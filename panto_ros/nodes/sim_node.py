@@ -55,7 +55,8 @@ PARAMETERS.update({
     'lockstep_timeout_s': 1.0,     # no damper force for this long in lockstep -> safe state [s]
     'realtime_timeout_s': 0.02,    # ... in realtime mode [s]
     'spin_s': 3e-4,                # realtime: busy-wait before each deadline [s] (calibrated to this VM's
-                                   # sleep overshoot, 78-145 us median; 0.1 ms measured alike)
+                                   # sleep overshoot, 78-145 us median; on one vCPU 0.1 ms and 0
+                                   # measured worse: more halts of the vCPU, more steal)
     'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
     'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
     'wait_for_subscribers': 0,     # also wait until the contact-force topic has N readers (recorder)
@@ -168,9 +169,9 @@ def _run(node: Any) -> int:
             set_stamp(c.clock, t_ns)
             pubs[topics.CLOCK.name].publish(c)
 
-    def publish_request(t: float, frozen: bool = False, clock: bool = True) -> None:
+    def publish_request(t: float, frozen: bool = False, clock: bool = True) -> int:
         """Damper kinematics for sim time t (the damper's input for the next step), then the
-        clock (which the catenary answers) unless ``clock`` is False."""
+        clock (which the catenary answers) unless ``clock`` is False; returns t's stamp [ns]."""
         t_ns = stamp_ns(t)
         s, s_dot, x, x_dot = stepper.damper_kinematics()
         if frozen:
@@ -185,6 +186,7 @@ def _run(node: Any) -> int:
         pubs[topics.DAMPER_KINEMATICS.name].publish(msg)
         if clock:
             publish_clock_at(t_ns)
+        return t_ns
 
     def answered() -> bool:
         """Whether the damper answered the latest request (its send time was taken)."""
@@ -363,10 +365,9 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             publish_outputs(row)
             done.set()
             return False
-        publish_request(stepper.t, clock=False)     # the damper's input now; the clock and the
-        t_ns = stamp_ns(stepper.t)                   # outputs after its answer (see above)
-        due.append(lambda: publish_clock_at(t_ns))
-        due.append(lambda: publish_outputs(row))
+        # the damper's input now; the clock and the outputs after its answer (see above)
+        t_ns = publish_request(stepper.t, clock=False)
+        due.append(lambda: (publish_clock_at(t_ns), publish_outputs(row)))
         if k % status_every == 0:
             due.append(publish_status)
         if k % timing_every == 0:
