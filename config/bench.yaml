@@ -42,6 +42,23 @@ damper_bridge_node:
       max_delay_s: 0.03
       min_excitation_m: 0.0002
       min_correlation: 0.9
+      range_s: 0.25               # lag range of the decimated (coarse) stage: 80 ms is measured
+      range_decimation: 5         # coarse stage step: 5 cycles (5 ms), parabola-refined
+      limit_s: 0.05               # measured loop delay above this: DELAY_LIMIT (safe stop)
+      unmeasured_windows: 5       # excited windows in a row without an estimate: DELAY_UNMEASURED
+    plausibility:                 # host-side checks of the bench's own measurements
+      enabled: true
+      following_tolerance_m: 0.005  # measured stroke vs the commands within the measured delay
+      following_time_s: 0.05        # ... outside for this long: STROKE_NOT_FOLLOWING
+      frozen_frames: 50             # bit-identical stroke / force in this many BENCH_FB1 frames
+      frozen_min_motion_m: 0.0005   # ... while the command moved this much: STROKE/FORCE_FROZEN
+    pairing:                      # damper_bridge_node: command only from one kinematics writer
+      enabled: true
+      writer_id: ""               # "" = the first matched writer; else its id (GUID, status key
+                                  # pairing.writer)
+    trace:
+      path: ""                    # candump-style trace of every frame: .log (candump), .asc,
+                                  # .blf, .csv, .trc by extension; "" = none
     compensation:
       enabled: false              # forward prediction over the measured delay (see docs/bench.md)
       source: measured            # measured | fixed
@@ -68,7 +85,7 @@ bench_emulator:
     actuator:
       bandwidth_hz: 80.0          # natural frequency of the 2nd-order position loop
       damping_ratio: 0.7
-      transport_delay_s: 0.003    # command -> actuator reference
+      transport_delay_s: 0.003    # command -> actuator reference (<= 1 s)
       max_velocity_m_s: 1.6
       end_stop_m: 0.070
       initial_stroke_m: 0.0
@@ -113,3 +130,6 @@ bench_emulator:
       tx_counter_jump_probability: 0.0
       spacing: 3
       seed: 0
+      stroke_freeze_after_s: -1.0 # s after the first ACTIVE; < 0 off (frames stay well-formed)
+      force_stuck_after_s: -1.0
+      valve_stuck_after_s: -1.0

@@ -32,7 +32,8 @@ pytestmark = pytest.mark.can_bus
 
 DT = 0.001
 #: Fast-running defaults for the tests (everything else: the production defaults).
-BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.05}, 'delay': {'window_s': 0.3}}
+BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.05},
+                           'delay': {'window_s': 0.3, 'range_s': 0.1}}
 EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'},
                             'sensor': {'seed': 7}}
 IS_VIRTUAL = can_test_settings()['interface'] == 'virtual'

@@ -31,8 +31,10 @@ measured stroke; the counter echo of BENCH_FB2 gives the pure link latency as a 
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, replace
 import enum
+import itertools
 import logging
 import math
 import threading
@@ -81,6 +83,31 @@ BRIDGE_SCHEMA: dict[str, Spec | object] = {
     'delay.max_delay_s': Spec(0.03, lo=0.002, hi=0.5, doc='s'),
     'delay.min_excitation_m': Spec(2e-4, lo=0.0, hi=0.05, doc='m'),
     'delay.min_correlation': Spec(0.9, lo=0.0, hi=1.0),
+    'delay.range_s': Spec(0.25, lo=0.0, hi=2.0,
+                          doc='lag range of the decimated (coarse) estimator, s; 0 = off'),
+    'delay.range_decimation': Spec(5, lo=2, hi=100, doc='coarse estimator step, cycles'),
+    'delay.limit_s': Spec(0.05, lo=0.0, hi=2.0, lo_open=True,
+                          doc='measured loop delay above this latches DELAY_LIMIT, s'),
+    'delay.unmeasured_windows': Spec(5, lo=1, hi=10000,
+                                     doc='consecutive excited windows without a valid estimate '
+                                         'that latch DELAY_UNMEASURED'),
+    'plausibility.enabled': Spec(True),
+    'plausibility.following_tolerance_m': Spec(0.005, lo=0.0, hi=0.1, lo_open=True,
+                                               doc='measured stroke outside the band of the '
+                                                   'commands within the delay by more, m'),
+    'plausibility.following_time_s': Spec(0.05, lo=0.0, hi=10.0, lo_open=True,
+                                          doc='... for this long latches STROKE_NOT_FOLLOWING, s'),
+    'plausibility.frozen_frames': Spec(50, lo=2, hi=100000,
+                                       doc='BENCH_FB1 frames with a bit-identical stroke (force) '
+                                           'while the command moved: STROKE_FROZEN '
+                                           '(FORCE_FROZEN)'),
+    'plausibility.frozen_min_motion_m': Spec(5e-4, lo=0.0, hi=0.1, lo_open=True,
+                                             doc='commanded motion over those frames that makes '
+                                                 'a frozen reading implausible, m'),
+    'pairing.enabled': Spec(True, doc='node: command only from one kinematics writer'),
+    'pairing.writer_id': Spec('', doc="node: the writer's identity; '' = first matched writer"),
+    'trace.path': Spec('', doc="candump-style trace of every frame (.log/.asc/.blf/.csv/.trc by "
+                               "extension, python-can can.Logger); '' = none"),
     'compensation.enabled': Spec(False),
     'compensation.source': Spec('measured', choices=('measured', 'fixed')),
     'compensation.fixed_delay_s': Spec(0.0, lo=0.0, hi=0.02, doc='s'),
@@ -128,6 +155,12 @@ class BridgeFault(str, enum.Enum):
     RX_FAILED = 'rx_failed'
     ENCODE_FAILED = 'encode_failed'
     PROTOCOL_MISMATCH = 'protocol_mismatch'
+    DELAY_LIMIT = 'delay_limit'
+    DELAY_UNMEASURED = 'delay_unmeasured'
+    STROKE_NOT_FOLLOWING = 'stroke_not_following'
+    STROKE_FROZEN = 'stroke_frozen'
+    FORCE_FROZEN = 'force_frozen'
+    ROGUE_WRITER = 'rogue_kinematics_writer'
 
 
 _ESTOP_FAULTS = frozenset({BridgeFault.BENCH_ESTOP, BridgeFault.HOST_ESTOP})
@@ -253,6 +286,9 @@ class BenchBridge(EndpointOwner):
                 p['delay.block_s'], 'must be <= delay.window_s')
         require(p['delay.max_delay_s'] < 0.5 * p['delay.window_s'], key + 'delay.max_delay_s',
                 p['delay.max_delay_s'], 'must be < delay.window_s / 2')
+        require(p['delay.range_s'] == 0.0 or p['delay.max_delay_s'] < p['delay.range_s']
+                < 0.5 * p['delay.window_s'], key + 'delay.range_s', p['delay.range_s'],
+                'must be 0 (off) or between delay.max_delay_s and delay.window_s / 2')
         require(p['compensation.max_delay_s'] <= p['delay.max_delay_s'],
                 key + 'compensation.max_delay_s', p['compensation.max_delay_s'],
                 'must be <= delay.max_delay_s')
@@ -276,7 +312,7 @@ class BenchBridge(EndpointOwner):
         try:
             self._endpoint = CanEndpoint(BusConfig(
                 p['can.interface'], p['can.channel'], p['can.bitrate'],
-                p['can.receive_own_messages'], p['can.tx_timeout_s']))
+                p['can.receive_own_messages'], p['can.tx_timeout_s']), trace=p['trace.path'])
         except BaseException:
             self.p = {}
             raise
@@ -327,6 +363,21 @@ class BenchBridge(EndpointOwner):
         self._estimator = DelayEstimator(
             self._dt, p['delay.window_s'], p['delay.block_s'], p['delay.max_delay_s'],
             p['delay.min_excitation_m'], p['delay.min_correlation'])
+        self._coarse = None if not p['delay.range_s'] else DelayEstimator(
+            self._dt, p['delay.window_s'], p['delay.block_s'], p['delay.range_s'],
+            p['delay.min_excitation_m'], p['delay.min_correlation'],
+            decimation=p['delay.range_decimation'])
+        self._delay_est = self._estimator.estimate
+        self._delay_stage = 'fine'
+        self._unmeasured = 0
+        # host-side plausibility (issue 13 item 8)
+        lag_max = max(p['delay.limit_s'], p['delay.range_s'], p['delay.max_delay_s'])
+        self._cmd_hist: deque[float] = deque(maxlen=int(math.ceil(1.5 * lag_max / self._dt)) + 8)
+        self._fb_raw: tuple[float, float] | None = None
+        self._stroke_same = 0
+        self._force_same = 0
+        self._follow_bad_since: float | None = None
+        self._follow_error = 0.0
         self._predictor = ForwardPredictor(
             self._dt, p['compensation.order'], p['compensation.max_delay_s'],
             p['compensation.delay_rate_s_per_s'], p['compensation.accel_filter_s'])
@@ -387,6 +438,13 @@ class BenchBridge(EndpointOwner):
         self._v_prev = 0.0
         self._t_act = t
         self._estimator.reset()
+        if self._coarse is not None:
+            self._coarse.reset()
+        self._delay_est, self._delay_stage = self._estimator.estimate, 'fine'
+        self._unmeasured = 0
+        self._cmd_hist.clear()
+        self._stroke_same = self._force_same = 0
+        self._follow_bad_since = None
         self._predictor.reset()
         self._state = BridgeState.RAMP
         _log.info('bench bridge activated at t=%.3f s: soft start from %+.4f m over %.2f s', t,
@@ -529,7 +587,9 @@ class BenchBridge(EndpointOwner):
         if mode == CmdMode.ACTIVE and cmd.mode == CmdMode.ACTIVE and cmd.sent:
             self._hold = cmd.stroke_m
             if p['delay.enabled'] and self._force is not None:
-                self._estimator.push(cmd.stroke_m, self._force.stroke_m)
+                self._push_delay(cmd.stroke_m, self._force.stroke_m)
+            if p['plausibility.enabled']:
+                self._plausibility(t, cmd.stroke_m, fb_fresh)
 
         # -- heartbeat and e-stop repeats
         if t >= self._next_hb:
@@ -569,6 +629,91 @@ class BenchBridge(EndpointOwner):
         if not endpoint.notifier_alive:
             self._latch(BridgeFault.RX_FAILED, f'CAN receive thread died: {endpoint.rx.last_error}')
 
+    def _push_delay(self, command: float, measured: float) -> None:
+        """Feed both delay estimators; combine; latch DELAY_LIMIT / DELAY_UNMEASURED."""
+        p = self.p
+        fine_new = self._estimator.push(command, measured)
+        coarse = self._coarse
+        coarse_new = coarse is not None and coarse.push(command, measured)
+        if not (fine_new or coarse_new):
+            return
+        fine = self._estimator.estimate
+        # the coarse stage wins when it sees a delay beyond the fine range (the fine one then
+        # has its peak at its edge, or a spurious one inside)
+        if coarse is not None and coarse.estimate.valid and (
+                not fine.valid or coarse.estimate.delay_s
+                > self._estimator.max_lag * self._dt - 2.0 * coarse.dt):
+            est, stage = coarse.estimate, 'coarse'
+        else:
+            est, stage = fine, 'fine'
+        if not est.valid and coarse is not None and coarse.estimate.windows:
+            est = replace(est, reason=f'fine: {fine.reason}; coarse: {coarse.estimate.reason}')
+        self._delay_est, self._delay_stage = est, stage
+        if est.valid:
+            self._unmeasured = 0
+            if est.delay_s > p['delay.limit_s'] and self._state in _MOTION:
+                self._latch(BridgeFault.DELAY_LIMIT, f'measured loop delay {est.delay_s * 1e3:.1f}'
+                            f' ms > {p["delay.limit_s"] * 1e3:.1f} ms')
+            return
+        judge = coarse if coarse is not None else self._estimator
+        if not (coarse_new if coarse is not None else fine_new):
+            return
+        if judge.estimate.std_command_m < judge.min_excitation:
+            self._unmeasured = 0            # no excitation: nothing to measure, no fault
+            return
+        self._unmeasured += 1
+        if self._unmeasured >= p['delay.unmeasured_windows'] and self._state in _MOTION:
+            rng = judge.max_lag * judge.dt
+            self._latch(BridgeFault.DELAY_UNMEASURED,
+                        f'loop delay not measurable in {self._unmeasured} windows (range '
+                        f'{rng * 1e3:.0f} ms): {est.reason}')
+
+    def _plausibility(self, t: float, command: float, fb_fresh: bool) -> None:
+        """Host-side checks of the bench's measurements (the bench's own may have failed).
+
+        * following: the measured stroke lies within ``following_tolerance_m`` of the range of
+          the strokes commanded over the last ``1.5 tau + 3`` cycles (``tau`` the measured delay,
+          or ``delay.limit_s`` while it is not measured), for no longer than
+          ``following_time_s`` outside;
+        * alive: stroke and force not bit-identical in ``frozen_frames`` consecutive BENCH_FB1
+          frames while the commanded stroke moved by ``frozen_min_motion_m`` or more.
+        """
+        p = self.p
+        hist = self._cmd_hist
+        hist.appendleft(command)
+        force = self._force
+        if force is None or not fb_fresh or self._state not in _MOTION:
+            return
+        est = self._delay_est
+        tau = est.delay_s if est.valid else p['delay.limit_s']
+        lags = int(math.ceil(1.5 * min(tau, p['delay.limit_s']) / self._dt)) + 3
+        if len(hist) > lags:
+            window = list(itertools.islice(hist, 0, lags + 1))
+            m = force.stroke_m
+            err = max(min(window) - m, m - max(window), 0.0)
+            self._follow_error = err
+            if err > p['plausibility.following_tolerance_m']:
+                if self._follow_bad_since is None:
+                    self._follow_bad_since = t
+                elif t - self._follow_bad_since >= p['plausibility.following_time_s'] - TIME_EPS_S:
+                    self._latch(BridgeFault.STROKE_NOT_FOLLOWING,
+                                f'measured stroke {m * 1e3:+.2f} mm is {err * 1e3:.2f} mm outside '
+                                f'the commands of the last {lags} cycles for '
+                                f'{(t - self._follow_bad_since) * 1e3:.0f} ms')
+            else:
+                self._follow_bad_since = None
+        frames = p['plausibility.frozen_frames']
+        for count, fault, what in ((self._stroke_same, BridgeFault.STROKE_FROZEN, 'stroke'),
+                                   (self._force_same, BridgeFault.FORCE_FROZEN, 'force')):
+            if count + 1 >= frames and len(hist) >= count:
+                span = list(itertools.islice(hist, 0, count + 1))
+                motion = max(span) - min(span)
+                if motion >= p['plausibility.frozen_min_motion_m']:
+                    value = force.stroke_m * 1e3 if what == 'stroke' else force.force_n
+                    unit = 'mm' if what == 'stroke' else 'N'
+                    self._latch(fault, f'measured {what} bit-identical ({value:.3f} {unit}) in '
+                                f'{count + 1} frames while the command moved {motion * 1e3:.2f} mm')
+
     def _shape(self, t: float, dt: float, stroke: float, velocity: float) -> tuple[float, float]:
         """Compensation, soft start and every clamp; called only with finite, plausible input."""
         p = self.p
@@ -576,7 +721,7 @@ class BenchBridge(EndpointOwner):
             if p['compensation.source'] == 'fixed':
                 tau = p['compensation.fixed_delay_s']
             else:
-                est = self._estimator.estimate
+                est = self._delay_est
                 tau = est.delay_s if est.valid else math.nan
             stroke, velocity = self._predictor.predict(stroke, velocity, tau, dt)
         if self._state == BridgeState.RAMP:
@@ -702,7 +847,12 @@ class BenchBridge(EndpointOwner):
     def _on_fb1(self, frame: DecodedFrame, t: float) -> None:
         sig = frame.signals
         self._fb_t = t
-        self._force = ForceSample(t, float(sig['MeasForce']), float(sig['MeasStroke']),
+        raw = (float(sig['MeasStroke']), float(sig['MeasForce']))
+        prev = self._fb_raw
+        self._stroke_same = self._stroke_same + 1 if prev and raw[0] == prev[0] else 0
+        self._force_same = self._force_same + 1 if prev and raw[1] == prev[1] else 0
+        self._fb_raw = raw
+        self._force = ForceSample(t, raw[1], raw[0],
                                   float(sig['MeasVelocity']), frame.timestamp, frame.counter)
         self._bench_state = BenchState(int(sig['BenchState']))
         self._bench_fault_active = bool(sig['FaultActive'])
@@ -760,12 +910,19 @@ class BenchBridge(EndpointOwner):
     @property
     def delay_s(self) -> float:
         """Measured command -> measured-stroke delay [s] (``nan`` until a valid window)."""
-        return self._estimator.estimate.delay_s
+        return self._delay_est.delay_s
 
     @property
     def delay_estimate(self) -> Any:
-        """The full :class:`~panto_ros.bench.delay.DelayEstimate`."""
-        return self._estimator.estimate
+        """The full :class:`~panto_ros.bench.delay.DelayEstimate` (fine or coarse stage)."""
+        return self._delay_est
+
+    def report_fault(self, fault: BridgeFault, why: str) -> None:
+        """Latch a fault found outside the bridge (e.g. a second kinematics writer): SAFE_STOP.
+
+        Call from the control-loop thread.
+        """
+        self._latch(BridgeFault(fault), why)
 
     @property
     def compensation_delay_s(self) -> float:
@@ -794,7 +951,7 @@ class BenchBridge(EndpointOwner):
             return {'state': self._state.value, 'faults': []}
         endpoint = self._endpoint
         t = self._t_prev
-        est = self._estimator.estimate
+        est = self._delay_est
         force = self._force
         can_counts: dict[str, Any] = dict(self._monitor.counts)
         if endpoint is not None:
@@ -826,6 +983,11 @@ class BenchBridge(EndpointOwner):
             'delay_valid': est.valid,
             'delay_correlation': est.correlation,
             'delay_reason': est.reason,
+            'delay_stage': self._delay_stage,
+            'delay_limit_s': self.p['delay.limit_s'],
+            'following_error_m': self._follow_error,
+            'stroke_same_frames': self._stroke_same,
+            'force_same_frames': self._force_same,
             'link_latency_s': self._link_latency,
             'compensation_enabled': bool(self.p['compensation.enabled']),
             'compensation_delay_s': self.compensation_delay_s,

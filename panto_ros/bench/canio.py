@@ -155,14 +155,17 @@ class CanEndpoint:
     ----------
     config : BusConfig
         Bus settings.
+    trace : str, optional
+        Write every frame sent and received to this file
+        (:class:`~panto_ros.bench.trace.CanTrace`, format by extension); '' = no trace.
 
     Raises
     ------
     BenchInitializationError
-        If the bus cannot be opened.
+        If the bus or the trace file cannot be opened.
     """
 
-    def __init__(self, config: BusConfig) -> None:
+    def __init__(self, config: BusConfig, trace: str = '') -> None:
         self.config = config
         self.rx = RxQueue()
         self.tx_frames = 0
@@ -172,11 +175,23 @@ class CanEndpoint:
         self._tx_lock = threading.Lock()
         self._closed = False
         self._notifier: can.Notifier | None = None
-        self.bus = open_bus(config)
+        self.trace = None
+        if trace:
+            from panto_ros.bench.trace import CanTrace
+            self.trace = CanTrace(trace, str(config.channel))
         try:
-            self._notifier = can.Notifier(self.bus, [self.rx], timeout=NOTIFIER_TIMEOUT_S)
+            self.bus = open_bus(config)
+        except BaseException:
+            if self.trace is not None:
+                self.trace.stop()
+            raise
+        listeners: list[can.Listener] = [self.rx] + ([self.trace] if self.trace else [])
+        try:
+            self._notifier = can.Notifier(self.bus, listeners, timeout=NOTIFIER_TIMEOUT_S)
         except BaseException:
             self.bus.shutdown()
+            if self.trace is not None:
+                self.trace.stop()
             self._closed = True
             raise
 
@@ -199,6 +214,8 @@ class CanEndpoint:
                 return False
             self.tx_frames += 1
             self.tx_consecutive_errors = 0
+            if self.trace is not None:
+                self.trace.sent(msg)
             return True
 
     def bus_state(self) -> str:
@@ -227,6 +244,8 @@ class CanEndpoint:
                 self._notifier.stop(timeout=1.0)
         finally:
             self.bus.shutdown()
+            if self.trace is not None:
+                self.trace.stop()
 
     @property
     def closed(self) -> bool:

@@ -18,6 +18,13 @@ the counter-echo link latency separately, as a diagnostic.
 Cost: ``3 (max_lag + 1)`` multiply-adds per sample plus ``O(max_lag * window/block)`` per block,
 pure Python, no numpy; summation is per block, so no running-sum drift.
 
+Range: with ``decimation = D`` the estimator correlates averages of ``D`` consecutive samples
+(a boxcar low-pass, step ``D dt``), so a long lag range costs ``1/D`` of the full-rate one.  The
+bridge runs two: a full-rate one over 0..``delay.max_delay_s`` (30 ms, sub-millisecond accuracy
+for compensation) and a decimated one over 0..``delay.range_s`` (250 ms at 5 ms steps, parabola
+refinement to ~1 ms) so that a loop delay far above the watchdogs is still *measured* and can be
+refused (issue 13 item 5: 80 ms was reported as ``nan``).
+
 Limits: the estimate needs excitation (stroke standard deviation >= ``min_excitation``) and a
 clear peak (``rho >= min_correlation``); a peak at the edge of the lag range is rejected.  With
 strongly periodic motion the correlation has side peaks every period; keep ``max_delay`` below
@@ -93,13 +100,21 @@ class DelayEstimator:
         Minimum standard deviation of the commanded stroke over a window [m].
     min_correlation : float
         Minimum peak correlation coefficient (0..1).
+    decimation : int
+        Correlate means of this many consecutive samples (lag step ``decimation * dt``).
     """
 
     def __init__(self, dt: float, window_s: float = 1.0, block_s: float = 0.1,
                  max_delay_s: float = 0.03, min_excitation_m: float = 2e-4,
-                 min_correlation: float = 0.9) -> None:
+                 min_correlation: float = 0.9, decimation: int = 1) -> None:
         if not dt > 0:
             raise ValueError(f'dt = {dt!r}: must be > 0')
+        if int(decimation) < 1:
+            raise ValueError(f'decimation = {decimation!r}: must be >= 1')
+        self.decimation = int(decimation)
+        self._dec_n = 0
+        self._dec_c = self._dec_m = 0.0
+        dt = dt * self.decimation
         self.dt = dt
         self.block = max(1, round(block_s / dt))
         self.n_blocks = max(1, round(window_s / (self.block * dt)))
@@ -122,6 +137,8 @@ class DelayEstimator:
         self._m = 0.0
         self._mm = 0.0
         self._count = 0
+        self._dec_n = 0
+        self._dec_c = self._dec_m = 0.0
         prev = getattr(self, 'estimate', DelayEstimate())
         self.estimate = DelayEstimate(prev.delay_s, False, math.nan, 0.0, prev.windows,
                                       'reset')
@@ -141,6 +158,15 @@ class DelayEstimator:
         bool
             ``True`` if a window was evaluated (``estimate`` updated).
         """
+        if self.decimation > 1:
+            self._dec_n += 1
+            self._dec_c += command
+            self._dec_m += measured
+            if self._dec_n < self.decimation:
+                return False
+            command, measured = self._dec_c / self._dec_n, self._dec_m / self._dec_n
+            self._dec_n = 0
+            self._dec_c = self._dec_m = 0.0
         hist = self._hist
         hist.appendleft(command)
         if len(hist) < hist.maxlen:  # type: ignore[operator]

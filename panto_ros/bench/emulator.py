@@ -31,6 +31,14 @@ drops received HOST_CMD frames, ``inject.tx_*`` drop, corrupt the CRC of, or jum
 counter of transmitted BENCH_FB1/BENCH_FB2 frames.  Two injected faults on one identifier are
 at least ``inject.spacing`` clean frames apart, so every one stays individually visible to the
 receiver (the first ``inject.spacing`` frames of each identifier are clean).
+
+Sensor and actuator faults the bench's own supervision does not see (``inject.*_after_s``,
+seconds after the bench first went ACTIVE; negative = off), every frame still well-formed with
+good counters and CRCs, so only the host's plausibility checks can catch them:
+``stroke_freeze``: MeasStroke and MeasVelocity keep their last value; ``force_stuck``: MeasForce
+keeps its last value (no noise); ``valve_stuck``: the servo valve stops following -- the
+actuator reference holds where it is, so the bench's following-error monitor (reference vs
+position) stays quiet while the commands move on.
 """
 from __future__ import annotations
 
@@ -59,7 +67,8 @@ EMULATOR_SCHEMA: dict[str, Spec | object] = {
     'step_period_s': Spec(0.001, lo=1e-4, hi=0.01, doc='s'),
     'actuator.bandwidth_hz': Spec(80.0, lo=1.0, hi=2000.0, doc='Hz, natural frequency'),
     'actuator.damping_ratio': Spec(0.7, lo=0.1, hi=5.0),
-    'actuator.transport_delay_s': Spec(0.003, lo=0.0, hi=0.1, doc='s'),
+    'actuator.transport_delay_s': Spec(0.003, lo=0.0, hi=1.0, doc='s (up to 1 s: a broken '
+                                                                 'link the host must refuse)'),
     'actuator.max_velocity_m_s': Spec(1.6, lo=0.0, hi=1.6, lo_open=True, doc='m/s'),
     'actuator.end_stop_m': Spec(0.070, lo=0.0, hi=0.08, lo_open=True, doc='m'),
     'actuator.initial_stroke_m': Spec(0.0, lo=-0.08, hi=0.08, doc='m'),
@@ -96,6 +105,12 @@ EMULATOR_SCHEMA: dict[str, Spec | object] = {
     'inject.tx_crc_error_probability': Spec(0.0, lo=0.0, hi=0.5),
     'inject.tx_counter_jump_probability': Spec(0.0, lo=0.0, hi=0.5),
     'inject.spacing': Spec(3, lo=1, hi=1000),
+    'inject.stroke_freeze_after_s': Spec(-1.0, lo=-1.0, hi=1e6,
+                                         doc='s after the first ACTIVE: stroke sensor freezes; <0 off'),
+    'inject.force_stuck_after_s': Spec(-1.0, lo=-1.0, hi=1e6,
+                                       doc='s after the first ACTIVE: load cell stuck; <0 off'),
+    'inject.valve_stuck_after_s': Spec(-1.0, lo=-1.0, hi=1e6,
+                                       doc='s after the first ACTIVE: valve stops following; <0 off'),
     'inject.seed': Spec(0, kind=int),
 }
 
@@ -284,6 +299,9 @@ class BenchEmulator(EndpointOwner):
         self._inject_gap: dict[str, int] = {}
         self.injected = {'rx_dropped': 0, 'tx_dropped': 0, 'tx_bad_crc': 0,
                          'tx_counter_jump': 0}
+        self._active_since: float | None = None
+        self._frozen_fb: tuple[float, float] | None = None
+        self._stuck_force: float | None = None
         self._tx = TxCounters(('BENCH_FB1', 'BENCH_FB2', 'BENCH_HEARTBEAT', 'BENCH_ESTOP'))
         self._cmd_id = self.codec.frame_id('HOST_CMD')
         self._stroke_range = self.codec.signal_range('BENCH_FB1', 'MeasStroke')
@@ -361,10 +379,13 @@ class BenchEmulator(EndpointOwner):
         act = self.actuator
         end = p['actuator.end_stop_m']
         if self.state == BenchState.ACTIVE:
+            if self._active_since is None:
+                self._active_since = t
             while self._delay_line and self._delay_line[0][0] <= t + TIME_EPS_S:
                 self._cmd_stroke = self._delay_line.popleft()[1]
             dmax = p['actuator.max_velocity_m_s'] * dt
-            self._x_ref += min(max(self._cmd_stroke - self._x_ref, -dmax), dmax)
+            if not self._injecting('inject.valve_stuck_after_s', t):
+                self._x_ref += min(max(self._cmd_stroke - self._x_ref, -dmax), dmax)
         else:
             v = self._stop_v
             dv = min(abs(v), self._stop_decel * dt)
@@ -399,6 +420,12 @@ class BenchEmulator(EndpointOwner):
             measured = math.copysign(frange, measured)
             if 'FltForceSensor' not in self.faults:
                 self._safe_stop('FltForceSensor', f'load cell saturated ({force:.0f} N)')
+        if self._injecting('inject.force_stuck_after_s', t):
+            if self._stuck_force is None:
+                self._stuck_force = self.measured_force_n
+                _log.warning('injected fault at %.3f s: load cell stuck at %.1f N', t,
+                             self._stuck_force)
+            measured = self._stuck_force
         self.measured_force_n = measured
 
         if dt == self.dt:
@@ -492,6 +519,12 @@ class BenchEmulator(EndpointOwner):
         self._force_limit_cmd = float(sig['CmdForceLimit'])
         self._delay_line.append((t + self.p['actuator.transport_delay_s'], stroke))
 
+    def _injecting(self, key: str, t: float) -> bool:
+        """Is the time-triggered injected fault ``key`` (``inject.*_after_s``) active at ``t``?"""
+        after = self.p[key]
+        return after >= 0.0 and self._active_since is not None and (
+            t - self._active_since >= after - TIME_EPS_S)
+
     def _begin_stop(self, decel: float) -> None:
         if self.state == BenchState.ACTIVE:
             self._stop_x = self.actuator.x
@@ -566,6 +599,12 @@ class BenchEmulator(EndpointOwner):
         stroke = min(max(stroke, lo), hi)
         lo, hi = self._velocity_range
         velocity = min(max(act.v, lo), hi)
+        if self._injecting('inject.stroke_freeze_after_s', self.t):
+            if self._frozen_fb is None:
+                self._frozen_fb = (stroke, velocity)
+                _log.warning('injected fault at %.3f s: stroke sensor frozen at %+.4f m', self.t,
+                             stroke)
+            stroke, velocity = self._frozen_fb
         self._send_cyclic(endpoint, 'BENCH_FB1', {
             'MeasForce': self.measured_force_n, 'MeasStroke': stroke, 'MeasVelocity': velocity,
             'BenchState': int(self.state), 'FaultActive': int(bool(self.faults))})
@@ -623,7 +662,10 @@ class BenchEmulator(EndpointOwner):
             'force_n': self.force_n, 'measured_force_n': self.measured_force_n,
             'temperature_c': self.temperature_c, 'commands_received': self.commands_received,
             'cmd_rejects': self.cmd_rejects, 'cmd_lost': self.cmd_lost,
-            'rx': dict(self.monitor.counts), 'injected': dict(self.injected),
+            'rx': dict(self.monitor.counts), 'injected': dict(
+                self.injected, stroke_frozen=self._frozen_fb is not None,
+                force_stuck=self._stuck_force is not None,
+                valve_stuck=self._injecting('inject.valve_stuck_after_s', self.t)),
             'tx_frames': self._endpoint.tx_frames if self._endpoint else 0,
             'host_state': self.host_state, 'host_protocol_version': self.host_protocol_version,
         }
