@@ -675,8 +675,10 @@ class BenchBridge(EndpointOwner):
           the strokes commanded over the last ``1.5 tau + 3`` cycles (``tau`` the measured delay,
           or ``delay.limit_s`` while it is not measured), for no longer than
           ``following_time_s`` outside;
-        * alive: stroke and force not bit-identical in ``frozen_frames`` consecutive BENCH_FB1
-          frames while the commanded stroke moved by ``frozen_min_motion_m`` or more.
+        * alive: stroke and force not bit-identical in ``frozen_frames`` + ``lags`` consecutive
+          BENCH_FB1 frames while the stroke commanded over that span, older than ``lags``
+          cycles, moved by ``frozen_min_motion_m`` or more (so a reading still waiting for a
+          command within the delay is not called frozen).
         """
         p = self.p
         hist = self._cmd_hist
@@ -702,11 +704,13 @@ class BenchBridge(EndpointOwner):
                                 f'{(t - self._follow_bad_since) * 1e3:.0f} ms')
             else:
                 self._follow_bad_since = None
+        # a reading identical over the last count + 1 frames must have shown the commands of
+        # that span older than the (upper bound of the) delay: frames + lags frames needed
         frames = p['plausibility.frozen_frames']
         for count, fault, what in ((self._stroke_same, BridgeFault.STROKE_FROZEN, 'stroke'),
                                    (self._force_same, BridgeFault.FORCE_FROZEN, 'force')):
-            if count + 1 >= frames and len(hist) >= count:
-                span = list(itertools.islice(hist, 0, count + 1))
+            if count + 1 >= frames + lags and len(hist) > lags:
+                span = list(itertools.islice(hist, lags, count + 1))
                 motion = max(span) - min(span)
                 if motion >= p['plausibility.frozen_min_motion_m']:
                     value = force.stroke_m * 1e3 if what == 'stroke' else force.force_n

@@ -26,6 +26,7 @@ from collections import Counter, deque
 from dataclasses import dataclass
 import json
 import os
+import re
 import threading
 import time
 from typing import Any, Iterable, Sequence
@@ -208,7 +209,7 @@ def summary(frames: Sequence[TracedFrame]) -> dict[str, Any]:
     from panto_ros.bench.codec import FAULT_SIGNALS
 
     per = Counter(f'{f.direction}:{f.name or hex(f.arbitration_id)}' for f in frames)
-    rejected = Counter(f.fault.split(':')[0] for f in frames if f.fault)
+    rejected = Counter(re.split(r'[ :]', f.fault, maxsplit=1)[0] for f in frames if f.fault)
     bench_faults = sorted({n for f in frames if f.name == 'BENCH_FB2'
                            for n in FAULT_SIGNALS if f.signals.get(n)})
     span = (frames[-1].timestamp - frames[0].timestamp) if frames else 0.0
