@@ -23,7 +23,11 @@ from panto_ros.bench.trace import decode_trace, read_trace, replay, summary
 pytestmark = pytest.mark.can_bus
 
 DT = 0.001
-BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.05}}
+#: Fast-running settings: windows of 0.4 s in steps of 0.05 s, coarse range 0.15 s (production:
+#: 1 s, 0.1 s, 0.25 s; the first coarse estimate comes after range + window).
+BRIDGE: dict[str, Any] = {'soft_start': {'duration_s': 0.05},
+                          'delay': {'window_s': 0.4, 'block_s': 0.05, 'range_s': 0.15}}
+FIRST_ESTIMATE_S = 0.15 + 0.4
 EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'},
                             'sensor': {'seed': 3}}
 HOST_IDS = (0x010, 0x100, 0x700)   # HOST_ESTOP, HOST_CMD, HOST_HEARTBEAT (config/bench.dbc)
@@ -104,7 +108,7 @@ def test_80ms_loop_delay_is_measured_when_allowed(make_rig: Callable[..., Lockst
     rig = make_rig(bridge={'delay': {'limit_s': 0.2}},
                    emulator={'actuator': {'transport_delay_s': 0.08}})
     start(rig)
-    rig.run(int(2.0 / DT), motion)
+    rig.run(int((FIRST_ESTIMATE_S + 0.1) / DT), motion)
     st = rig.bridge.status()
     assert st['faults'] == [], st['fault_detail']
     assert st['delay_valid'] and st['delay_stage'] == 'coarse'
@@ -115,11 +119,11 @@ def test_80ms_loop_delay_is_measured_when_allowed(make_rig: Callable[..., Lockst
 def test_delay_above_the_limit_latches_a_named_fault(make_rig: Callable[..., LockstepRig]) -> None:
     rig = make_rig(emulator={'actuator': {'transport_delay_s': 0.08}})
     t_act = start(rig)
-    t_fault = run_until_fault(rig, 3.0)
+    t_fault = run_until_fault(rig, 1.0)
     st = rig.bridge.status()
     assert 'delay_limit' in st['faults'], st['fault_detail']
-    # the first coarse estimate: lag history (range 0.25 s) + one window (1 s) after activation
-    assert t_fault - t_act < 0.25 + 1.0 + 0.05
+    # with the first coarse estimate: lag history (range) + one window after activation
+    assert t_fault - t_act < FIRST_ESTIMATE_S + 0.05
     detail = st['fault_detail']['delay_limit']
     measured_ms = float(detail.split('measured loop delay ')[1].split(' ms')[0])
     assert measured_ms == pytest.approx(expected_loop_delay(rig, 0.08) * 1e3, abs=1.5)
@@ -128,16 +132,16 @@ def test_delay_above_the_limit_latches_a_named_fault(make_rig: Callable[..., Loc
 
 
 def test_delay_beyond_the_range_is_a_fault(make_rig: Callable[..., LockstepRig]) -> None:
-    """0.5 s: not measurable (range 0.25 s); with the plausibility off, DELAY_UNMEASURED."""
+    """0.5 s: not measurable (range 0.15 s); with the plausibility off, DELAY_UNMEASURED."""
     rig = make_rig(bridge={'plausibility': {'enabled': False}},
                    emulator={'actuator': {'transport_delay_s': 0.5}})
     t_act = start(rig)
-    t_fault = run_until_fault(rig, 4.0)
+    t_fault = run_until_fault(rig, 1.5)
     st = rig.bridge.status()
     assert st['first_fault'] == 'delay_unmeasured', st['fault_detail']
-    assert 'not measurable in 5 windows (range 250 ms)' in st['fault_detail']['delay_unmeasured']
-    # first window after 1 s, then 5 windows of 0.1 s
-    assert 1.4 < t_fault - t_act < 1.7
+    assert 'not measurable in 5 windows (range 150 ms)' in st['fault_detail']['delay_unmeasured']
+    # the first window, then 4 more of 0.05 s
+    assert FIRST_ESTIMATE_S + 0.15 < t_fault - t_act < FIRST_ESTIMATE_S + 0.25
     assert math.isnan(st['delay_s']) and not st['delay_valid']
     assert_safe_stopped(rig)
 
@@ -147,7 +151,7 @@ def test_half_second_delay_stops_within_a_fraction_of_a_second(
     """Defaults: the following check catches a 0.5 s delay long before the delay windows."""
     rig = make_rig(emulator={'actuator': {'transport_delay_s': 0.5}})
     t_act = start(rig)
-    t_fault = run_until_fault(rig, 3.0)
+    t_fault = run_until_fault(rig, 1.0)
     # the stroke stands still while the commands of the last 0.5 s move: not following, or (the
     # same finding) a reading that does not change although it should have
     assert rig.bridge.status()['first_fault'] in ('stroke_not_following', 'stroke_frozen')
@@ -159,7 +163,7 @@ def test_unexcited_bench_is_not_a_delay_fault(make_rig: Callable[..., LockstepRi
     """A pantograph at rest gives no excitation: no estimate, and no fault for it."""
     rig = make_rig(emulator={'actuator': {'transport_delay_s': 0.5}})
     start(rig)
-    rig.run(int(2.0 / DT), lambda t: (0.0, 0.0))
+    rig.run(int((FIRST_ESTIMATE_S + 0.4) / DT), lambda t: (0.0, 0.0))
     st = rig.bridge.status()
     assert st['faults'] == [] and st['state'] == 'active'
     assert 'excitation' in st['delay_reason']
@@ -176,10 +180,10 @@ def test_unexcited_bench_is_not_a_delay_fault(make_rig: Callable[..., LockstepRi
 def test_sensor_and_valve_faults_with_good_frames_latch_a_named_fault(
         make_rig: Callable[..., LockstepRig], fault: str, expected: str,
         extra: dict[str, Any]) -> None:
-    after = 1.5                                   # once the delay is measured (~1.25 s)
+    after = FIRST_ESTIMATE_S + 0.1                # once the delay is measured
     rig = make_rig(emulator={'inject': {fault: after}, 'sensor': dict(extra)})
     t_act = start(rig)
-    t_fault = run_until_fault(rig, 3.0)
+    t_fault = run_until_fault(rig, after + 0.6)
     st = rig.bridge.status()
     assert st['first_fault'] == expected, st['fault_detail']
     injected = rig.emulator.status()['injected']
@@ -211,7 +215,7 @@ def test_frozen_sensors_at_rest_are_not_faults(make_rig: Callable[..., LockstepR
 def test_healthy_bench_trips_no_plausibility_check(make_rig: Callable[..., LockstepRig]) -> None:
     rig = make_rig(emulator={'actuator': {'transport_delay_s': 0.003}})
     start(rig)
-    rig.run(int(2.5 / DT), motion)
+    rig.run(int((FIRST_ESTIMATE_S + 0.6) / DT), motion)
     st = rig.bridge.status()
     assert st['faults'] == [], st['fault_detail']
     assert st['following_error_m'] < 0.001
