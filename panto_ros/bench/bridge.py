@@ -997,4 +997,6 @@ class BenchBridge(EndpointOwner):
             'compensation_delay_s': self.compensation_delay_s,
             'cycles': self.cycles,
             'max_period_s': self.max_period_s,
+            'cmd_mode': None if self._last_cmd is None else self._last_cmd.mode.name,
+            'cmd_stroke_m': math.nan if self._last_cmd is None else self._last_cmd.stroke_m,
         }

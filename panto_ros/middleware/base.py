@@ -144,10 +144,15 @@ class MessageInfo(NamedTuple):
         Writer's time of publication, ns since the Unix epoch.
     received_timestamp_ns : int
         Time the sample was taken from the middleware by this process, ns since the epoch.
+    publisher_id : str
+        Identity of the writer of this sample, as :meth:`Subscription.publisher_ids` lists it:
+        its DDS GUID as 32 hex digits; ``''`` where the backend cannot tell (rclpy up to Jazzy
+        passes no publisher gid with a message).
     """
 
     source_timestamp_ns: int
     received_timestamp_ns: int
+    publisher_id: str = ''
 
 
 class NodeLogger(abc.ABC):
@@ -232,6 +237,13 @@ class Subscription(abc.ABC):
     @abc.abstractmethod
     def matched_count(self) -> int:
         """Return the number of publishers currently matched with this subscription."""
+
+    def publisher_ids(self) -> list[str] | None:
+        """Identities of the matched writers (see :attr:`MessageInfo.publisher_id`).
+
+        ``None`` if the backend cannot list them.
+        """
+        return None
 
 
 class Timer(abc.ABC):

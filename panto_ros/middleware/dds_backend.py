@@ -260,12 +260,32 @@ class _DdsSubscription(Subscription):
         self._with_info = with_info
         #: Invalid samples skipped (a writer disposing or going away); for diagnostics.
         self.invalid_skipped = 0
+        self._writer_ids: dict[int, str] = {}
 
     def matched_count(self) -> int:
         reader = self._reader
         if reader is None:
             return 0
         return int(reader.get_subscription_matched_status().current_count)
+
+    def publisher_ids(self) -> list[str] | None:
+        reader = self._reader
+        if reader is None:
+            return []
+        return [self._writer_id(h) for h in reader.get_matched_publications()]
+
+    def _writer_id(self, handle: int) -> str:
+        """GUID (32 hex digits) of the matched writer with instance handle ``handle``."""
+        known = self._writer_ids.get(handle)
+        if known is None and self._reader is not None:
+            try:
+                data = self._reader.get_matched_publication_data(handle)
+            except DDSException:
+                data = None
+            known = data.key.hex if data is not None else ''
+            if known:
+                self._writer_ids[handle] = known
+        return known or ''
 
     def _release(self) -> None:
         self._reader = None
@@ -279,7 +299,8 @@ class _DdsSubscription(Subscription):
                 raise MiddlewareError(f'take on {self.topic} failed (code {result})')
             for data, info in result:
                 if info.valid_data:
-                    out.append((info.source_timestamp, received_ns, data, self))
+                    out.append((info.source_timestamp, received_ns, data, self,
+                                info.publication_handle))
                 else:
                     self.invalid_skipped += 1
             return
@@ -289,11 +310,12 @@ class _DdsSubscription(Subscription):
                 continue
             info = sample.sample_info
             payload = sample.serialize() if self._raw else sample
-            out.append((info.source_timestamp, received_ns, payload, self))
+            out.append((info.source_timestamp, received_ns, payload, self,
+                        info.publication_handle))
 
-    def _deliver(self, payload: Any, source_ns: int, received_ns: int) -> None:
+    def _deliver(self, payload: Any, source_ns: int, received_ns: int, writer: int = 0) -> None:
         if self._with_info:
-            self._callback(payload, MessageInfo(source_ns, received_ns))
+            self._callback(payload, MessageInfo(source_ns, received_ns, self._writer_id(writer)))
         else:
             self._callback(payload)
 
@@ -330,15 +352,15 @@ class _DdsTimer(Timer):
 def _deliver_samples(subscriptions: list[_DdsSubscription]) -> int:
     """Take all available samples of ``subscriptions`` and run their callbacks in arrival order."""
     received_ns = time.time_ns()
-    batch: list[tuple[int, int, Any, _DdsSubscription]] = []
+    batch: list[tuple[int, int, Any, _DdsSubscription, int]] = []
     for subscription in subscriptions:
         condition = subscription._condition
         if condition is not None and condition.triggered:
             subscription._take(received_ns, batch)
     if len(batch) > 1:
         batch.sort(key=lambda item: item[0])
-    for source_ns, recv_ns, payload, subscription in batch:
-        subscription._deliver(payload, source_ns, recv_ns)
+    for source_ns, recv_ns, payload, subscription, writer in batch:
+        subscription._deliver(payload, source_ns, recv_ns, writer)
     return len(batch)
 
 

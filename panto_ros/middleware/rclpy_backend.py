@@ -105,13 +105,25 @@ class _RclpyPublisher(Publisher):
 
 
 class _RclpySubscription(Subscription):
-    def __init__(self, subscription: Any, topic: str, ros_type: str) -> None:
+    def __init__(self, subscription: Any, topic: str, ros_type: str, node: Any = None) -> None:
         self._subscription = subscription
         self.topic = topic
         self.msg_type_name = ros_type
+        self._node = node
 
     def matched_count(self) -> int:
         return int(self._subscription.get_publisher_count())
+
+    def publisher_ids(self) -> list[str] | None:
+        if self._node is None:
+            return None
+        return [_gid_hex(info.endpoint_gid)
+                for info in self._node.get_publishers_info_by_topic(self.topic)]
+
+
+def _gid_hex(gid: Any) -> str:
+    """An rmw gid (bytes or list of ints; 16-byte GUID + padding) as the DDS GUID's hex."""
+    return bytes(gid)[:16].hex() if gid is not None else ''
 
 
 class _RclpyTimer(Timer):
@@ -277,7 +289,8 @@ class RclpyNode(Node):
             def deliver(msg: Any, info: Any) -> None:  # two parameters: rclpy passes MessageInfo
                 counter._dispatched += 1
                 callback(msg, MessageInfo(int(info['source_timestamp']),
-                                          int(info['received_timestamp'])))
+                                          int(info['received_timestamp']),
+                                          _gid_hex(info.get('publisher_gid'))))
         else:
             def deliver(msg: Any) -> None:  # type: ignore[misc]
                 counter._dispatched += 1
@@ -289,7 +302,7 @@ class RclpyNode(Node):
         else:  # the helper node ignores the command line: give it the name resolved here
             subscription = executor._node.create_subscription(  # type: ignore[attr-defined]
                 self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
-        return _RclpySubscription(subscription, full, ros_type)
+        return _RclpySubscription(subscription, full, ros_type, self._node)
 
     def create_thread_executor(self) -> ThreadExecutor:
         name = f'_{self._node.get_name()}_rt{len(self._thread_executors)}'

@@ -16,7 +16,19 @@ Safety on this path:
   own safe state;
 * the target is held if kinematics stop arriving; after ``target_timeout_s`` without a target
   the bridge is deactivated (safe stop on the bench);
-* a NaN or out-of-range target is never turned into a command (the bridge's input checks).
+* a NaN or out-of-range target is never turned into a command (the bridge's input checks);
+* only one writer of the kinematics commands the bench (:mod:`panto_ros.bench.pairing`,
+  ``pairing.*``): samples of any other are dropped and counted (status ``pairing.*``), a second
+  writer latches ``rogue_kinematics_writer``;
+* a latched fault is held (SAFE_STOP commands) for ``fault_exit_s`` and the node then exits with
+  code 3, its last log line naming the fault, so a launcher sees it (negative: stay up).
+
+End of a run: when ``/panto/sim/status`` says DONE (or the kinematics writer has left) the
+missing kinematics are the normal end -- the bridge deactivates (controlled stop) and logs INFO;
+only a loss while the simulation still runs is an ERROR.
+
+``trace.path`` (e.g. ``run/bench_can.log``) records every CAN frame of the run
+(:mod:`panto_ros.bench.trace`).
 
 Parameters: every key of ``damper_bridge_node`` in ``config/bench.yaml`` (``can.interface``,
 ``can.channel``, ``can.bitrate``, ``limits.*``, ``watchdog.*``, ``compensation.*``, ...), and
@@ -31,7 +43,8 @@ import threading
 import time
 from typing import Any, Sequence
 
-from panto_ros.bench.bridge import BRIDGE_SCHEMA, BridgeState, BenchBridge
+from panto_ros.bench.bridge import BRIDGE_SCHEMA, BridgeFault, BridgeState, BenchBridge
+from panto_ros.bench.pairing import WriterPairing
 from panto_ros.bench.emulator import EMULATOR_SCHEMA, BenchEmulator
 from panto_ros.bench.launch import EMULATOR_PREFIX, split_node_parameters
 from panto_ros.bench.params import Spec, unflatten
@@ -44,7 +57,12 @@ NODE_PARAMETERS = {
     'target_timeout_s': 0.05,      # no kinematics for this long while active -> deactivate [s]
     'status_rate_hz': 10.0,        # bench status, temperature, fault, delay topics [Hz]
     'auto_activate': True,         # activate (soft start) on the first target
+    'fault_exit_s': 1.0,           # exit (code 3) this long after a latched fault; < 0: never [s]
 }
+#: Exit code of the node after a latched bench fault.
+FAULT_EXIT_CODE = 3
+#: Cycles between two checks of the kinematics writers (0.1 s at 1 kHz).
+PAIRING_CHECK_CYCLES = 100
 
 
 def declared_parameters() -> dict[str, Any]:
@@ -83,8 +101,16 @@ def body(args: Sequence[str] | None) -> int:
             topics.BENCH_DELAY)}
         lock = threading.Lock()
         target = {'x': None, 'x_dot': 0.0, 'stamp': 0, 'wall': 0.0}
+        pairing = WriterPairing(str(bridge_p.get('pairing.writer_id', '')))
+        pairing_on = bool(bridge_p.get('pairing.enabled', True))
+        kin_sub: list[Any] = []
+        sim = {'state': '', 'fault_t': None}
+        exit_code = [0]
 
-        def on_kinematics(msg: Any) -> None:
+        def on_kinematics(msg: Any, info: Any) -> None:
+            if pairing_on and not pairing.accept(info.publisher_id,
+                                                 kin_sub[0].publisher_ids() if kin_sub else None):
+                return
             try:
                 i = list(msg.name).index('x')
                 x, xd = float(msg.position[i]), float(msg.velocity[i])
@@ -101,11 +127,19 @@ def body(args: Sequence[str] | None) -> int:
 
         # the bench loop waits for its target itself between cycles (no hand-off from the
         # spinning thread); the e-stop and the status timer stay on the main thread
+        def on_sim_status(msg: Any) -> None:
+            for st in msg.status:
+                for kv in st.values:
+                    if kv.key == 'state':
+                        sim['state'] = kv.value
+
         loop_inputs = node.create_thread_executor()
-        node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
-                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos,
-                                 executor=loop_inputs)
+        kin_sub.append(node.create_subscription(
+            topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name, on_kinematics,
+            qos=topics.DAMPER_KINEMATICS.qos, executor=loop_inputs, with_info=True))
         node.create_subscription(topics.ESTOP.type, topics.ESTOP.name, on_estop, qos=topics.ESTOP.qos)
+        node.create_subscription(topics.SIM_STATUS.type, topics.SIM_STATUS.name, on_sim_status,
+                                 qos=topics.SIM_STATUS.qos)
         t0 = time.perf_counter()
         last_fault = ['']
 
@@ -119,8 +153,31 @@ def body(args: Sequence[str] | None) -> int:
 
         stale_latched = [False]
 
+        def supervise_graph(k: int, t: float) -> bool:
+            """Pairing check and fault exit; ``False`` stops the loop."""
+            if pairing_on and k % PAIRING_CHECK_CYCLES == 0:
+                pairing.check_graph(kin_sub[0].publisher_ids())
+            if pairing.fault and BridgeFault.ROGUE_WRITER.value not in bridge.faults:
+                bridge.report_fault(BridgeFault.ROGUE_WRITER, pairing.fault)
+            if bridge.faults and fault_exit_s >= 0.0:
+                if sim['fault_t'] is None:
+                    sim['fault_t'] = t
+                elif t - sim['fault_t'] >= fault_exit_s:
+                    detail = bridge.status().get('fault_detail', {})
+                    node.logger.fatal(f'bench fault latched {fault_exit_s:g} s ago, SAFE_STOP held; '
+                                      f'exiting: {detail}')
+                    exit_code[0] = FAULT_EXIT_CODE
+                    return False
+            return True
+
+        fault_exit_s = float(node.get_parameter('fault_exit_s'))
+
         def cycle(k: int) -> bool:
             t = time.perf_counter() - t0
+            if not supervise_graph(k, t):
+                bridge.update(t, bridge.force.stroke_m if bridge.force else 0.0, 0.0)
+                node.request_shutdown()
+                return False
             with lock:
                 x, xd, stamp, wall = target['x'], target['x_dot'], target['stamp'], target['wall']
             if x is None:                       # no target yet: hold where the bench is
@@ -137,7 +194,15 @@ def body(args: Sequence[str] | None) -> int:
                     if k % 1000 == 0:
                         node.logger.warning(f'bench not ready to activate: {err}')
             if stale and bridge.state in (BridgeState.RAMP, BridgeState.ACTIVE) and stamp:
-                node.logger.error(f'no damper kinematics for {target_timeout * 1e3:.0f} ms: deactivating')
+                if sim['state'] == 'DONE':
+                    node.logger.info('simulation finished (sim_node DONE): bench deactivated '
+                                     '(controlled stop)')
+                elif kin_sub and kin_sub[0].matched_count() == 0:
+                    node.logger.warning(f'kinematics writer left after its last message (sim state '
+                                        f'{sim["state"] or "unknown"}): bench deactivated')
+                else:
+                    node.logger.error(f'no damper kinematics for {target_timeout * 1e3:.0f} ms '
+                                      f'while the simulation runs: deactivating')
                 bridge.deactivate()
                 stale_latched[0] = True       # re-activate only on fresh kinematics
             bridge.update(t, x, 0.0 if stale else xd)
@@ -152,9 +217,11 @@ def body(args: Sequence[str] | None) -> int:
             st = bridge.status()
             now_ns = time.time_ns()
             faults = ', '.join(st.get('faults') or [])
-            level = 2 if faults else (0 if st['state'] == 'ACTIVE' else 1)
+            level = 2 if faults else (0 if st['state'] == BridgeState.ACTIVE.value else 1)
             flat_status = {k: v for k, v in st.items() if not isinstance(v, (dict, list))}
             flat_status.update({f'can.{k}': v for k, v in (st.get('can') or {}).items()})
+            flat_status.update({f'fault.{k}': v for k, v in (st.get('fault_detail') or {}).items()})
+            flat_status.update(pairing.status())
             pubs[topics.BENCH_STATUS.name].publish(diagnostic(
                 node, now_ns, 'panto/bench', level, faults or st['state'], flat_status))
             Temp = node.msg_type(topics.BENCH_TEMPERATURE.type)
@@ -181,6 +248,8 @@ def body(args: Sequence[str] | None) -> int:
         node.create_timer(1.0 / float(node.get_parameter('status_rate_hz')), publish_status)
         node.logger.info(f'damper_bridge_node ready on {bridge_p["can.interface"]}/{bridge_p["can.channel"]}')
         node.spin()                     # (the loop's start froze the start-up objects)
+        if loop.error is not None:
+            raise loop.error
     finally:
         stop.set()
         if loop is not None:
@@ -194,7 +263,7 @@ def body(args: Sequence[str] | None) -> int:
         if emu is not None:
             emu.close()
         node.shutdown()
-    return 0
+    return exit_code[0]
 
 
 def main(args: Sequence[str] | None = None) -> int:
