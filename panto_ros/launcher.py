@@ -114,6 +114,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         'catenary and recorder normal); 0 = off')
     p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
                    "(a cpu-list, e.g. '0'); empty = all")
+    from panto_ros.bench.launch import add_hil_arguments   # --can-trace, --inject-* (bench's)
+    add_hil_arguments(p)
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
@@ -130,7 +132,7 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         procs.append(Proc('damper_node', _node_cmd('panto_ros.nodes.damper_node', dict(common, **spec))))
     else:
         from panto_ros.bench.launch import hil_processes   # the bench package owns its wiring
-        for name, module, params in hil_processes(args):
+        for name, module, params in hil_processes(args, out):
             if params.get('emulator.enabled'):
                 # Emulated bench on a shared, non-real-time host: three 1 kHz Python loops
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a

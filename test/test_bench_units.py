@@ -254,3 +254,40 @@ def test_hil_processes_and_parameter_split() -> None:
     assert split_node_parameters({'a': 1, 'emulator.x': 2}) == ({'a': 1}, None)
     with pytest.raises(ValueError, match='channel'):
         hil_processes(argparse.Namespace(bench_interface='socketcan', bench_channel=''))
+
+
+def test_panto_launch_hil_fault_injection_and_trace_options(tmp_path) -> None:
+    """``panto launch hil --inject-* --can-trace``: parsed by the launcher, wired to the emulator."""
+    import argparse
+
+    from panto_ros import launcher
+    from panto_ros.bench.emulator import EMULATOR_SCHEMA
+    from panto_ros.bench.launch import DEFAULT_TRACE, hil_processes, split_node_parameters
+    from panto_ros.errors import ParameterError
+
+    parser = argparse.ArgumentParser()
+    launcher.add_arguments(parser)
+    args = parser.parse_args(['hil', '--inject-crc', '0.01', '--inject-rx-drop', '0.02',
+                              '--inject-tx-drop', '0.03', '--inject-counter-jump', '0.04',
+                              '--inject-stroke-freeze', '1.5', '--inject-valve-stuck', '0',
+                              '--emulator-delay', '0.5'])
+    (_n, _m, params), = hil_processes(args, str(tmp_path))
+    bridge, emu = split_node_parameters(params)
+    assert bridge['trace.path'] == str(tmp_path / DEFAULT_TRACE)
+    assert emu is not None
+    assert {k: v for k, v in emu.items() if k.startswith('inject.')} == {
+        'inject.tx_crc_error_probability': 0.01, 'inject.rx_drop_probability': 0.02,
+        'inject.tx_drop_probability': 0.03, 'inject.tx_counter_jump_probability': 0.04,
+        'inject.stroke_freeze_after_s': 1.5, 'inject.valve_stuck_after_s': 0.0}
+    assert emu['actuator.transport_delay_s'] == 0.5
+    resolve(EMULATOR_SCHEMA, emu, 'bench_emulator')
+    # no injection, no trace: nothing of it passed
+    (_n, _m, params), = hil_processes(parser.parse_args(['hil', '--can-trace', '']), '')
+    assert not [k for k in params if 'inject' in k or k == 'trace.path']
+    with pytest.raises(ParameterError, match='needs the emulated bench'):
+        hil_processes(parser.parse_args(['hil', '--bench-interface', 'socketcan',
+                                         '--bench-channel', 'can0', '--inject-crc', '0.1']))
+    with pytest.raises(ParameterError, match='--inject-crc = 0.9: must be a probability'):
+        hil_processes(parser.parse_args(['hil', '--inject-crc', '0.9']))
+    with pytest.raises(ParameterError, match='--emulator-delay'):
+        hil_processes(parser.parse_args(['hil', '--emulator-delay', '2']))

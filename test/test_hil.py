@@ -8,6 +8,8 @@ import sys
 import numpy as np
 import pytest
 
+import _dds_helpers as helpers
+
 pytest.importorskip('can')
 pytest.importorskip('cantools')
 
@@ -65,10 +67,10 @@ def test_panto_launch_hil_runs_the_full_chain_over_dds_and_can(tmp_path):
     pytest.importorskip('cyclonedds')
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
-    env = dict(os.environ, PANTO_BACKEND='dds')
+    from panto_ros.bench.trace import decode_trace, read_trace
     res = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--duration', '5',
-                          '--mode', 'realtime', '--out', str(tmp_path / 'hil')], env=env,
-                         capture_output=True, text=True, timeout=300)
+                          '--mode', 'realtime', '--out', str(tmp_path / 'hil')],
+                         env=helpers.child_env(), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr + (tmp_path / 'hil' / 'sim_node.log').read_text()
     ts = get_typestore(Stores.ROS2_JAZZY)
     F, topics = [], set()
@@ -80,3 +82,38 @@ def test_panto_launch_hil_runs_the_full_chain_over_dds_and_can(tmp_path):
     assert {'/panto/bench/status', '/panto/bench/delay', '/panto/bench/temperature', '/panto/damper/force'} <= topics
     assert len(F) == 5000
     assert abs(np.mean(F) - 70.0) < 2.0
+    # issue 13 item 4: the normal end is an INFO, not an ERROR
+    log = (tmp_path / 'hil' / 'damper_bridge_node.log').read_text().splitlines()
+    assert [ln for ln in log if 'simulation finished' in ln and 'INFO' in ln], log[-10:]
+    assert not [ln for ln in log if 'ERROR' in ln or 'FATAL' in ln], log
+    # item 6: the run's CAN trace, every frame decodable; the bench was commanded ACTIVE
+    frames = decode_trace(read_trace(str(tmp_path / 'hil' / 'bench_can.log')))
+    fb1 = [f for f in frames if f.name == 'BENCH_FB1']
+    cmds = [f for f in frames if f.name == 'HOST_CMD']
+    assert len(fb1) > 5000 and len(cmds) > 5000 and not [f for f in frames if f.fault]
+    assert {f.direction for f in cmds} == {'tx'} and {f.direction for f in fb1} == {'rx'}
+    assert any(f.signals['CmdMode'] == 1 for f in cmds)
+
+
+@pytest.mark.dds
+@pytest.mark.can_bus
+def test_panto_launch_hil_fault_injection_latches_a_named_fault(tmp_path):
+    """Issue 13 item 7: a frozen stroke sensor injected from the command line."""
+    pytest.importorskip('cyclonedds')
+    from panto_ros.bench.trace import decode_trace, read_trace
+    out = tmp_path / 'hil'
+    res = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--duration', '8',
+                          '--mode', 'realtime', '--inject-stroke-freeze', '3', '--out', str(out)],
+                         env=helpers.child_env(), capture_output=True, text=True, timeout=300)
+    bridge_log = (out / 'damper_bridge_node.log').read_text()
+    # sim_node loses the damper force and enters its safe state (exit 3); the bridge exits 3
+    assert res.returncode == 3, res.stdout + res.stderr + bridge_log[-3000:]
+    fatal = [ln for ln in bridge_log.splitlines() if 'FATAL' in ln]
+    assert fatal and 'stroke_frozen' in fatal[-1], bridge_log[-3000:]
+    assert 'damper_bridge_node exited (3)' in res.stderr or 'damper_bridge_node' in res.stdout + res.stderr
+    # the trace keeps the run up to the fault: frozen strokes, then SAFE_STOP commands
+    frames = decode_trace(read_trace(str(out / 'bench_can.log')))
+    strokes = [f.signals['MeasStroke'] for f in frames if f.name == 'BENCH_FB1']
+    assert len(strokes) > 3000 and len(set(strokes[-50:])) == 1
+    cmds = [f.signals['CmdMode'] for f in frames if f.name == 'HOST_CMD']
+    assert cmds[-1] == 2                               # SAFE_STOP

@@ -16,7 +16,10 @@ Two cases:
 from __future__ import annotations
 
 import argparse
+import os
 from typing import Any, Mapping
+
+from panto_ros.errors import ParameterError
 
 #: Node modules (console scripts ``damper_bridge_node`` / ``bench_emulator`` in setup.py).
 BRIDGE_NODE_MODULE = 'panto_ros.nodes.damper_bridge_node'
@@ -25,16 +28,73 @@ EMULATOR_NODE_MODULE = 'panto_ros.nodes.bench_emulator'
 EMBEDDED_CHANNEL = 'panto_hil'
 #: Prefix of the emulator's parameters on the bridge node.
 EMULATOR_PREFIX = 'emulator.'
+#: CAN trace of every ``panto launch hil`` run, in its output folder (candump format).
+DEFAULT_TRACE = 'bench_can.log'
+#: ``panto launch hil`` fault-injection options -> emulator parameter (probabilities, 0..0.5).
+INJECT_PROBABILITIES = {
+    'inject_rx_drop': 'inject.rx_drop_probability',
+    'inject_tx_drop': 'inject.tx_drop_probability',
+    'inject_crc': 'inject.tx_crc_error_probability',
+    'inject_counter_jump': 'inject.tx_counter_jump_probability',
+}
+#: ... -> emulator parameter (seconds after the bench first went ACTIVE).
+INJECT_TIMES = {
+    'inject_stroke_freeze': 'inject.stroke_freeze_after_s',
+    'inject_force_stuck': 'inject.force_stuck_after_s',
+    'inject_valve_stuck': 'inject.valve_stuck_after_s',
+}
 
 
-def hil_processes(args: argparse.Namespace) -> list[tuple[str, str, dict[str, Any]]]:
+def add_hil_arguments(p: argparse.ArgumentParser) -> None:
+    """The bench's options of ``panto launch hil``: CAN trace and fault injection."""
+    p.add_argument('--can-trace', default=None, metavar='FILE',
+                   help=f'hil: record every CAN frame (format by extension: .log candump, .asc, '
+                        f".blf, .csv, .trc); default OUT/{DEFAULT_TRACE}; '' = none")
+    g = p.add_argument_group('hil fault injection (emulated bench only; each fault latches a '
+                             'named bridge fault, see docs/bench.md)')
+    for opt, what in (('rx-drop', 'the bench drops a HOST_CMD'),
+                      ('tx-drop', 'a bench feedback frame is not sent'),
+                      ('crc', 'a bench feedback frame has a bad CRC'),
+                      ('counter-jump', 'a bench feedback frame skips 7 alive counts')):
+        g.add_argument(f'--inject-{opt}', type=float, default=0.0, metavar='P',
+                       help=f'probability (0..0.5) that {what}')
+    for opt, what in (('stroke-freeze', 'the stroke sensor freezes'),
+                      ('force-stuck', 'the load cell sticks'),
+                      ('valve-stuck', 'the servo valve stops following')):
+        g.add_argument(f'--inject-{opt}', type=float, default=-1.0, metavar='T',
+                       help=f'{what} T s after the bench went ACTIVE (frames stay valid)')
+
+
+def _injection(args: argparse.Namespace) -> dict[str, Any]:
+    """Emulator parameters of the ``--inject-*`` options that are set (checked)."""
+    out: dict[str, Any] = {}
+    for attr, key in INJECT_PROBABILITIES.items():
+        value = float(getattr(args, attr, 0.0) or 0.0)
+        if not 0.0 <= value <= 0.5:
+            raise ParameterError('--' + attr.replace('_', '-'), value, 'must be a probability '
+                                 'in 0..0.5')
+        if value:
+            out[EMULATOR_PREFIX + key] = value
+    for attr, key in INJECT_TIMES.items():
+        value = float(getattr(args, attr, -1.0))
+        if value != value:
+            raise ParameterError('--' + attr.replace('_', '-'), value, 'must be a number')
+        if value >= 0.0:
+            out[EMULATOR_PREFIX + key] = value
+    return out
+
+
+def hil_processes(args: argparse.Namespace, out: str = '') -> list[tuple[str, str, dict[str, Any]]]:
     """``(name, module, parameters)`` of the bench processes of the HIL graph.
 
     Parameters
     ----------
     args : argparse.Namespace
         ``panto launch`` arguments: ``bench_interface``, ``bench_channel``,
-        ``emulator_delay`` [s], ``compensation``, ``case``, ``params_file``.
+        ``emulator_delay`` [s], ``compensation``, ``case``, ``params_file``, ``can_trace`` and
+        the ``inject_*`` options of :func:`add_hil_arguments`.
+    out : str
+        Output folder of the run (the default CAN trace goes there).
 
     Returns
     -------
@@ -43,20 +103,32 @@ def hil_processes(args: argparse.Namespace) -> list[tuple[str, str, dict[str, An
 
     Raises
     ------
-    ValueError
-        A bench interface without a channel, or a negative emulator delay.
+    ParameterError
+        A bench interface without a channel, a negative emulator delay, fault injection on a
+        real bench, or an injection value out of range.
     """
     interface = getattr(args, 'bench_interface', '') or ''
     channel = getattr(args, 'bench_channel', '') or ''
     delay = float(getattr(args, 'emulator_delay', 0.0) or 0.0)
-    if delay < 0.0:
-        raise ValueError(f'emulator_delay = {delay!r}: must be >= 0 s')
+    if not 0.0 <= delay <= 1.0:
+        raise ParameterError('--emulator-delay', delay, 'must be in 0..1 s')
     bridge: dict[str, Any] = {'compensation.enabled': bool(getattr(args, 'compensation', False))}
+    trace = getattr(args, 'can_trace', None)
+    if trace is None:
+        trace = os.path.join(out, DEFAULT_TRACE) if out else ''
+    if trace:
+        bridge['trace.path'] = os.path.abspath(trace)
+    inject = _injection(args)
     if interface:
         if not channel:
-            raise ValueError(f'bench interface {interface!r} needs a channel (--bench-channel)')
+            raise ParameterError('--bench-channel', channel,
+                                 f'bench interface {interface!r} needs a channel')
+        if inject or delay:
+            raise ParameterError('--inject-*/--emulator-delay', sorted(inject) or delay,
+                                 'fault injection needs the emulated bench (no --bench-interface)')
         bridge.update({'can.interface': interface, 'can.channel': channel})
         return [('damper_bridge_node', BRIDGE_NODE_MODULE, bridge)]
+    bridge.update(inject)
     bridge.update({'can.interface': 'virtual', 'can.channel': EMBEDDED_CHANNEL,
                    'emulator.enabled': True,
                    'emulator.can.interface': 'virtual', 'emulator.can.channel': EMBEDDED_CHANNEL,

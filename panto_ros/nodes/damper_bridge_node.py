@@ -108,9 +108,12 @@ def body(args: Sequence[str] | None) -> int:
         exit_code = [0]
 
         def on_kinematics(msg: Any, info: Any) -> None:
-            if pairing_on and not pairing.accept(info.publisher_id,
-                                                 kin_sub[0].publisher_ids() if kin_sub else None):
-                return
+            if pairing_on:
+                wid = info.publisher_id
+                if wid and wid == pairing.paired:     # the 1 kHz path: no graph query
+                    pairing.accepted += 1
+                elif not pairing.accept(wid, kin_sub[0].publisher_ids() if kin_sub else None):
+                    return
             try:
                 i = list(msg.name).index('x')
                 x, xd = float(msg.position[i]), float(msg.velocity[i])
