@@ -10,7 +10,6 @@ on the bus, and an autouse fixture fails a test that leaves a bus open.
 """
 from __future__ import annotations
 
-import copy
 import math
 import threading
 from typing import Any, Callable, Iterator
@@ -23,7 +22,7 @@ from panto_ros.bench.canio import run_periodic
 from panto_ros.bench.codec import (
     CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, BenchCodec, BenchState, CmdMode, frame_crc,
 )
-from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings
+from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings, merge_params
 from panto_ros.errors import (
     BenchInitializationError, BenchOperationError, BenchTimeoutError, ParameterError,
 )
@@ -39,15 +38,7 @@ EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'
 IS_VIRTUAL = can_test_settings()['interface'] == 'virtual'
 
 
-def merge(base: dict[str, Any], extra: dict[str, Any] | None) -> dict[str, Any]:
-    """Deep merge of nested parameter dicts."""
-    out = copy.deepcopy(base)
-    for key, value in (extra or {}).items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merge(out[key], value)
-        else:
-            out[key] = value
-    return out
+merge = merge_params
 
 
 @pytest.fixture(autouse=True)

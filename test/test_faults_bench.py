@@ -17,7 +17,7 @@ import pytest
 
 from panto_ros.bench.bridge import BenchBridge, BridgeState
 from panto_ros.bench.codec import CmdMode
-from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings
+from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings, merge_params
 from panto_ros.bench.trace import decode_trace, read_trace, replay, summary
 
 pytestmark = pytest.mark.can_bus
@@ -33,12 +33,7 @@ EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'
 HOST_IDS = (0x010, 0x100, 0x700)   # HOST_ESTOP, HOST_CMD, HOST_HEARTBEAT (config/bench.dbc)
 
 
-def merge(base: dict[str, Any], extra: dict[str, Any] | None) -> dict[str, Any]:
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-    for key, value in (extra or {}).items():
-        out[key] = merge(out[key], value) if isinstance(value, dict) and isinstance(
-            out.get(key), dict) else value
-    return out
+merge = merge_params
 
 
 @pytest.fixture(autouse=True)

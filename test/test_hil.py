@@ -1,7 +1,6 @@
 """Hardware in the loop: simulation <-> bridge <-> CAN <-> bench emulator, against the virtual run."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 

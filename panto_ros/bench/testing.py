@@ -15,6 +15,7 @@ only (no numpy, no ROS).
 from __future__ import annotations
 
 import contextlib
+import copy
 import itertools
 import os
 import threading
@@ -46,6 +47,17 @@ def can_test_settings(name: str = 'test') -> dict[str, Any]:
         channel = (f'panto-{name}-{os.getpid()}-{next(_channel_ids)}' if interface == 'virtual'
                    else 'vcan0')
     return {'interface': interface, 'channel': channel}
+
+
+def merge_params(base: Mapping[str, Any], extra: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Deep merge of nested parameter dicts (``extra`` wins); neither input is modified."""
+    out = copy.deepcopy(dict(base))
+    for key, value in (extra or {}).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = merge_params(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
 
 
 class Sniffer:
