@@ -22,7 +22,9 @@ from panto_ros.bench.canio import run_periodic
 from panto_ros.bench.codec import (
     CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, BenchCodec, BenchState, CmdMode, frame_crc,
 )
-from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings, merge_params
+from panto_ros.bench.testing import (
+    LockstepRig, bus_leak_guard, can_test_settings, rig_factory,
+)
 from panto_ros.errors import (
     BenchInitializationError, BenchOperationError, BenchTimeoutError, ParameterError,
 )
@@ -38,9 +40,6 @@ EMULATOR: dict[str, Any] = {'damper': {'backend': 'builtin', 'model': 'bilinear'
 IS_VIRTUAL = can_test_settings()['interface'] == 'virtual'
 
 
-merge = merge_params
-
-
 @pytest.fixture(autouse=True)
 def _no_leaked_bus() -> Iterator[None]:
     with bus_leak_guard():
@@ -49,18 +48,8 @@ def _no_leaked_bus() -> Iterator[None]:
 
 @pytest.fixture
 def make_rig(request: pytest.FixtureRequest) -> Iterator[Callable[..., LockstepRig]]:
-    rigs: list[LockstepRig] = []
-
-    def make(bridge: dict[str, Any] | None = None, emulator: dict[str, Any] | None = None,
-             **kwargs: Any) -> LockstepRig:
-        settings = can_test_settings(request.node.name[:24])
-        rig = LockstepRig(merge(BRIDGE, bridge), merge(EMULATOR, emulator), **settings, **kwargs)
-        rigs.append(rig)
-        return rig.__enter__()
-
-    yield make
-    for rig in rigs:
-        rig.close()
+    with rig_factory(request.node.name[:24], BRIDGE, EMULATOR) as make:
+        yield make
 
 
 def multisine(t: float, scale: float = 1.0, offset: float = 0.0) -> tuple[float, float]:

@@ -17,7 +17,9 @@ import pytest
 
 from panto_ros.bench.bridge import BenchBridge, BridgeState
 from panto_ros.bench.codec import CmdMode
-from panto_ros.bench.testing import LockstepRig, bus_leak_guard, can_test_settings, merge_params
+from panto_ros.bench.testing import (
+    LockstepRig, bus_leak_guard, can_test_settings, merge_params, rig_factory,
+)
 from panto_ros.bench.trace import decode_trace, read_trace, replay, summary
 
 pytestmark = pytest.mark.can_bus
@@ -44,18 +46,8 @@ def _no_leaked_bus() -> Iterator[None]:
 
 @pytest.fixture
 def make_rig(request: pytest.FixtureRequest) -> Iterator[Callable[..., LockstepRig]]:
-    rigs: list[LockstepRig] = []
-
-    def make(bridge: dict[str, Any] | None = None, emulator: dict[str, Any] | None = None
-             ) -> LockstepRig:
-        rig = LockstepRig(merge(BRIDGE, bridge), merge(EMULATOR, emulator),
-                          **can_test_settings(request.node.name[:20]))
-        rigs.append(rig)
-        return rig.__enter__()
-
-    yield make
-    for rig in rigs:
-        rig.close()
+    with rig_factory(request.node.name[:20], BRIDGE, EMULATOR) as make:
+        yield make
 
 
 def motion(t: float) -> tuple[float, float]:

@@ -237,6 +237,31 @@ class LockstepRig:
 
 
 @contextlib.contextmanager
+def rig_factory(name: str, bridge_defaults: Mapping[str, Any],
+                emulator_defaults: Mapping[str, Any]) -> Iterator[Callable[..., LockstepRig]]:
+    """``make(bridge=None, emulator=None, **rig_kwargs)`` -> an entered :class:`LockstepRig`.
+
+    Parameters are deep-merged into the defaults (:func:`merge_params`); every rig made is
+    closed when the context ends (a pytest fixture yields ``make`` from inside it).
+    """
+    rigs: list[LockstepRig] = []
+
+    def make(bridge: Mapping[str, Any] | None = None,
+             emulator: Mapping[str, Any] | None = None, **kwargs: Any) -> LockstepRig:
+        rig = LockstepRig(merge_params(bridge_defaults, bridge),
+                          merge_params(emulator_defaults, emulator), **can_test_settings(name),
+                          **kwargs)
+        rigs.append(rig)
+        return rig.__enter__()
+
+    try:
+        yield make
+    finally:
+        for rig in rigs:
+            rig.close()
+
+
+@contextlib.contextmanager
 def bus_leak_guard() -> Iterator[list[can.BusABC]]:
     """Track every ``can.BusABC`` created inside; raise ``AssertionError`` if any is left open.
 
