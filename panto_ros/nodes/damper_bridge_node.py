@@ -146,11 +146,19 @@ def body(args: Sequence[str] | None) -> int:
         t0 = time.perf_counter()
         last_fault = ['']
 
+        k_emu = [None]
+
         def tick(k: int) -> bool:
             ok = cycle(k)
             if emu is not None:
                 emu.wait_for_rx(bridge.tx_frame_count, 0.002)
-                emu.step(period)
+                # the emulated bench keeps wall time like a real one: when the loop skipped
+                # deadlines (an overloaded host), it advances over the skipped periods too --
+                # stepped once per tick, its heartbeat fell 5x behind and latched
+                # heartbeat_timeout at load 18 on 2 cores
+                steps = 1 if k_emu[0] is None else max(1, min(k - k_emu[0], 50))
+                k_emu[0] = k
+                emu.step(period * steps)
                 bridge.wait_for_rx(emu.tx_frame_count, 0.002)
             return ok
 
