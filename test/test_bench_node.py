@@ -76,6 +76,14 @@ def test_pairing_rule() -> None:
     assert not p.accept('', ['aa', 'bb']) and p.paired is None   # ambiguous: never paired
     p = WriterPairing('AA')
     assert not p.accept('bb', ['bb']) and p.accept('aa', ['aa', 'bb'])
+    # after a normal end the next run's writer pairs again; not while the old one is there
+    p = WriterPairing()
+    p.accept('aa', ['aa'])
+    assert not p.release(['aa']) and p.release([]) and p.accept('cc', ['cc'])
+    p = WriterPairing()
+    p.accept('aa', ['aa'])
+    p.check_graph(['aa', 'bb'])
+    assert not p.release([])                      # a latched rogue is never forgotten
 
 
 # ---- over DDS -----------------------------------------------------------------------------------

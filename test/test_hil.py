@@ -94,6 +94,7 @@ def test_panto_launch_hil_runs_the_full_chain_over_dds_and_can(tmp_path):
     assert any(f.signals['CmdMode'] == 1 for f in cmds)
 
 
+@pytest.mark.slow
 @pytest.mark.dds
 @pytest.mark.can_bus
 def test_panto_launch_hil_fault_injection_latches_a_named_fault(tmp_path):

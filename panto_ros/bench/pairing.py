@@ -11,8 +11,10 @@ Where the middleware cannot name the writer of a sample (rclpy up to Jazzy passe
 gid with a message: :attr:`~panto_ros.middleware.base.MessageInfo.publisher_id` is ``''``) a
 sample is accepted only while the paired writer is the only one matched, so a second writer
 stops the bench as soon as discovery reports it; samples that arrive before that cannot be told
-apart.  Without security, a writer that *replaces* the paired one (the simulator gone, a rogue
-with another GUID in its place) is refused as well; one that forges the paired GUID is not --
+apart.  After a normal end of the run (sim_node's status DONE) the bridge unpairs once the
+writer has left (:meth:`WriterPairing.release`), so the next run's simulator pairs again.
+Without security, a writer that *replaces* the paired one otherwise (the simulator crashed, a
+rogue with another GUID in its place) is refused; one that forges the paired GUID is not --
 that is what DDS Security's authentication is for.
 """
 from __future__ import annotations
@@ -80,6 +82,19 @@ class WriterPairing:
             others = list(matched) if len(matched) > 1 else []
         for w in others:
             self._rogue(w, f'second kinematics writer {w} matched (paired with {self.paired})')
+
+    def release(self, matched: Sequence[str] | None) -> bool:
+        """After a *normal* end of the run: unpair once the paired writer has left.
+
+        The next run's writer is then paired by the same rule as the first.  Not after a loss
+        (a crash): a writer that replaces a vanished simulator stays refused.  Returns whether
+        it unpaired.
+        """
+        if (matched is None or self.fault or self.paired is None or self.paired in matched
+                or self.paired == self.configured):
+            return False
+        self.paired = None
+        return True
 
     def status(self) -> dict[str, object]:
         """Keys ``pairing.writer``, ``pairing.accepted``, ``pairing.rejected``, ``pairing.rogue``."""

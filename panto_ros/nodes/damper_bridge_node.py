@@ -167,7 +167,11 @@ def body(args: Sequence[str] | None) -> int:
         def supervise_graph(k: int, t: float) -> bool:
             """Pairing check and fault exit; ``False`` stops the loop."""
             if pairing_on and k % PAIRING_CHECK_CYCLES == 0:
-                pairing.check_graph(kin_sub[0].publisher_ids())
+                matched = kin_sub[0].publisher_ids()
+                if sim['state'] == 'DONE' and pairing.release(matched):
+                    node.logger.info('kinematics writer of the finished run left: unpaired')
+                    sim['state'] = ''
+                pairing.check_graph(matched)
             if pairing.fault and BridgeFault.ROGUE_WRITER.value not in bridge.faults:
                 bridge.report_fault(BridgeFault.ROGUE_WRITER, pairing.fault)
             if bridge.faults and fault_exit_s >= 0.0:
