@@ -9,9 +9,9 @@ Two cases:
   multicast bus would leave the machine, so the emulator cannot be a separate process here.
   The node passes its ``emulator.*`` parameters (with the prefix removed) to
   :class:`~panto_ros.bench.emulator.BenchEmulator` and the rest to
-  :class:`~panto_ros.bench.bridge.BenchBridge`, and steps the emulator with
-  :meth:`~panto_ros.bench.emulator.BenchEmulator.run` in a thread of its own
-  (:func:`split_node_parameters` does the split).
+  :class:`~panto_ros.bench.bridge.BenchBridge` (:func:`split_node_parameters` does the split),
+  and steps the emulator in its own 1 kHz loop right after each bridge cycle, over as many
+  periods as the loop advanced (wall time, like a real bench).
 """
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ from typing import Any, Mapping
 
 from panto_ros.errors import ParameterError
 
-#: Node modules (console scripts ``damper_bridge_node`` / ``bench_emulator`` in setup.py).
+#: Modules of the console scripts ``damper_bridge_node`` / ``bench_emulator`` (setup.py).
 BRIDGE_NODE_MODULE = 'panto_ros.nodes.damper_bridge_node'
-EMULATOR_NODE_MODULE = 'panto_ros.nodes.bench_emulator'
+EMULATOR_NODE_MODULE = 'panto_ros.bench.emulator'
 #: Virtual channel of the in-process emulator.
 EMBEDDED_CHANNEL = 'panto_hil'
 #: Prefix of the emulator's parameters on the bridge node.
