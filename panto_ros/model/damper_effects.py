@@ -84,6 +84,12 @@ def load_model_file(path: str | os.PathLike[str]) -> dict[str, Any]:
             spec = json.load(fh) if path.endswith('.json') else yaml.safe_load(fh)
     except OSError as err:
         raise ScenarioError(f'damper model file {path!r}: {err.strerror}') from err
+    except UnicodeDecodeError:
+        raise ScenarioError(f'damper model file {path!r}: not a text file') from None
+    except (yaml.YAMLError, json.JSONDecodeError) as err:
+        raise ScenarioError(f'damper model file {path!r}: not valid '
+                            f'{"JSON" if path.endswith(".json") else "YAML"}: '
+                            f'{str(err).splitlines()[0]}') from None
     if not isinstance(spec, Mapping) or spec.get('kind') != MODEL_FILE_KIND:
         raise ScenarioError(f'damper model file {path!r}: expected kind: {MODEL_FILE_KIND}')
     return dict(spec)

@@ -455,6 +455,8 @@ def load_params(path: str | os.PathLike[str] | None = None, *, case: int | None 
             raw = yaml.safe_load(fh)
     except OSError as err:
         raise ParameterError('<file>', path, f'cannot read: {err.strerror}') from err
+    except UnicodeDecodeError:
+        raise ParameterError('<file>', path, 'not a text file') from None
     except yaml.YAMLError as err:
         raise ParameterError('<file>', path, f'not valid YAML: {err}') from err
     raw = copy.deepcopy(raw)

@@ -16,6 +16,20 @@ from panto_ros.model.damper import DamperModel, make_damper
 from panto_ros.sim.scenarios import Setup
 from panto_ros.sim.stepper import SAMPLE_FIELDS, CoupledStepper
 
+SERIES_COLUMNS = len(SAMPLE_FIELDS) + 1
+"""float64 columns a run's series holds: the stepper's samples plus 'x' ('x_dot' is a view of
+'s_dot')."""
+SERIES_BYTES_PER_STEP = 8 * SERIES_COLUMNS
+"""Memory a run holds per step [B]: float64 columns, filled in place (no per-row objects).
+The list of per-step tuples it replaced held about 650 B per step."""
+CHUNK_STEPS = 4096
+"""Steps collected as tuples before they are copied into the preallocated series [-]."""
+
+
+def series_bytes(duration: float, h: float) -> int:
+    """Memory [B] the series of a run of ``duration`` [s] at step ``h`` [s] needs."""
+    return int(round(duration / h)) * SERIES_BYTES_PER_STEP
+
 
 @dataclass
 class RunResult:
@@ -60,8 +74,18 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
     n_steps = int(round(setup.duration / h))
     cat = setup.catenary
     temp = setup.temperature_c
-    rows = []
+    data = np.empty((n_steps, len(SAMPLE_FIELDS)), dtype=float)   # preallocated: fails early
+    rows: list[tuple] = []
     append = rows.append
+    filled = 0
+
+    def flush() -> None:
+        nonlocal filled
+        if rows:
+            data[filled:filled + len(rows)] = rows
+            filled += len(rows)
+            rows.clear()
+
     t_wall = time.perf_counter()
     if coupling == 'sampled':
         kin = stepper.damper_kinematics
@@ -74,19 +98,25 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
                 t = t0 + n * h
                 _, _, x, x_dot = kin()
                 append(step(dstep(t, x, x_dot, temp), k_c(t)))
+                if len(rows) >= CHUNK_STEPS:
+                    flush()
         else:                                   # stateless: the force law directly
             force = model.force
             for n in range(n_steps):
                 t = t0 + n * h
                 _, _, x, x_dot = kin()
                 append(step(force(x, x_dot, temp), k_c(t)))
+                if len(rows) >= CHUNK_STEPS:
+                    flush()
     else:
         k_c_fn = cat.k_c_function()
         for _ in range(n_steps):
             append(stepper.step_internal(model, k_c_fn, temp))
+            if len(rows) >= CHUNK_STEPS:
+                flush()
+    flush()
     wall = time.perf_counter() - t_wall
-    arr = np.array(rows, dtype=float)
-    series = {name: arr[:, i] for i, name in enumerate(SAMPLE_FIELDS)}
+    series = {name: data[:, i] for i, name in enumerate(SAMPLE_FIELDS)}
     s0 = setup.params.damper.s0
     series['x'] = series['s'] - s0
     series['x_dot'] = series['s_dot']

@@ -71,6 +71,10 @@ def load_scenario(name_or_path: str) -> Scenario:
             raw = yaml.safe_load(fh)
     except OSError as err:
         raise ScenarioError(f'scenario file {path!r}: {err.strerror}') from err
+    except UnicodeDecodeError:
+        raise ScenarioError(f'scenario file {path!r}: not a text file') from None
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'scenario file {path!r}: not valid YAML: {str(err).splitlines()[0]}') from None
     if not isinstance(raw, Mapping):
         raise ScenarioError(f'scenario file {path!r}: expected a mapping')
     unknown = set(raw) - SCENARIO_KEYS
@@ -120,6 +124,29 @@ def _pulse(p: Mapping[str, Any]) -> Callable[[float], float]:
     return f
 
 
+SPEED_RANGE_KMH = (0.0, 500.0)
+"""Train speeds a run accepts [km/h]."""
+
+
+def speed_and_duration(sc: Scenario, speed_kmh: float | None = None,
+                       duration: float | None = None) -> tuple[float, float]:
+    """The run's speed [km/h] and duration [s]: the given ones (checked) or the scenario's.
+
+    Raises
+    ------
+    ScenarioError
+        A speed outside :data:`SPEED_RANGE_KMH` or not finite; a duration that is not > 0.
+    """
+    v_kmh = sc.speed_kmh if speed_kmh is None else float(speed_kmh)
+    lo, hi = SPEED_RANGE_KMH
+    if not math.isfinite(v_kmh) or v_kmh < lo or v_kmh > hi:
+        raise ScenarioError(f'speed {v_kmh!r} km/h outside {lo:g}..{hi:g}')
+    T = sc.duration if duration is None else float(duration)
+    if not math.isfinite(T) or T <= 0:
+        raise ScenarioError(f'duration {T!r} s must be > 0')
+    return v_kmh, T
+
+
 def build(scenario: Scenario | str, params: PantographParams, *, speed_kmh: float | None = None,
           duration: float | None = None, table: Any = True) -> Setup:
     """Model, catenary and initial state for a scenario.
@@ -128,12 +155,7 @@ def build(scenario: Scenario | str, params: PantographParams, *, speed_kmh: floa
     F_c = F_u where the run starts (static equilibrium, so operation starts without a jump).
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    v_kmh = sc.speed_kmh if speed_kmh is None else float(speed_kmh)
-    if not math.isfinite(v_kmh) or v_kmh < 0 or v_kmh > 500:
-        raise ScenarioError(f'speed {v_kmh!r} km/h outside 0..500')
-    T = sc.duration if duration is None else float(duration)
-    if not math.isfinite(T) or T <= 0:
-        raise ScenarioError(f'duration {T!r} s must be > 0')
+    v_kmh, T = speed_and_duration(sc, speed_kmh, duration)
     v = kmh_to_ms(v_kmh)
     x0 = (sc.start_span - 1) * params.catenary.L_c
     cat = Catenary(params.catenary, v=v, x0=x0)
