@@ -11,6 +11,17 @@ recorded into ``DIR/bag`` (rosbag2, MCAP) by recorder_node:
 4. the others get SIGINT after a short drain; recorder_node closes the bag last.
 
 Ctrl-C (or SIGTERM) stops every process the same way and leaves a readable bag.
+
+Before anything starts, the run's arguments are checked by :mod:`panto_ros.runargs` (the same
+check as ``panto run``) and the output folder by :mod:`panto_ros.outdir` (a non-empty one only
+with ``--overwrite``), so a bad argument starts no process and leaves no folder.
+
+Supervision: every process is watched while the run lasts -- recorder and bench processes
+included. A process that exits before sim_node ends, sim_node ending with an error, or a process
+that does not stop on SIGINT, is reported with its exit code (or signal) and the last line of
+its log, and ``panto launch`` returns non-zero: sim_node's own code when sim_node failed (2 bad
+parameter, 3 safe state), otherwise 1. A dead recorder stops the run at once (nothing would be
+recorded any more); the loss of the damper is left to sim_node's watchdog (its safe state).
 """
 from __future__ import annotations
 
@@ -21,6 +32,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 
 from panto_ros.errors import PantoError, ParameterError
@@ -31,7 +43,12 @@ READY_TIMEOUT_S = 30.0
 EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
+#: Lockstep HIL: sim_node re-sends an unanswered request after this long [s], well inside the
+#: bridge's target timeout (0.1 s emulated), so a ramping bridge keeps a fresh target.
+HIL_RESEND_S = 0.02
 DRAIN_S = 0.5
+PROGRESS_FILE = '.sim_progress'
+"""sim_node's progress file in the output folder (``t duration state``, 2 Hz)."""
 
 #: Realtime deployment (``--rt-priority P``): each node role's SCHED_FIFO priority relative to P.
 #: sim_node's loop is highest; the damper that must answer it within the cycle comes next. Roles
@@ -97,7 +114,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--out', default=None, help='output folder; the bag is written to OUT/bag')
     p.add_argument('--scenario', default='operating')
     p.add_argument('--case', type=int, default=2)
-    p.add_argument('--speed', type=float, default=-1.0, help='km/h; negative: the scenario\'s')
+    p.add_argument('--speed', type=float, default=None, help="km/h (default: the scenario's)")
     p.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
     p.add_argument('--damper', default='simplified', help='damper_node model or model file (sim graph)')
     p.add_argument('--params-file', default='', help='pantograph parameter YAML')
@@ -114,16 +131,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         'catenary and recorder normal); 0 = off')
     p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
                    "(a cpu-list, e.g. '0'); empty = all")
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     """The processes of the graph, recorder first, sim_node last."""
     common = {'params_file': args.params_file, 'case': args.case}
     dur = -1.0 if args.duration is None else args.duration
+    speed = -1.0 if args.speed is None else args.speed
     procs = [Proc('recorder_node', _node_cmd('panto_ros.nodes.recorder_node', {
         'bag_path': os.path.join(out, 'bag'), 'ready_file': os.path.join(out, '.recorder_ready')})),
              Proc('catenary_node', _node_cmd('panto_ros.nodes.catenary_node', dict(
-                 common, scenario=args.scenario, speed_kmh=args.speed)))]
+                 common, scenario=args.scenario, speed_kmh=speed)))]
     loops = ['sim_node']            # the graph's 1 kHz loop threads (each spins before its deadlines)
     if args.graph == 'sim':
         spec = {'model': args.damper} if not os.path.exists(args.damper) else {'damper_model': args.damper}
@@ -139,17 +160,34 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 loops.append('bench emulator')
             loops.append(name)
             procs.append(Proc(name, _node_cmd(module, params)))
-    watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S}
+    watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S,
+                                                'lockstep_timeout_s': hil_lockstep_timeout(),
+                                                'resend_s': HIL_RESEND_S}
     if getattr(args, 'realtime_timeout', None) is not None:
         watchdog = {'realtime_timeout_s': float(args.realtime_timeout)}
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
-        common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
-        wait_for_subscribers=1, safe_hold_s=2.0, **watchdog))))
+        common, scenario=args.scenario, speed_kmh=speed, duration=dur, mode=args.mode,
+        wait_for_subscribers=1, safe_hold_s=2.0, progress_file=os.path.join(out, PROGRESS_FILE),
+        **watchdog))))
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
     require_cpus_for_loops(cpus, loops)
     return procs
+
+
+def hil_lockstep_timeout() -> float:
+    """sim_node's lockstep watchdog in the HIL graph [s]: the bridge's soft start + 1 s.
+
+    A bench bridge answers only while ACTIVE: at the start (sim_node's first step waits
+    ``start_timeout_s`` for it) and again after it deactivated because the kinematics stalled
+    for its ``target_timeout_s`` (on a loaded host a lockstep sim_node can stall that long). In
+    lockstep the graph's time stands still meanwhile, so sim_node waits out one soft start
+    instead of entering its safe state after 1 s; a dead bridge is still detected, within
+    this time. (Realtime keeps its 0.1 s watchdog.)
+    """
+    from panto_ros.bench.bridge import BRIDGE_SCHEMA
+    return float(BRIDGE_SCHEMA['soft_start.duration_s'].default) + 1.0
 
 
 def require_cpus_for_loops(cpus: str, loops: list[str]) -> None:
@@ -171,76 +209,219 @@ def _start(p: Proc, out: str, env: dict[str, str]) -> None:
                                start_new_session=True)
 
 
-def _stop(p: Proc, timeout: float = 10.0) -> int | None:
+def _stop(p: Proc, timeout: float = 10.0) -> str:
+    """SIGINT, then SIGTERM, then SIGKILL; return why it had to be forced ('' if it was not)."""
+    reason = ''
     if p.popen is None:
-        return None
+        return reason
     if p.popen.poll() is None:
         p.popen.send_signal(signal.SIGINT)
         try:
             p.popen.wait(timeout)
         except subprocess.TimeoutExpired:
+            reason = f'did not stop within {timeout:g} s of SIGINT; terminated'
             p.popen.terminate()
             try:
                 p.popen.wait(5.0)
             except subprocess.TimeoutExpired:
+                reason = f'did not stop within {timeout:g} s of SIGINT nor 5 s of SIGTERM; killed'
                 p.popen.kill()
                 p.popen.wait()
     if p.logfile:
         p.logfile.close()
-    return p.popen.returncode
+        p.logfile = None
+    return reason
+
+
+class LaunchError(PantoError):
+    """A process of the graph could not be started or ready."""
+
+
+def validate_launch_args(args: argparse.Namespace) -> Any:
+    """Check the run's arguments (:func:`panto_ros.runargs.validate_run_args`) and ``--out``;
+    resolve the duration and speed into ``args`` so every node runs exactly what was checked."""
+    from panto_ros.runargs import validate_run_args
+    ra = validate_run_args(args.scenario, case=args.case, speed_kmh=args.speed,
+                           duration=args.duration,
+                           damper=args.damper if args.graph == 'sim' else None,
+                           params_file=args.params_file or None, out=args.out,
+                           overwrite=getattr(args, 'overwrite', False))
+    args.duration, args.speed = ra.duration, ra.speed_kmh
+    return ra
+
+
+def last_log_line(path: str, limit: int = 64 * 1024) -> str:
+    """The last non-empty line of a log file ('' if none or unreadable)."""
+    try:
+        with open(path, 'rb') as fh:
+            fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, fh.tell() - limit))
+            lines = fh.read().decode('utf-8', 'replace').splitlines()
+    except OSError:
+        return ''
+    for line in reversed(lines):
+        line = line.strip()
+        if line and not line.startswith('\r'):
+            return line
+    return ''
+
+
+def describe_exit(code: int | None) -> str:
+    """'exit 3' or 'killed by SIGKILL' for a Popen return code."""
+    if code is None:
+        return 'still running'
+    if code < 0:
+        try:
+            return f'killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'killed by signal {-code}'
+    return f'exit {code}'
+
+
+@dataclass
+class Failure:
+    """One process that failed: name, return code, what happened, its log's last line."""
+
+    name: str
+    code: int | None
+    what: str
+    last_line: str
+    log: str
+
+    def message(self) -> str:
+        line = f'; last log line: {self.last_line}' if self.last_line else ''
+        return f'{self.name} {self.what} ({describe_exit(self.code)}){line} [log: {self.log}]'
+
+
+class _Progress:
+    """Simulated time of sim_node as a tqdm bar (the display of reproduce and sweep)."""
+
+    def __init__(self, path: str, total: float, enabled: bool, desc: str) -> None:
+        from panto_ros.sim.sweep import _progress
+        self.path = path
+        self.bar = _progress(total, enabled, desc, unit='s')
+        self.done = 0.0
+
+    def update(self) -> None:
+        if self.bar is None:
+            return
+        try:
+            with open(self.path, encoding='ascii') as fh:
+                t = float(fh.readline().split()[0])
+        except (OSError, ValueError, IndexError):
+            return
+        if t > self.done:
+            self.bar.update(round(t - self.done, 3))
+            self.done = t
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.update()
+            self.bar.close()
 
 
 def launch(args: argparse.Namespace) -> int:
-    """Run the graph; return sim_node's exit code (130 when interrupted)."""
+    """Run the graph; return 0, sim_node's exit code, 1 (another process failed) or 130."""
     out = args.out or time.strftime('panto_launch_%Y%m%d-%H%M%S')
-    if os.path.exists(os.path.join(out, 'bag')):
-        raise PantoError(f'{os.path.join(out, "bag")} exists: the recorder never overwrites a bag')
-    procs = build_graph(args, out)          # bad options fail here, before anything is created
-    os.makedirs(out, exist_ok=True)
+    args.out = out
+    validate_launch_args(args)             # bad arguments fail here: no process, no folder
+    procs = build_graph(args, out)         # bad options fail here, before anything is created
+    from panto_ros.outdir import prepare_out_dir
+    prepare_out_dir(out, overwrite=getattr(args, 'overwrite', False))
     env = dict(os.environ)
     env.setdefault('PYTHONUNBUFFERED', '1')
     recorder, sim, others = procs[0], procs[-1], procs[1:-1]
+    watched = procs[:-1]                   # every process but sim_node, recorder included
+    failures: list[Failure] = []
     interrupted = False
+
+    def failed(p: Proc, what: str) -> Failure:
+        f = Failure(p.name, p.popen.returncode if p.popen else None, what, last_log_line(p.log), p.log)
+        failures.append(f)
+        print(f'panto launch: {f.message()}', file=sys.stderr)
+        return f
 
     def on_signal(signum: int, _frame: object) -> None:
         raise KeyboardInterrupt
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    progress = _Progress(os.path.join(out, PROGRESS_FILE), float(args.duration),
+                         not getattr(args, 'no_progress', False), f'launch {args.graph}')
     code = 1
+    stop_reasons: dict[str, str] = {}
     try:
         _start(recorder, out, env)
         ready = os.path.join(out, '.recorder_ready')
         t0 = time.monotonic()
         while not os.path.exists(ready):
             if recorder.popen.poll() is not None:
-                raise PantoError(f'recorder_node exited ({recorder.popen.returncode}); see {recorder.log}')
+                raise LaunchError(failed(recorder, 'exited before it was ready').message())
             if time.monotonic() - t0 > READY_TIMEOUT_S:
-                raise PantoError(f'recorder_node not ready within {READY_TIMEOUT_S:g} s; see {recorder.log}')
+                raise LaunchError(failed(recorder, f'not ready within {READY_TIMEOUT_S:g} s').message())
             time.sleep(0.05)
         for p in others:
             _start(p, out, env)
         _start(sim, out, env)
+        t_start = time.monotonic()
+        alive = list(watched)
         while sim.popen.poll() is None:
-            dead = [p for p in others if p.popen.poll() is not None]
-            if dead:
-                print(f'panto launch: {dead[0].name} exited ({dead[0].popen.returncode}); '
-                      f'sim_node handles the loss (see {dead[0].log})', file=sys.stderr)
-                others = [p for p in others if p not in dead]
+            for p in [p for p in alive if p.popen.poll() is not None]:
+                alive.remove(p)
+                what = f'exited {time.monotonic() - t_start:.1f} s into the run'
+                if p is recorder:
+                    failed(p, what + '; the run is stopped (nothing would be recorded)')
+                    raise _StopRun
+                failed(p, what + '; sim_node handles the loss')
+            progress.update()
             time.sleep(0.05)
         code = sim.popen.returncode
         time.sleep(DRAIN_S)
+        for p in [p for p in alive if p.popen.poll() is not None]:
+            failed(p, 'exited before the end of the run')
+    except _StopRun:
+        code = 1
+    except LaunchError:
+        code = 1
     except KeyboardInterrupt:
         interrupted = True
         code = 130
     finally:
+        progress.close()
         for p in [sim] + list(reversed(procs[1:-1])) + [recorder]:
-            _stop(p)
+            reason = _stop(p)
+            if reason:
+                stop_reasons[p.name] = reason
         for s, h in old.items():
             signal.signal(s, h)
+    reported = {f.name for f in failures}
+    for p in procs:
+        if p.popen is None or p.name in reported:
+            continue
+        rc = p.popen.returncode
+        if p.name in stop_reasons:
+            failed(p, stop_reasons[p.name])
+        elif p is sim and rc not in (0, None) and not interrupted:
+            failed(p, {2: 'refused a parameter', 3: 'ended in the safe state'}.get(rc, 'failed'))
+        elif p is not sim and rc not in (0, None):
+            failed(p, 'failed when stopped')
+    if not interrupted and failures and code == 0:
+        code = 1
     bag = os.path.join(out, 'bag')
-    print(f'panto launch {args.graph}: {"interrupted; " if interrupted else ""}sim_node exit {code}; '
-          f'bag {bag}; logs in {out}')
+    state = 'interrupted; ' if interrupted else ''
+    if any(f.name == 'recorder_node' for f in failures):
+        from panto_ros.cli import SUBCOMMANDS
+        hint = f' (try: panto bag recover {bag})' if 'bag' in SUBCOMMANDS else ''
+        state += f'the bag was not closed by recorder_node{hint}; '
+    print(f'panto launch {args.graph}: {state}sim_node {describe_exit(sim.popen.returncode if sim.popen else None)}; '
+          f'exit code {code}; bag {bag}; logs in {out}')
+    if failures and not interrupted:
+        print(f'panto launch {args.graph}: FAILED: ' + '; '.join(f.message() for f in failures),
+              file=sys.stderr)
     return code
+
+
+class _StopRun(Exception):
+    """Internal: a process the run cannot go on without has failed."""
 
 
 def main(args: argparse.Namespace) -> int:

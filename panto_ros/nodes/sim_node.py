@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -64,9 +65,12 @@ PARAMETERS.update({
     'timing_log': '',              # realtime: write timing samples as JSON here at exit
     'exit_when_done': True,        # leave after `duration`
     'safe_hold_s': 0.0,            # in the safe state: exit (code 3) after this long; 0 = stay until stopped
+    'progress_file': '',           # write "t duration state" here at 2 Hz (panto launch's progress)
 })
 
 
+PROGRESS_PERIOD_S = 0.5
+"""Period of the progress file [s] (2 Hz; written from the main thread, never the loop thread)."""
 STATUS_PERIOD_S = 0.1
 """Period of /panto/sim/status [s] (10 Hz; a change to SAFE_STATE is published at once)."""
 RTT_CAPACITY = 120_000
@@ -162,6 +166,7 @@ def _run(node: Any) -> int:
                              on_stiffness, qos=topics.CATENARY_STIFFNESS.qos, executor=inputs)
 
     status = {'state': SimState.STARTING, 'reason': '', 'fault_t': math.nan}
+    progress = _ProgressFile(str(node.get_parameter('progress_file')), setup.duration)
 
     def publish_clock_at(t_ns: int) -> None:
         if publish_clock:
@@ -234,14 +239,19 @@ def _run(node: Any) -> int:
 
     if mode == 'lockstep':
         status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
+        progress_timer = node.create_timer(PROGRESS_PERIOD_S,
+                                           lambda: progress.write(stepper.t, status['state']))
         _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
                   publish_outputs, enter_safe_state, status)
+        progress_timer.cancel()
     else:
         # the loop thread publishes status itself while it runs: no Python work in the main
         # thread competes with it for the GIL (see _realtime)
         _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
-                  publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs)
+                  publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs,
+                  progress)
         status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
+    progress.write(stepper.t, status['state'])
     if status['state'] == SimState.SAFE:
         hold = node.create_timer(0.1, lambda: publish_request(stepper.t, frozen=True))
         hold_s = float(node.get_parameter('safe_hold_s'))
@@ -256,6 +266,7 @@ def _run(node: Any) -> int:
         return 3
     status['state'] = SimState.DONE
     publish_status()
+    progress.write(stepper.t, status['state'])
     node.logger.info(f'sim_node done: {stepper.n} steps, t = {stepper.t:.3f} s')
     # let reliable writers deliver the last samples before the process leaves
     for pub in pubs.values():
@@ -268,7 +279,11 @@ def _run(node: Any) -> int:
 
 def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
               publish_outputs, enter_safe_state, status) -> None:
-    timeout = float(node.get_parameter('lockstep_timeout_s'))
+    step_timeout = float(node.get_parameter('lockstep_timeout_s'))
+    # the first answer may take longer: a bench bridge answers only once ACTIVE, after its soft
+    # start (2 s); until then the request is re-sent every resend_s, which keeps the bridge's
+    # target fresh while it ramps
+    timeout = float(node.get_parameter('start_timeout_s'))
     resend = float(node.get_parameter('resend_s'))
     n = 0
     t_ns = stamp_ns(stepper.t)
@@ -287,7 +302,8 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
                     missing = [name for name, d in (('damper force', forces), ('catenary stiffness', stiffness))
                                if t_ns not in d]
                 enter_safe_state(f'no {" and ".join(missing)} for t = {t_ns * 1e-9:.3f} s '
-                                 f'within {timeout:g} s')
+                                 f'within {timeout:g} s' + (' of the start (start_timeout_s)'
+                                                           if n == 0 else ''))
                 return
             if now - t_req > resend:
                 publish_request(stepper.t)
@@ -300,6 +316,7 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
             return
         publish_outputs(row)
         n += 1
+        timeout = step_timeout
         # drop stale samples of earlier steps (re-sent answers)
         with lock:
             for d in (forces, stiffness):
@@ -312,7 +329,8 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
 
 
 def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, publish_request,
-              publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs) -> None:
+              publish_clock_at, publish_outputs, publish_status, enter_safe_state, pubs,
+              progress=None) -> None:
     """Run the wall-clock loop; return when done, stopped or faulted (then in the safe state).
 
     Everything periodic runs in the loop thread while it runs -- status (10 Hz) and timing
@@ -396,11 +414,15 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
                                                         1 if s['overruns'] else 0, 'loop timing', s))
 
     loop.start()
+    next_progress = time.monotonic()
     while node.ok() and not done.is_set():
         # nothing of ours is left on the node's own executor in realtime mode: this waits (in C,
         # without the GIL) and serves only what the backend keeps there (rclpy: the parameter
         # services), so signals are seen within 50 ms and no Python work competes with the loop
         node.spin_once(0.05)
+        if progress is not None and time.monotonic() >= next_progress:
+            progress.write(stepper.t, 'RUNNING')     # one small pwrite at 2 Hz
+            next_progress += PROGRESS_PERIOD_S
     loop.stop()
     loop.join(2.0)
     if not loop.running:
@@ -417,6 +439,24 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             json.dump(samples, fh)
     if fault:
         enter_safe_state(fault[0])
+
+
+class _ProgressFile:
+    """``progress_file``: one line ``t duration state`` [s, s, -], rewritten in place (no-op if
+    the path is empty). A reader may see a torn line and skips it; panto launch polls it."""
+
+    def __init__(self, path: str, duration: float) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644) if path else None
+        self.duration = duration
+
+    def write(self, t: float, state: str) -> None:
+        if self.fd is None:
+            return
+        line = f'{t:.3f} {self.duration:.6g} {state}\n'.ljust(48).encode()
+        try:
+            os.pwrite(self.fd, line, 0)
+        except OSError:             # a progress display is not worth a run
+            self.fd = None
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -396,14 +396,15 @@ def read_table(path: str) -> list[dict[str, Any]]:
 
 
 # -- execution --------------------------------------------------------------------------------
-def _progress(total: int, enabled: bool, desc: str) -> Any:
+def _progress(total: float, enabled: bool, desc: str, unit: str = 'case') -> Any:
+    """The progress bar of sweep, reproduce and launch (tqdm; None when off or not installed)."""
     if not enabled:
         return None
     try:
         from tqdm import tqdm
     except ImportError:  # tqdm is optional: no bar without it
         return None
-    return tqdm(total=total, desc=desc, unit='case', smoothing=0.1)
+    return tqdm(total=total, desc=desc, unit=unit, smoothing=0.1)
 
 
 _TABLE_GROUPS = ('geometry.', 'masses.', 'mounting.')
