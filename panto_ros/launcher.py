@@ -299,7 +299,8 @@ class _Progress:
     def __init__(self, path: str, total: float, enabled: bool, desc: str) -> None:
         from panto_ros.sim.sweep import _progress
         self.path = path
-        self.bar = _progress(total, enabled, desc, unit='s')
+        self.bar = _progress(total, enabled, desc, unit='s', bar_format=(
+            '{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]'))
         self.done = 0.0
 
     def update(self) -> None:

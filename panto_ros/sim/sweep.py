@@ -396,7 +396,7 @@ def read_table(path: str) -> list[dict[str, Any]]:
 
 
 # -- execution --------------------------------------------------------------------------------
-def _progress(total: float, enabled: bool, desc: str, unit: str = 'case') -> Any:
+def _progress(total: float, enabled: bool, desc: str, unit: str = 'case', **kw: Any) -> Any:
     """The progress bar of sweep, reproduce and launch (tqdm; None when off or not installed)."""
     if not enabled:
         return None
@@ -404,7 +404,7 @@ def _progress(total: float, enabled: bool, desc: str, unit: str = 'case') -> Any
         from tqdm import tqdm
     except ImportError:  # tqdm is optional: no bar without it
         return None
-    return tqdm(total=total, desc=desc, unit=unit, smoothing=0.1)
+    return tqdm(total=total, desc=desc, unit=unit, smoothing=0.1, **kw)
 
 
 _TABLE_GROUPS = ('geometry.', 'masses.', 'mounting.')
