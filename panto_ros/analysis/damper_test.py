@@ -251,6 +251,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='comma-separated damper models or model files (default all three)')
     p.add_argument('--cases', default='1,2,3', help='comma-separated damper cases (default 1,2,3)')
     p.add_argument('--params', default=None, help='parameter file (default config/pantograph.yaml)')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -269,7 +271,10 @@ def main(args: argparse.Namespace) -> int:
     for c in cases:
         if c not in params.damper.cases:
             raise ScenarioError(f'unknown damper case {c}; valid: {", ".join(map(str, sorted(params.damper.cases)))}')
+    from panto_ros.outdir import check_out_dir, prepare_out_dir
+    check_out_dir(args.out, overwrite=args.overwrite)
     res = characterise(params, models, cases)
+    prepare_out_dir(args.out, overwrite=args.overwrite)
     paths = write_outputs(res, args.out)
     for path in paths:
         print(f'wrote {path}')

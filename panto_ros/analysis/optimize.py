@@ -285,6 +285,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--workers', type=int, default=None, help='local processes (default all cores)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS', help='evaluate on a Dask scheduler')
     p.add_argument('--no-progress', action='store_true')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -301,6 +303,8 @@ def main(args: argparse.Namespace) -> int:
         raise ScenarioError('--maxiter must be >= 1 and --popsize >= 2')
     bounds = dict(DEFAULT_BOUNDS)
     bounds.update(dict(_bounds_arg(b) for b in args.bounds))
+    from panto_ros.outdir import check_out_dir, prepare_out_dir
+    check_out_dir(args.out, overwrite=args.overwrite)       # refused before the search
     obj = Objective(slot=args.case, speed_kmh=args.speed, objective=args.objective,
                     max_lowering_time=args.max_lowering_time, max_impact=args.max_impact,
                     max_acceleration=args.max_acceleration, params_file=args.params)
@@ -309,6 +313,7 @@ def main(args: argparse.Namespace) -> int:
                    progress=not args.no_progress)
     base = paper_cases(obj)
     rai = raising_of(obj, [res['x'][n] for n in NAMES])
+    prepare_out_dir(args.out, overwrite=args.overwrite)
     paths = write_outputs(res, base, rai, obj, args.out)
     ev = res['evaluation']
     x = res['x']

@@ -757,6 +757,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS', help='run on a Dask scheduler')
     p.add_argument('--params', default=None, help='parameter file (default config/pantograph.yaml)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -767,11 +769,13 @@ def main(args: argparse.Namespace) -> int:
     for c in CASES:
         if c not in params.damper.cases:
             raise ScenarioError(f'the parameter file has no damper case {c}; the paper needs cases 1, 2, 3')
-    os.makedirs(args.out, exist_ok=True)
+    from panto_ros.outdir import check_out_dir, prepare_out_dir
+    check_out_dir(args.out, overwrite=args.overwrite)       # refused before the long runs
     results = run_studies(args.quick, workers=args.workers, scheduler=args.scheduler,
                           progress=not args.no_progress, params_file=args.params)
     t_runs = time.perf_counter() - t0
     findings = assess(results, params)
+    prepare_out_dir(args.out, overwrite=args.overwrite)
     figs = write_figures(results, params, args.out)
     meta = {'quick': args.quick, 'n_runs': len(results), 'workers': args.workers or os.cpu_count(),
             'wall_time': time.perf_counter() - t0, 'wall_time_runs': t_runs,

@@ -564,6 +564,17 @@ def _parse_mismatch(text: str | None) -> float | dict[str, float] | None:
     return out
 
 
+def _default_sizes() -> str:
+    """The default sizes of both levels, for --help (from :data:`DEFAULT_SIZE` of each)."""
+    sizes = dict(DEFAULT_SIZE)
+    try:
+        from panto_ros.analysis.synth_pantograph import DEFAULT_SIZE as PANTOGRAPH_SIZE
+        sizes.update(PANTOGRAPH_SIZE)
+    except ImportError:
+        pass
+    return ', '.join(f'{k} {v:g}' for k, v in sizes.items())
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``panto synth``."""
     p.add_argument('--level', choices=('damper', 'pantograph'), default='damper',
@@ -573,7 +584,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         ' (pantograph: none | actuator_lag | aero_uplift | hinge_friction)')
     p.add_argument('--size', type=float, default=None,
                    help='effect size in its SI unit (damper: F_fric N, k_s N/m, m_f kg, tau_s s, '
-                        '|F_gas0| N, b 1/K); default a typical value')
+                        '|F_gas0| N, b 1/K; pantograph: tau s, aero_c2 N/(km/h)^2, hinge_friction '
+                        'N m); default a typical value: ' + _default_sizes())
     p.add_argument('--seed', type=int, default=0, help='random seed (programme, noise, mismatch)')
     p.add_argument('--out', required=True,
                    help='damper: CSV path (or folder for damper.csv); pantograph: folder')
@@ -590,19 +602,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--base', default='simplified', help='damper: base model (simplified | full | linear)')
     p.add_argument('--case', type=int, default=None, help='damper case 1|2|3 (default: parameter file)')
     p.add_argument('--runs', default='standard', help='pantograph: run set (standard | three | short)')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
     """``panto synth``: write the data, print where and what is hidden (not its size)."""
+    from panto_ros.outdir import check_out_dir, check_out_file, prepare_out_dir
     mismatch = _parse_mismatch(args.mismatch)
+    as_file = args.level == 'damper' and str(args.out).endswith('.csv')
+    if as_file:
+        check_out_file(args.out, overwrite=args.overwrite)
+    else:
+        check_out_dir(args.out, overwrite=args.overwrite)
     if args.level == 'pantograph':
         try:
-            from panto_ros.analysis.synth_pantograph import synth_pantograph
+            from panto_ros.analysis.synth_pantograph import effect_values, synth_pantograph
         except ImportError as err:
             raise ScenarioError(f'pantograph level not available ({err})') from None
         if mismatch is not None and not isinstance(mismatch, Mapping):
             raise ParameterError('--mismatch', args.mismatch,
                                  'pantograph level takes true values, e.g. F_u=73')
+        effect_values(args.effect, args.size)       # a bad effect or size: refused before the folder
+        prepare_out_dir(args.out, overwrite=args.overwrite)
         paths = synth_pantograph(args.effect, args.size, args.seed, args.out, noise=args.noise,
                                  mismatch=mismatch, runs=args.runs)
         print(f'wrote {len(paths)} run(s) and runs.yaml to {args.out}')
@@ -611,6 +633,8 @@ def main(args: argparse.Namespace) -> int:
                        noise=args.noise, mismatch=mismatch,
                        temperature=True if args.temperature else None, with_xdot=args.xdot,
                        base=args.base, case=args.case)
+    if not as_file:
+        prepare_out_dir(args.out, overwrite=args.overwrite)
     path = res.write(args.out)
     print(f'wrote {path} ({res.t.size} samples, {args.duration:g} s at {args.rate:g} Hz); '
           f'truth in {path[:-4]}.truth.json')

@@ -26,7 +26,7 @@ from panto_ros.analysis.diagnose_pantograph import CANDIDATES, RUNS_FILE_KIND
 from panto_ros.errors import ParameterError, ScenarioError
 from panto_ros.model.params import PantographParams, load_params
 
-__all__ = ['synth_pantograph', 'RUN_SETS', 'NOISE', 'EFFECT_PRIMARY', 'effect_values']
+__all__ = ['synth_pantograph', 'RUN_SETS', 'NOISE', 'EFFECT_PRIMARY', 'DEFAULT_SIZE', 'effect_values']
 
 RUN_SETS: dict[str, tuple[tuple[str, float, float], ...]] = {
     # (scenario, speed [km/h], duration [s]); durations shortened from the paper's 5/20/5 s
@@ -52,6 +52,14 @@ EFFECT_PRIMARY = {'actuator_lag': 'tau', 'aero_uplift': 'aero_c2',
                   'hinge_friction': 'hinge_friction'}
 """The parameter a bare number ``size`` sets, per effect."""
 
+DEFAULT_SIZE = {
+    'actuator_lag': 1.0,        # tau [s] (dead time LAG_DEAD_RATIO tau = 0.3 s); L: parameters.md §5, lag 0.5-2 s
+    'aero_uplift': 0.00095,     # aero_c2 [N/(km/h)^2]; S/L: parameters.md §3 (38 N at 200 km/h)
+    'hinge_friction': 15.0,     # [N m]; D: parameters.md §5, +-10-20 N m at O
+}
+"""Size used when none is given (``panto synth --level pantograph`` without ``--size``), in the
+unit of the effect's :data:`EFFECT_PRIMARY` parameter."""
+
 LAG_DEAD_RATIO = 0.3
 """Dead time = 0.3 tau when only tau is given (D: mid-range of parameters.md §5, 0.2-0.6 s
 of dead time with 0.5-2 s of lag)."""
@@ -67,14 +75,15 @@ def effect_values(effect: str, size: float | Mapping[str, float] | None) -> dict
     size : float or mapping or None
         A number sets the effect's primary parameter (:data:`EFFECT_PRIMARY`; for
         ``actuator_lag`` tau [s] with dead time ``LAG_DEAD_RATIO`` tau); a mapping gives
-        parameters by short or dotted name, e.g. ``{'tau': 1.0, 'dead_time': 0.3}``.
+        parameters by short or dotted name, e.g. ``{'tau': 1.0, 'dead_time': 0.3}``; None:
+        :data:`DEFAULT_SIZE`.
 
     Raises
     ------
     ScenarioError
         Unknown effect.
     ParameterError
-        Missing, unknown, negative or non-finite size.
+        Unknown, negative or non-finite size.
     """
     if effect == 'none':
         if size not in (None, 0, 0.0) and not (isinstance(size, Mapping) and not size):
@@ -84,7 +93,7 @@ def effect_values(effect: str, size: float | Mapping[str, float] | None) -> dict
         raise ScenarioError(f'unknown effect {effect!r}; valid: none, {", ".join(CANDIDATES)}')
     keys = {p.key.split('.')[-1]: p.key for p in CANDIDATES[effect].params}
     if size is None:
-        raise ParameterError('size', size, f'effect {effect!r} needs a size ({", ".join(keys)})')
+        size = DEFAULT_SIZE[effect]
     if isinstance(size, Mapping):
         vals = {}
         for k, v in size.items():

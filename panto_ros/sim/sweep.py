@@ -453,6 +453,8 @@ def run_cases(cases: Sequence[Mapping[str, Any]], fn: Callable[[Mapping[str, Any
     if fn is None:
         fn = globals()['evaluate_case']
     n = len(cases)
+    if n == 0:                  # nothing to run (e.g. a resumed sweep that is complete)
+        return
     bar = _progress(n, progress, desc)
     try:
         if scheduler is not None:
@@ -615,6 +617,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='run on this Dask distributed scheduler (e.g. tcp://10.0.0.5:8786)')
     p.add_argument('--retry-errors', action='store_true', help='run failed cases again')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)      # discards the resume cache too
 
 
 def build_cases(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[str]]:
@@ -668,7 +672,10 @@ def main(args: argparse.Namespace) -> int:
     if args.metric not in columns:
         valid = [c for c in columns if c.startswith(('cf.', f'{metric_set}.'))]
         raise ScenarioError(f'unknown metric {args.metric!r}; valid: {", ".join(valid)}')
-    os.makedirs(args.out, exist_ok=True)
+    from panto_ros.outdir import prepare_out_dir
+    # a folder holding sweep.csv is resumed (the documented behaviour); any other non-empty
+    # folder is refused unless --overwrite
+    prepare_out_dir(args.out, overwrite=args.overwrite, resumable=('sweep.csv',))
     csv_path = os.path.join(args.out, 'sweep.csv')
     with ResultTable(csv_path, columns) as table:
         stats = run_sweep(cases, table, workers=args.workers, scheduler=args.scheduler,
@@ -686,8 +693,12 @@ def main(args: argparse.Namespace) -> int:
     png = sweep_heatmap(mine, names, metric, os.path.join(args.out, 'heatmap.png'),
                         title=f'{args.scenario}, case {args.case}')
     rate = stats['sim_time'] / stats['wall_time'] if stats['wall_time'] > 0 else math.nan
-    print(f'sweep: {stats["total"]} cases, {stats["skipped"]} already done, {stats["ran"]} run '
-          f'({stats["errors"]} errors) in {stats["wall_time"]:.1f} s '
-          f'({rate:.0f} simulated s per wall s)')
+    if stats['ran'] == 0:
+        print(f'sweep: all {stats["total"]} cases already done in {csv_path} (--overwrite runs '
+              'them again)')
+    else:
+        print(f'sweep: {stats["total"]} cases, {stats["skipped"]} already done, {stats["ran"]} run '
+              f'({stats["errors"]} errors) in {stats["wall_time"]:.1f} s '
+              f'({rate:.0f} simulated s per wall s)')
     print(f'wrote {csv_path} and {png}')
     return 0 if stats['errors'] == 0 else 1
