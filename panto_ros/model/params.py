@@ -8,6 +8,8 @@ range -- each with a :class:`~panto_ros.errors.ParameterError` that names the do
 the value.
 
 Angles are given in degrees in the file (``unit: deg``) and held in radians in the objects.
+Each leaf's ``unit`` is checked against the unit the model expects (:data:`UNITS`): a mismatch
+(``unit: g`` on a mass) is refused naming the key, the given and the expected unit.
 """
 from __future__ import annotations
 
@@ -215,6 +217,48 @@ _GROUPS = {
     'geometry': Geometry, 'masses': Masses, 'head': Head, 'catenary': CatenaryParams,
     'actuator': Actuator, 'base_stop': BaseStop, 'mounting': Mounting,
 }
+_M, _DEG, _KG, _J, _NM, _NSM, _ONE = 'm', 'deg', 'kg', 'kg m^2', 'N/m', 'N s/m', '1'
+UNITS: dict[str, dict[str, str]] = {
+    'geometry': dict(y_O=_M, l0=_M, h0=_M, l1=_M, l2=_M, l3=_M, l4=_M, beta=_DEG, alpha_min=_DEG,
+                     alpha_max=_DEG),
+    'masses': dict(m1=_KG, l_m1=_M, J1=_J, m3=_KG, l_m3=_M, J3=_J, m4=_KG, l_m4=_M, J4=_J),
+    'head': dict(m_h=_KG, k_h=_NM, c_h=_NSM, l_h=_M),
+    'catenary': dict(k0=_NM, a1=_ONE, a2=_ONE, a3=_ONE, a4=_ONE, a5=_ONE, L_c=_M, L_d=_M),
+    'actuator': dict(F_u='N', tau='s', dead_time='s', aero_c2='N/(km/h)^2', hinge_friction='N m',
+                     friction_omega='rad/s'),
+    'base_stop': dict(y_stop=_M, k_stop=_NM, c_stop=_NSM),
+    'mounting': dict(l=_M, gamma=_DEG, x_d=_M, y_d=_M),
+    'damper': dict(model=_ONE, case=_ONE, s0=_M, s_a=_M, s1=_M, ds1=_M, ds2=_M, D=_M, d=_M, d0=_M,
+                   d1=_M, d2=_M, d3=_M, d4=_M, rho='kg/m^3', Cd1=_ONE, k13_ratio=_ONE, v_ref='m/s',
+                   compression_law=_ONE, C_lin=_NSM),
+    'case': dict(C0=_NSM, F_const='N', bcd_level=_ONE),
+}
+"""The unit the model expects for each key's ``unit`` field, per group ('case': each
+``damper.cases.N``). Angles are given in degrees in the file and held in radians in the objects;
+'1' is dimensionless (also written '-' or left empty). A leaf without ``unit`` is taken in this
+unit."""
+
+
+def normalise_unit(unit: Any) -> str:
+    """A unit string in one spelling: 'N*s/m', 'N.s/m' and 'N·s/m' -> 'N s/m'; '-', '' -> '1'."""
+    u = str(unit).strip()
+    for sep in ('*', '\u00b7', '\u22c5'):
+        u = u.replace(sep, ' ')
+    u = ' '.join(u.split())
+    u = u.replace('^ ', '^').replace(' ^', '^').replace(' /', '/').replace('/ ', '/')
+    return '1' if u in ('', '-', '1', 'none', 'dimensionless') else u
+
+
+def _check_unit(key: str, group: str, name: str, node: Mapping[str, Any]) -> None:
+    """Refuse a ``unit`` field that differs from :data:`UNITS` (naming key, given, expected)."""
+    if 'unit' not in node or node['unit'] is None:
+        return
+    expected = UNITS[group][name]
+    if normalise_unit(node['unit']) != normalise_unit(expected):
+        raise ParameterError(key, node.get('value'), f'unit {node["unit"]!r} given, the model '
+                             f'expects {expected!r} (convert the value, or correct the unit)')
+
+
 COMPRESSION_LAWS = ('tanh', 'min', 'constant')
 """Compression laws of the simplified model: smooth saturation, hard saturation, as printed."""
 
@@ -259,6 +303,7 @@ def _group(name: str, cls: type, raw: Mapping[str, Any], sources: dict[str, str]
     for n in names:
         key = f'{name}.{n}'
         value, sources[key] = _leaf(key, raw[n])
+        _check_unit(key, name, n, raw[n])
         if (name, n) in _STRINGS:
             if not isinstance(value, str):
                 raise ParameterError(key, value, 'expected a string')
@@ -300,6 +345,7 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
         vals = {}
         for n in names:
             value, sources[f'{key}.{n}'] = _leaf(f'{key}.{n}', case_raw[n])
+            _check_unit(f'{key}.{n}', 'case', n, case_raw[n])
             vals[n] = _number(f'{key}.{n}', value, positive=True)
         cases[number] = DamperCase(**vals)
     names = [f.name for f in fields(DamperParams) if f.name != 'cases']
@@ -313,6 +359,7 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
     for n in names:
         key = f'damper.{n}'
         value, sources[key] = _leaf(key, raw[n])
+        _check_unit(key, 'damper', n, raw[n])
         if ('damper', n) in _STRINGS:
             if not isinstance(value, str):
                 raise ParameterError(key, value, 'expected a string')
@@ -392,7 +439,7 @@ def to_raw(params: PantographParams) -> dict[str, Any]:
         for f in fields(group):
             if f.name == 'cases':
                 out['cases'] = {
-                    k: {cf.name: {'value': getattr(c, cf.name),
+                    k: {cf.name: {'value': getattr(c, cf.name), 'unit': UNITS['case'][cf.name],
                                   'source': params.sources.get(f'damper.cases.{k}.{cf.name}', 'unknown')}
                         for cf in fields(c)}
                     for k, c in group.cases.items()}
@@ -400,7 +447,8 @@ def to_raw(params: PantographParams) -> dict[str, Any]:
             value = getattr(group, f.name)
             if (name, f.name) in _ANGLES:
                 value = math.degrees(value)
-            out[f.name] = {'value': value, 'source': params.sources.get(f'{name}.{f.name}', 'override')}
+            out[f.name] = {'value': value, 'unit': UNITS[name][f.name],
+                           'source': params.sources.get(f'{name}.{f.name}', 'override')}
         raw[name] = out
     return raw
 
