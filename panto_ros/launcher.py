@@ -151,7 +151,14 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         procs.append(Proc('damper_node', _node_cmd('panto_ros.nodes.damper_node', dict(common, **spec))))
     else:
         from panto_ros.bench.launch import hil_processes   # the bench package owns its wiring
-        for name, module, params in hil_processes(args):
+        try:
+            bench = hil_processes(args)
+        except ValueError as err:           # a bad bench option: a message, not a traceback
+            if isinstance(err, PantoError):
+                raise
+            raise ParameterError('bench', getattr(args, 'bench_interface', '') or 'emulated',
+                                 str(err)) from None
+        for name, module, params in bench:
             if params.get('emulator.enabled'):
                 # Emulated bench on a shared, non-real-time host: three 1 kHz Python loops
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a

@@ -162,7 +162,7 @@ def test_panto_sweep_cli_writes_table_heatmap_and_resumes(tmp_path, capsys):
     for name in ('sweep.csv', 'sweep.json', 'heatmap.png'):
         assert os.path.getsize(os.path.join(out, name)) > 0
     assert main(argv) == 0
-    assert '4 already done, 0 run' in capsys.readouterr().out
+    assert 'all 4 cases already done' in capsys.readouterr().out
     assert main(argv + ['--metric', 'cf.nonsense']) == 2
     assert 'valid: cf.mean' in capsys.readouterr().err
 
