@@ -13,7 +13,8 @@ Loop modes (parameter ``mode``):
     Step n is taken only when F_d and k_c stamped t_n have arrived; the result equals the
     embedded runner's (the same :class:`~panto_ros.sim.stepper.CoupledStepper`). A request that
     gets no answer within ``resend_s`` is sent again (the damper answers a repeated stamp from
-    its cache).
+    its cache). The first step waits up to ``start_timeout_s`` for its answer (a bench bridge
+    answers only once ACTIVE, after its soft start), later ones ``lockstep_timeout_s``.
 ``realtime``
     A dedicated thread steps at 1 kHz of wall time with absolute deadlines, using the latest
     F_d and k_c; it counts overruns, measures the sim -> damper -> sim round trip and publishes
@@ -441,13 +442,24 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
         enter_safe_state(fault[0])
 
 
+def _log_progress_error(path: str, err: OSError) -> None:
+    import logging
+    logging.getLogger('panto_ros.sim_node').warning('progress_file %r: %s (no progress)', path,
+                                                    err.strerror or err)
+
+
 class _ProgressFile:
     """``progress_file``: one line ``t duration state`` [s, s, -], rewritten in place (no-op if
     the path is empty). A reader may see a torn line and skips it; panto launch polls it."""
 
     def __init__(self, path: str, duration: float) -> None:
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644) if path else None
+        self.fd = None
         self.duration = duration
+        if path:
+            try:
+                self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            except OSError as err:
+                _log_progress_error(path, err)
 
     def write(self, t: float, state: str) -> None:
         if self.fd is None:
