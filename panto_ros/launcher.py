@@ -420,8 +420,9 @@ def launch(args: argparse.Namespace) -> int:
         from panto_ros.cli import SUBCOMMANDS
         hint = f' (try: panto bag recover {bag})' if 'bag' in SUBCOMMANDS else ''
         state += f'the bag was not closed by recorder_node{hint}; '
-    print(f'panto launch {args.graph}: {state}sim_node {describe_exit(sim.popen.returncode if sim.popen else None)}; '
-          f'exit code {code}; bag {bag}; logs in {out}')
+    sim_end = describe_exit(sim.popen.returncode) if sim.popen else 'not started'
+    print(f'panto launch {args.graph}: {state}sim_node {sim_end}; exit code {code}; bag {bag}; '
+          f'logs in {out}')
     if failures and not interrupted:
         print(f'panto launch {args.graph}: FAILED: ' + '; '.join(f.message() for f in failures),
               file=sys.stderr)
