@@ -64,7 +64,7 @@ def main_run(args: argparse.Namespace) -> int:
     """
     from panto_ros.analysis.metrics import run_metrics
     from panto_ros.outdir import prepare_out_dir
-    from panto_ros.runargs import validate_run_args
+    from panto_ros.runargs import input_paths, validate_run_args
     from panto_ros.sim.integrators import METHODS
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
@@ -78,7 +78,8 @@ def main_run(args: argparse.Namespace) -> int:
     result = run(setup, ra.damper_spec, h=args.step, method=args.method, coupling=args.coupling)
     metrics = run_metrics(result)
     if args.out:
-        prepare_out_dir(args.out, overwrite=getattr(args, 'overwrite', False))
+        prepare_out_dir(args.out, overwrite=getattr(args, 'overwrite', False),
+                        inputs=input_paths(args.scenario, args.damper, args.params, args.model))
         write_series_csv(os.path.join(args.out, 'series.csv'), result.series)
         with open(os.path.join(args.out, 'metrics.json'), 'w', encoding='utf-8') as fh:
             json.dump(metrics, fh, indent=2, allow_nan=True)

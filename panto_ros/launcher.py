@@ -335,7 +335,9 @@ def launch(args: argparse.Namespace) -> int:
     validate_launch_args(args)             # bad arguments fail here: no process, no folder
     procs = build_graph(args, out)         # bad options fail here, before anything is created
     from panto_ros.outdir import prepare_out_dir
-    prepare_out_dir(out, overwrite=getattr(args, 'overwrite', False))
+    from panto_ros.runargs import input_paths
+    prepare_out_dir(out, overwrite=getattr(args, 'overwrite', False), inputs=input_paths(
+        args.scenario, args.damper if args.graph == 'sim' else None, args.params_file or None))
     env = dict(os.environ)
     env.setdefault('PYTHONUNBUFFERED', '1')
     recorder, sim, others = procs[0], procs[-1], procs[1:-1]

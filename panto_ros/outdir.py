@@ -58,7 +58,7 @@ def _creatable(path: str, option: str) -> None:
 
 
 def check_out_dir(path: str | os.PathLike[str], *, overwrite: bool = False, option: str = '--out',
-                  resumable: Iterable[str] = ()) -> str:
+                  resumable: Iterable[str] = (), inputs: Iterable[str | None] = ()) -> str:
     """Check that ``path`` can take a command's results; return it (nothing is created).
 
     Parameters
@@ -72,6 +72,9 @@ def check_out_dir(path: str | os.PathLike[str], *, overwrite: bool = False, opti
         The option's name for the messages.
     resumable : iterable of str
         File names whose presence marks a folder this command resumes (``sweep.csv``).
+    inputs : iterable of str
+        The command's input files (data, model or parameter files): ``--overwrite`` never
+        clears a folder that holds one of them.
 
     Raises
     ------
@@ -90,7 +93,7 @@ def check_out_dir(path: str | os.PathLike[str], *, overwrite: bool = False, opti
             raise OutputError(f'{option} {path!r} is not empty (holds {_listing(path)}): choose a new '
                               'folder, or pass --overwrite to replace its contents')
         if overwrite:
-            _refuse_clearing(path, option)
+            _refuse_clearing(path, option, inputs)
         return path
     if os.path.lexists(path):
         raise OutputError(f'{option} {path!r} is a file, not a folder')
@@ -98,7 +101,16 @@ def check_out_dir(path: str | os.PathLike[str], *, overwrite: bool = False, opti
     return path
 
 
-def _refuse_clearing(path: str, option: str) -> None:
+def _inside(child: str, folder: str) -> bool:
+    child, folder = os.path.realpath(child), os.path.realpath(folder)
+    return child == folder or child.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def _refuse_clearing(path: str, option: str, inputs: Iterable[str | None] = ()) -> None:
+    for item in inputs:
+        if item and os.path.exists(item) and _inside(item, path):
+            raise OutputError(f'{option} {path!r} holds the input {item!r}: --overwrite will not '
+                              'clear it; choose another output folder')
     real = os.path.realpath(path)
     protected = {os.path.realpath(os.getcwd()), os.path.realpath(os.path.expanduser('~')), os.sep}
     cwd = os.path.realpath(os.getcwd())
@@ -108,9 +120,11 @@ def _refuse_clearing(path: str, option: str) -> None:
 
 
 def prepare_out_dir(path: str | os.PathLike[str], *, overwrite: bool = False, option: str = '--out',
-                    resumable: Iterable[str] = ()) -> str:
+                    resumable: Iterable[str] = (), inputs: Iterable[str | None] = ()) -> str:
     """:func:`check_out_dir`, then clear the folder (``overwrite``) and create it; return it."""
-    path = check_out_dir(path, overwrite=overwrite, option=option, resumable=resumable)
+    inputs = list(inputs)
+    path = check_out_dir(path, overwrite=overwrite, option=option, resumable=resumable,
+                         inputs=inputs)
     try:
         if overwrite and os.path.isdir(path):
             for name in os.listdir(path):

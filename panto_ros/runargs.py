@@ -17,7 +17,8 @@ from typing import Any, Mapping
 from panto_ros.errors import PantoError, ScenarioError
 from panto_ros.outdir import check_out_dir
 
-__all__ = ['RunArgs', 'validate_run_args', 'check_damper', 'check_memory', 'available_memory']
+__all__ = ['RunArgs', 'validate_run_args', 'check_damper', 'check_memory', 'available_memory',
+           'input_paths']
 
 MEMORY_SHARE = 0.8
 """Share of the available memory a run's series may take [-]."""
@@ -68,6 +69,18 @@ def check_damper(damper: str | None, params: Any, option: str = '--damper'
     except PantoError as err:
         raise ScenarioError(f'{option} {damper!r}: {err}') from None
     return spec
+
+
+def input_paths(scenario: str | None = None, damper: str | None = None,
+                params_file: str | None = None, model_file: str | None = None) -> list[str]:
+    """The files a run reads (the ones that are paths, not names): ``--overwrite`` keeps them."""
+    from panto_ros.model.damper import DAMPERS
+    paths = [params_file, model_file]
+    if scenario and (os.sep in scenario or scenario.endswith('.yaml')):
+        paths.append(scenario)
+    if damper and damper not in DAMPERS:
+        paths.append(damper)
+    return [p for p in paths if p]
 
 
 def available_memory() -> int | None:
@@ -162,5 +175,6 @@ def validate_run_args(scenario: str, *, case: int | None = None, speed_kmh: floa
         check_memory(T, step)
     spec = check_damper(damper, params)
     if out is not None:
-        check_out_dir(out, overwrite=overwrite)
+        check_out_dir(out, overwrite=overwrite,
+                      inputs=input_paths(scenario, damper, params_file, model_file))
     return RunArgs(sc, params, params.damper.case, v_kmh, T, damper, spec, out)

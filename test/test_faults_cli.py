@@ -239,3 +239,28 @@ def test_unit_spellings_and_an_angle_in_radians(tmp_path):
         load_params(_params_with(tmp_path, 'geometry', 'beta', 'rad', 2.413))
     with pytest.raises(ParameterError, match=r"actuator\.tau.*'ms' given.*'s'"):
         load_params(_params_with(tmp_path, 'actuator', 'tau', 'ms'))
+
+
+def test_overwrite_never_clears_a_folder_holding_an_input(capsys, tmp_path):
+    """`panto diagnose DIR --out DIR --overwrite` must not delete the measured data."""
+    data = tmp_path / 'd1'
+    code, _, err = _panto(capsys, 'synth', '--level', 'damper', '--effect', 'none', '--duration', '2',
+                          '--out', str(data))
+    assert code == 0, err
+    before = sorted(os.listdir(data))
+    code, _, err = _panto(capsys, 'diagnose', str(data / 'damper.csv'), '--out', str(data), '--overwrite')
+    assert code == 2 and 'holds the input' in err, err
+    assert sorted(os.listdir(data)) == before
+    # a scenario *name* that happens to be the output folder's name is not an input
+    monkey = tmp_path / 'operating'
+    monkey.mkdir()
+    (monkey / 'old.txt').write_text('x')
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        code, _, err = _panto(capsys, 'run', 'operating', '--duration', '0.1', '--out', 'operating',
+                              '--overwrite')
+    finally:
+        os.chdir(cwd)
+    assert code == 0, err
+    assert sorted(os.listdir(monkey)) == ['metrics.json', 'series.csv']

@@ -790,7 +790,8 @@ def main(args: argparse.Namespace) -> int:
     from panto_ros.analysis import recording
     from panto_ros.model.params import load_params
     from panto_ros.outdir import check_out_dir, prepare_out_dir
-    check_out_dir(args.out, overwrite=args.overwrite)
+    inputs = (args.data, args.params)
+    check_out_dir(args.out, overwrite=args.overwrite, inputs=inputs)
     if args.level == 'pantograph':
         try:
             from panto_ros.analysis.diagnose_pantograph import diagnose_pantograph
@@ -798,7 +799,7 @@ def main(args: argparse.Namespace) -> int:
             raise ScenarioError(f'pantograph level not available ({err})') from None
         runs = recording.read_pantograph_runs(args.data, scenario=args.scenario,
                                               speed_kmh=args.speed, allow_partial=args.allow_partial)
-        prepare_out_dir(args.out, overwrite=args.overwrite)
+        prepare_out_dir(args.out, overwrite=args.overwrite, inputs=inputs)
         d = diagnose_pantograph(runs, args.out, seed=args.seed,
                                 params=load_params(args.params, case=args.case),
                                 figures=not args.no_figures)
@@ -808,7 +809,7 @@ def main(args: argparse.Namespace) -> int:
             data = os.path.join(data, 'damper.csv')   # the folder `panto synth --out DIR` wrote
         rec = recording.read_damper_recording(data, allow_partial=args.allow_partial)
         params = load_params(args.params)
-        prepare_out_dir(args.out, overwrite=args.overwrite)
+        prepare_out_dir(args.out, overwrite=args.overwrite, inputs=inputs)
         d = diagnose_damper(rec, args.out, base=args.base, case=args.case, params=params,
                             sg_window_s=args.sg_window, figures=not args.no_figures)
     ps = ', '.join(f'{k} = {v:.4g}' for k, v in (d.get('params') or {}).items())
