@@ -257,13 +257,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """``panto damper-test``: characterise the damper models like a bench, write PNGs and CSVs."""
-    from panto_ros.model.damper import DAMPERS
     from panto_ros.model.params import load_params
     params = load_params(args.params)
     models = [m.strip() for m in args.models.split(',') if m.strip()]
-    for m in models:
-        if m not in DAMPERS and not os.path.exists(m):
-            raise ScenarioError(f'unknown damper model {m!r}; valid: {", ".join(DAMPERS)} or a model file')
+    from panto_ros.runargs import check_damper
+    for m in models:                # the check of panto run: "no such file", not YAML, ...
+        check_damper(m, params, option='--models')
     try:
         cases = [int(c) for c in args.cases.split(',') if c.strip()]
     except ValueError:
