@@ -104,7 +104,8 @@ def write_series_csv(path: str, series: dict[str, Any]) -> None:
     """Write the time series as CSV with a header row (SI units listed in the README).
 
     The same bytes as ``np.savetxt(fmt='%.12g')``, formatted a chunk of rows per ``%``
-    operation (1.6x faster measured on 20 000 x 17 values) and without a copy of the whole table.
+    operation (1.3-2.8x faster, median 1.5x, than savetxt in 5 runs on 20 000 x 17 values on
+    the shared 2-core VM) and without a copy of the whole table.
     """
     names = list(series)
     cols = [series[n] for n in names]
