@@ -251,17 +251,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='comma-separated damper models or model files (default all three)')
     p.add_argument('--cases', default='1,2,3', help='comma-separated damper cases (default 1,2,3)')
     p.add_argument('--params', default=None, help='parameter file (default config/pantograph.yaml)')
+    from panto_ros.outdir import add_overwrite_argument
+    add_overwrite_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
     """``panto damper-test``: characterise the damper models like a bench, write PNGs and CSVs."""
-    from panto_ros.model.damper import DAMPERS
     from panto_ros.model.params import load_params
     params = load_params(args.params)
     models = [m.strip() for m in args.models.split(',') if m.strip()]
-    for m in models:
-        if m not in DAMPERS and not os.path.exists(m):
-            raise ScenarioError(f'unknown damper model {m!r}; valid: {", ".join(DAMPERS)} or a model file')
+    from panto_ros.runargs import check_damper
+    for m in models:                # the check of panto run: "no such file", not YAML, ...
+        check_damper(m, params, option='--models')
     try:
         cases = [int(c) for c in args.cases.split(',') if c.strip()]
     except ValueError:
@@ -269,7 +270,10 @@ def main(args: argparse.Namespace) -> int:
     for c in cases:
         if c not in params.damper.cases:
             raise ScenarioError(f'unknown damper case {c}; valid: {", ".join(map(str, sorted(params.damper.cases)))}')
+    from panto_ros.outdir import check_out_dir, prepare_out_dir
+    check_out_dir(args.out, overwrite=args.overwrite)
     res = characterise(params, models, cases)
+    prepare_out_dir(args.out, overwrite=args.overwrite)
     paths = write_outputs(res, args.out)
     for path in paths:
         print(f'wrote {path}')
