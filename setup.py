@@ -21,7 +21,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['data/*', 'data/**/*']},
+    package_data={package_name: ['data/*', 'data/**/*', 'view/static/*']},
     include_package_data=True,
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -36,10 +36,13 @@ setup(
         'bag': ['rosbags>=0.11', 'mcap>=1.1'],
         'can': ['python-can>=4.2', 'cantools>=39'],
         'cluster': ['dask[distributed]>=2023.1'],
+        # websockets 13 is the first with the asyncio server API used here (HTTP and WebSocket on
+        # one port); Ubuntu 24.04 / Debian 12 ship 10.4, so pip it.
+        'view': ['websockets>=13', 'rosbags>=0.11'],
         'test': [
             'pytest>=7', 'cyclonedds>=0.10.2', 'rosbags>=0.11', 'python-can>=4.2',
             'cantools>=39', 'mcap>=1.1', 'mcap-ros2-support>=0.5', 'dask[distributed]>=2023.1',
-            'tqdm>=4.60',
+            'tqdm>=4.60', 'websockets>=13',
         ],
     },
     zip_safe=True,
