@@ -11,7 +11,7 @@
     {title: "realtime loop timing", unit: "ms", series: ["period_p99", "rtt_p99", "bench_delay"], scale: 1000},
   ];
   const COLORS = ["#0969da", "#cf222e", "#1a7f37"];
-  const state = {points: {}, texts: {}, updates: 0, meta: null, connected: false};
+  const state = {points: {}, texts: {}, updates: 0, drawn: {}, meta: null, connected: false};
   window.pantoView = state;                 // for tests and the console
   const rows = {};
   const charts = [];
@@ -101,6 +101,7 @@
         data.push(y);
       }
       u.setData(data);
+      state.drawn[spec.series[0]] = x.length;
     }
     document.body.dataset.drawn = String(state.updates);
   }
