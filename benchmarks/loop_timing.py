@@ -65,7 +65,17 @@ def main() -> None:
     ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list); '' = all")
     ap.add_argument('-p', '--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                     help='extra sim_node parameter (repeatable), e.g. spin_s:=0.0')
+    ap.add_argument('--view', action='store_true',
+                    help='two runs in one window: without, then with panto view and two clients')
+    ap.add_argument('--with-view', action='store_true', help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.view:   # the same measurement without and with the live view, one after the other
+        argv = [a for a in sys.argv[1:] if a != '--view']
+        runs = {key: json.loads(subprocess.run([sys.executable, __file__, *argv, *extra], check=True,
+                                               capture_output=True, text=True).stdout.splitlines()[-1])
+                for key, extra in (('without_view', []), ('with_view', ['--with-view']))}
+        print(json.dumps({'benchmark': 'loop_timing --view', **runs}))
+        return
     env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
     for var in ('PANTO_RT_PRIORITY', 'PANTO_CPUS'):
         env.pop(var, None)
@@ -74,6 +84,11 @@ def main() -> None:
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=role_env('catenary_node')),
              subprocess.Popen(node('panto_ros.nodes.damper_node'), env=role_env('damper_node'))]
+    viewer = None
+    if args.with_view:  # panto view (the launcher's role env) with a Foxglove and a page client
+        from _view_load import ViewLoad
+        viewer = ViewLoad(role_env('view'))
+        peers.append(viewer)
     steal = StealMeter().start()
     sim = subprocess.Popen(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
                                 f'timing_log:={log}', 'realtime_timeout_s:=0.5', *args.sim_param),
@@ -88,6 +103,7 @@ def main() -> None:
         for p in peers:
             p.send_signal(signal.SIGINT)
             p.wait(20)
+
     if not os.path.exists(log):
         sys.exit(f'loop_timing: sim_node exited with {code} and wrote no timing log (see its messages above)')
     with open(log, encoding='utf-8') as fh:
@@ -104,6 +120,7 @@ def main() -> None:
         'rtt_p50_ms': pct(rtt, 50) * 1e3, 'rtt_p99_ms': pct(rtt, 99) * 1e3, 'rtt_samples': len(rtt),
         'stalls_over_10ms': sum(1 for p in per if p > 10e-3),
         'cpu_steal_pct': steal.pct,
+        **({'view': viewer.summary()} if viewer else {}),
         'goals': GOALS,
     }
     out['goals_met'] = {'period_mean_ms': round(out['period_mean_ms'], 3) == GOALS['period_mean_ms'],

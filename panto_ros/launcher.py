@@ -114,6 +114,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         'catenary and recorder normal); 0 = off')
     p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
                    "(a cpu-list, e.g. '0'); empty = all")
+    p.add_argument('--view', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+                   help='also run panto view (live page + Foxglove WebSocket on 127.0.0.1:PORT, 8765)')
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
@@ -145,6 +147,8 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=args.speed, duration=dur, mode=args.mode,
         wait_for_subscribers=1, safe_hold_s=2.0, **watchdog))))
+    if getattr(args, 'view', None) is not None:     # the live view: its own process, normal scheduler
+        procs.insert(1, Proc('view', [sys.executable, '-m', 'panto_ros.view', '--port', str(args.view)]))
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)

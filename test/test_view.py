@@ -200,6 +200,8 @@ def run(tmp_path_factory):
         time.sleep(0.5)                  # the last ticks reach the clients
         result['updates_during_run'] = updates
         if browser is not None:
+            helpers.wait_until(lambda: browser.eval(   # the last update drawn (next animation frame)
+                'window.pantoView.drawn.F_c === window.pantoView.points.F_c.length'), 5, 0.1)
             result['page'] = browser.eval('({points: window.pantoView.points, '
                                           'texts: window.pantoView.texts, '
                                           'drawn: window.pantoView.drawn, readouts: '
@@ -290,7 +292,7 @@ def test_page_charts_update_and_show_the_bag_values(run):
     for name, (table, field) in values.items():
         points = page['points'][name]
         assert len(points) >= 20, (name, len(points))
-        assert page['drawn'][{'F_c': 'F_c', 'F_d': 'F_d', 'x': 'x'}[name]] >= len(points)
+        assert page['drawn'][name] == len(points)       # every point is in its chart
         for t, v in points:
             assert v == field(lookup(table, t)), (name, t, v)
         assert points[-1][0] > 4.0, 'the page did not follow the run to its end'
@@ -304,3 +306,22 @@ def test_page_charts_update_and_show_the_bag_values(run):
     status = lookup(by_stamp(topics.SIM_STATUS.name), page['texts']['sim']['t'])
     assert status.status[0].message in page['texts']['sim']['value']
     assert run['screenshot'].read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_launch_view_option_adds_the_viewer_process(tmp_path):
+    """``panto launch --view [PORT]``: a viewer process after the recorder, normal scheduler."""
+    import argparse
+
+    from panto_ros import launcher
+    parser = argparse.ArgumentParser()
+    launcher.add_arguments(parser)
+    plain_graph = launcher.build_graph(parser.parse_args(['sim']), str(tmp_path))
+    assert 'view' not in [p.name for p in plain_graph]
+    procs = launcher.build_graph(parser.parse_args(['sim', '--view', '--rt-priority', '30',
+                                                    '--cpus', '0']), str(tmp_path))
+    names = [p.name for p in procs]
+    assert names[0] == 'recorder_node' and names[1] == 'view' and names[-1] == 'sim_node'
+    view = procs[1]
+    assert view.argv[1:] == ['-m', 'panto_ros.view', '--port', '8765']
+    assert view.env.get('PANTO_RT_PRIORITY') == '0'        # not SCHED_FIFO
+    assert parser.parse_args(['sim', '--view', '9000']).view == 9000

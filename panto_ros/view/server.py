@@ -10,9 +10,11 @@ One process, one port (default ``127.0.0.1:8765``):
 
 Data path: the node (:func:`panto_ros.middleware.create_node`, either backend) subscribes to
 every topic raw -- like recorder_node, no decoding in the receive callback, which only appends
-``(receive time, bytes)`` to a per-topic deque. An asyncio thread ticks at ``--rate`` (50 Hz):
-it hands each Foxglove subscriber the newest message of each topic since the last tick (every
-message with ``--full-rate``) and decodes the newest one per topic for the page. Every client has
+``(receive time, bytes)`` to a per-topic deque. By default the readers keep one sample (depth 1)
+and the main thread takes them once per tick, so the newest sample of each topic is all the
+process ever handles; ``--full-rate`` spins deep readers for every sample. An asyncio thread
+ticks at ``--rate`` (50 Hz): it hands each Foxglove subscriber what arrived since the last tick
+and decodes the newest sample per topic for the page. The process runs at nice +5. Every client has
 a bounded send queue: a slow client loses frames (counted, warned once), never the node.
 
 Read-only by construction: the node creates no publisher, the Foxglove server offers no
@@ -53,6 +55,8 @@ STATIC = Path(__file__).with_name('static')
 CLIENT_QUEUE = 5000
 #: Messages kept per topic between two ticks with --full-rate (20 ms at 1 kHz is 20).
 FULL_RATE_BACKLOG = 2000
+#: The viewer yields the CPU to every node of the graph (nice value added at start).
+VIEW_NICE = 5
 _CONTENT_TYPES = {'.html': 'text/html; charset=utf-8', '.js': 'text/javascript; charset=utf-8',
                   '.css': 'text/css; charset=utf-8', '.txt': 'text/plain; charset=utf-8'}
 
@@ -333,13 +337,18 @@ def serve(args: argparse.Namespace) -> int:
     if args.host not in LOCAL_HOSTS:
         log.warning(f'panto view: serving on {args.host}, not on loopback: anyone who can reach '
                     'this address sees the live data (read-only)')
+    os.nice(VIEW_NICE)
     node = create_node('panto_view', args=[])
     server = ViewServer(recorded, args.host, args.port, args.rate, args.full_rate,
                         args.model_force_topic)
+    # Decimated (default): reader depth 1, taken once per tick -- the middleware keeps only the
+    # newest sample of each topic, so the process handles ~rate samples per topic and second
+    # instead of 1000. --full-rate: a deep reader, spun for every sample (as recorder_node).
+    depth = FULL_RATE_BACKLOG if args.full_rate else 1
     try:
         for channel, topic in zip(server.channels, recorded):
             node.create_subscription(topic.type, topic.name, server.callback(channel.id),
-                                     qos=_subscription_qos(topic.qos, 100), raw=True,
+                                     qos=_subscription_qos(topic.qos, depth), raw=True,
                                      with_info=True)
         server.start()
         host = f'[{args.host}]' if ':' in args.host else args.host
@@ -349,7 +358,12 @@ def serve(args: argparse.Namespace) -> int:
             tmp = args.ready_file + '.tmp'
             Path(tmp).write_text(json.dumps({'port': server.port}))
             os.replace(tmp, args.ready_file)
-        node.spin()
+        if args.full_rate:
+            node.spin()
+        else:
+            while node.ok():
+                node.drain()
+                time.sleep(1.0 / args.rate)
     finally:
         server.stop()
         node.shutdown()
