@@ -50,14 +50,15 @@ def _values(m: Any) -> dict[str, str]:
     return {kv.key: kv.value for kv in m.status[0].values} if m.status else {}
 
 
-def _status(name: str) -> Callable[[Any], dict]:
+def _status(name: str, sim_stamped: bool = True) -> Callable[[Any], dict]:
     def extract(m: Any) -> dict:
         if not m.status:
             return {}
         st = m.status[0]
         state = _values(m).get('state', '')
         text = f'{state}: {st.message}' if state and state != st.message else st.message
-        return {'text': {name: {'t': _stamp_s(m), 'value': text, 'level': int(st.level)}}}
+        return {'text': {name: {'t': _stamp_s(m) if sim_stamped else None, 'value': text,
+                                'level': int(st.level)}}}
     return extract
 
 
@@ -74,7 +75,8 @@ def extractors(model_force_topic: str = '') -> dict[str, Callable[[Any], dict]]:
         topics.DAMPER_KINEMATICS.name: _stroke,
         topics.SIM_STATUS.name: _status('sim'),
         topics.SIM_TIMING.name: _timing,
-        topics.BENCH_STATUS.name: _status('bench'),
+        # the bridge stamps its status with its own (wall) clock: shown at the latest sim time
+        topics.BENCH_STATUS.name: _status('bench', sim_stamped=False),
         # std_msgs/String and Float64 have no header: stamped with the latest sim time instead.
         topics.BENCH_FAULT.name: lambda m: {'text': {'fault': {'t': None, 'value': m.data,
                                                                'level': 2 if m.data else 0}}},

@@ -61,6 +61,7 @@
       while (list.length && list[0][0] < point[0] - WINDOW_S) list.shift();
       const [label, unit] = state.meta.series[name] || [name, ""];
       const tr = readout(name, label);
+      tr.hidden = false;
       tr.children[1].textContent = format(point[1], unit);
       tr.children[1].dataset.value = String(point[1]);
       tr.children[2].textContent = point[0].toFixed(3);
@@ -69,6 +70,7 @@
     for (const [name, item] of Object.entries(update.text || {})) {
       state.texts[name] = item;
       const tr = readout(name, state.meta.texts[name] || name);
+      tr.hidden = false;
       tr.children[1].textContent = item.value || "(none)";
       tr.children[1].dataset.value = item.value;
       tr.children[1].className = "value level-" + item.level;
@@ -112,7 +114,13 @@
     ws.onmessage = (event) => {
       const msg = JSON.parse(event.data);
       if (msg.hello) {
-        if (!state.meta) { state.meta = msg.hello; makeCharts(); }
+        if (!state.meta) {
+          state.meta = msg.hello;
+          // read-out rows in a fixed order, hidden until their first value
+          for (const [name, meta] of Object.entries(msg.hello.series)) readout(name, meta[0]).hidden = true;
+          for (const [name, label] of Object.entries(msg.hello.texts)) readout(name, label).hidden = true;
+          makeCharts();
+        }
         state.connected = true;
         link.textContent = "live, " + msg.hello.rate_hz + " Hz";
         link.className = "level-0";
