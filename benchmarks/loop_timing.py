@@ -87,7 +87,8 @@ def main() -> None:
     viewer = None
     if args.with_view:  # panto view (the launcher's role env) with a Foxglove and a page client
         from _view_load import ViewLoad
-        viewer = ViewLoad(role_env('view'))
+        from panto_ros.view.server import cpus_apart
+        viewer = ViewLoad(dict(env, **realtime_env('view', args.rt_priority, cpus_apart(args.cpus))))
         peers.append(viewer)
     steal = StealMeter().start()
     sim = subprocess.Popen(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',

@@ -152,6 +152,9 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+        if p.name == 'view':                      # off the loops' CPUs (panto_ros.view.server)
+            from panto_ros.view.server import cpus_apart
+            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
     require_cpus_for_loops(cpus, loops)
     return procs
 

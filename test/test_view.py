@@ -45,6 +45,10 @@ CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
 CHROME_FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
                 '--disable-component-update', '--disable-sync', '--no-first-run',
                 '--remote-debugging-port=0', '--window-size=1200,1050']
+#: What panto view serves by default (README "Live view"): the page's topics, temperature, e-stop.
+DEFAULT_SERVED = (topics.CONTACT_FORCE, topics.DAMPER_FORCE, topics.DAMPER_KINEMATICS,
+                  topics.SIM_STATUS, topics.SIM_TIMING, topics.BENCH_STATUS,
+                  topics.BENCH_TEMPERATURE, topics.BENCH_FAULT, topics.BENCH_DELAY, topics.ESTOP)
 #: Set to a path to keep the page's screenshot (docs/live_view.png was made so).
 SCREENSHOT_ENV = 'PANTO_VIEW_SCREENSHOT'
 
@@ -243,16 +247,15 @@ def test_foxglove_channels_and_messages_match_the_bag(run):
     assert not {'clientPublish', 'parameters', 'services'} & set(client.server_info['capabilities'])
     assert client.advertise['op'] == 'advertise'
     advertised = {c['topic']: c for c in client.channels.values()}
-    assert set(advertised) == {spec.name for spec in topics.TOPICS}
-    for spec in topics.TOPICS:
+    assert set(advertised) == {spec.name for spec in DEFAULT_SERVED}
+    for spec in DEFAULT_SERVED:
         ch = advertised[spec.name]
         assert (ch['encoding'], ch['schemaEncoding'], ch['schemaName']) == ('cdr', 'ros2msg', spec.type)
     received: dict[str, list] = {}
     for topic, log_ns, payload in client.frames:
         received.setdefault(topic, []).append((log_ns, payload))
-    fast = [topics.CONTACT_FORCE, topics.DAMPER_FORCE, topics.DAMPER_KINEMATICS,
-            topics.FRAMEWORK_STATE, topics.HEAD_STATE, topics.CATENARY_STIFFNESS, topics.CLOCK]
-    for spec in fast + [topics.SIM_STATUS]:
+    for spec in (topics.CONTACT_FORCE, topics.DAMPER_FORCE, topics.DAMPER_KINEMATICS,
+                 topics.SIM_STATUS):
         got = received.get(spec.name, [])
         assert len(got) >= 20, (spec.name, len(got), run['view_out'][-2000:])
         by_bytes = {raw: msg for raw, msg in bag[spec.name]}
@@ -324,4 +327,33 @@ def test_launch_view_option_adds_the_viewer_process(tmp_path):
     view = procs[1]
     assert view.argv[1:] == ['-m', 'panto_ros.view', '--port', '8765']
     assert view.env.get('PANTO_RT_PRIORITY') == '0'        # not SCHED_FIFO
+    others = sorted(os.sched_getaffinity(0) - {0})          # off the loops' CPU 0
+    assert view.env.get('PANTO_CPUS', '') == ','.join(map(str, others))
     assert parser.parse_args(['sim', '--view', '9000']).view == 9000
+
+
+def test_all_topics_another_loopback_address_and_bad_options(tmp_path):
+    """``--topics all`` advertises the whole topic table on the address asked for (127.0.0.2,
+    still loopback); a bad port is refused with exit 2 naming it; binding off loopback warns."""
+    ready = tmp_path / 'ready.json'
+    view = subprocess.Popen([sys.executable, '-m', 'panto_ros.view', '--port', '0', '--topics',
+                             'all', '--host', '127.0.0.2', '--ready-file', str(ready)],
+                            env=helpers.child_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=str(helpers.REPO))
+    try:
+        assert helpers.wait_until(ready.exists, 30)
+        client = FoxgloveClient(f"ws://127.0.0.2:{json.loads(ready.read_text())['port']}")
+        assert {c['topic'] for c in client.channels.values()} == {s.name for s in topics.TOPICS}
+        client.ws.close()
+    finally:
+        out = helpers.stop(view, 10)[0]
+    assert 'not on loopback' not in out
+    bad = subprocess.run([sys.executable, '-m', 'panto_ros.view', '--port', '70000'],
+                         env=helpers.child_env(), capture_output=True, text=True,
+                         cwd=str(helpers.REPO), timeout=60)
+    assert bad.returncode == 2 and 'port' in bad.stderr
+    from panto_ros.view.server import host_warning    # no test binds off loopback
+    for host in ('0.0.0.0', '192.168.1.5', '::', 'bench-pc.local'):
+        assert 'not on loopback' in host_warning(host)
+    for host in ('127.0.0.1', '127.0.0.2', '::1', 'localhost'):
+        assert host_warning(host) is None

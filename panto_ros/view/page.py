@@ -20,7 +20,7 @@ from typing import Any
 
 from panto_ros.middleware import topics
 
-__all__ = ['extractors', 'SERIES', 'TEXTS']
+__all__ = ['extractors', 'SERIES', 'TEXTS', 'DEFAULT_TOPICS']
 
 #: Plotted series: name -> (label, unit).
 SERIES = {
@@ -29,6 +29,13 @@ SERIES = {
     'period_p99': ('loop period p99', 's'), 'rtt_p99': ('round trip p99', 's'),
     'bench_delay': ('bench loop delay', 's'),
 }
+#: Topics served by default: what the page shows (+ temperature and e-stop). Each subscriber
+#: costs the publishers one more delivery per sample, so the other 1 kHz topics (framework, head,
+#: catenary, /clock) are served only when asked (``--topics all``).
+DEFAULT_TOPICS = tuple(spec.name for spec in (
+    topics.CONTACT_FORCE, topics.DAMPER_FORCE, topics.DAMPER_KINEMATICS, topics.SIM_STATUS,
+    topics.SIM_TIMING, topics.BENCH_STATUS, topics.BENCH_TEMPERATURE, topics.BENCH_FAULT,
+    topics.BENCH_DELAY, topics.ESTOP))
 #: Text read-outs: name -> label.
 TEXTS = {'sim': 'simulation', 'bench': 'bench link', 'fault': 'bench fault'}
 
@@ -77,7 +84,7 @@ def extractors(model_force_topic: str = '') -> dict[str, Callable[[Any], dict]]:
         topics.SIM_TIMING.name: _timing,
         # the bridge stamps its status with its own (wall) clock: shown at the latest sim time
         topics.BENCH_STATUS.name: _status('bench', sim_stamped=False),
-        # std_msgs/String and Float64 have no header: stamped with the latest sim time instead.
+        # std_msgs/String and Float64 have no header: shown at the latest sim time seen.
         topics.BENCH_FAULT.name: lambda m: {'text': {'fault': {'t': None, 'value': m.data,
                                                                'level': 2 if m.data else 0}}},
         topics.BENCH_DELAY.name: lambda m: {'series': {'bench_delay': [None, float(m.data)]}},

@@ -44,12 +44,11 @@ from panto_ros.middleware.base import MessageInfo, create_node
 from panto_ros.nodes.recorder_node import _subscription_qos, parse_topic_list
 from panto_ros.view import foxglove, page
 
-__all__ = ['add_arguments', 'main', 'ViewServer', 'DEFAULT_PORT', 'LOCAL_HOSTS']
+__all__ = ['add_arguments', 'main', 'ViewServer', 'DEFAULT_PORT', 'host_warning', 'cpus_apart']
 
 log = logging.getLogger('panto_ros.view')
 
 DEFAULT_PORT = 8765            # the port Foxglove's "Foxglove WebSocket" connection proposes
-LOCAL_HOSTS = ('127.0.0.1', 'localhost', '::1')
 STATIC = Path(__file__).with_name('static')
 #: Frames queued per client before new ones are dropped (1 s at 50 Hz for 14 topics, x7).
 CLIENT_QUEUE = 5000
@@ -111,7 +110,6 @@ class ViewServer:
         from rosbags.typesys import Stores, get_typestore
         self._store = get_typestore(Stores.ROS2_JAZZY)
         self._extract = page.extractors(model_force_topic)
-        self._clock_id = next((c.id for c in self.channels if c.topic == topic_table.CLOCK.name), None)
         self._sim_t: float | None = None
         self._clients: set[_Client] = set()
         self._session = uuid.uuid4().hex
@@ -278,9 +276,6 @@ class ViewServer:
         return self._store.deserialize_cdr(data, self.by_id[cid].schema_name)
 
     def _page_update(self, fresh: dict[int, list]) -> dict:
-        if self._clock_id in fresh:
-            clock = self._decode(self._clock_id, fresh[self._clock_id][-1][1]).clock
-            self._sim_t = clock.sec + clock.nanosec * 1e-9
         update: dict[str, dict] = {'series': {}, 'text': {}}
         for cid, items in fresh.items():
             extract = self._extract.get(self.by_id[cid].topic)
@@ -293,6 +288,10 @@ class ViewServer:
                 continue
             for key in ('series', 'text'):
                 update[key].update(part.get(key, {}))
+        stamps = [p[0] for p in update['series'].values() if p[0] is not None]
+        stamps += [i['t'] for i in update['text'].values() if i['t'] is not None]
+        if stamps:
+            self._sim_t = max(stamps + [self._sim_t or 0.0])
         for point in update['series'].values():
             if point[0] is None:
                 point[0] = self._sim_t
@@ -304,6 +303,31 @@ class ViewServer:
 
 
 # -- the command -----------------------------------------------------------------------------------
+def host_warning(host: str) -> str | None:
+    """The warning for a bind address off the loopback interface (None for loopback ones)."""
+    import ipaddress
+    if host == 'localhost':
+        return None
+    try:
+        if ipaddress.ip_address(host).is_loopback:
+            return None
+    except ValueError:
+        pass                                        # a host name: cannot tell, so warn
+    return (f'panto view: serving on {host}, not on loopback only: anyone who can reach this '
+            'address sees the live data (read-only)')
+
+
+def cpus_apart(loop_cpus: str) -> str:
+    """The CPUs for the viewer: this machine's CPUs outside ``loop_cpus`` (a cpu-list), so the
+    viewer never takes CPU time from the 1 kHz loops pinned there; '' (no pinning) when
+    ``loop_cpus`` is empty or covers every CPU."""
+    from panto_ros.middleware.base import parse_cpu_list
+    if not loop_cpus:
+        return ''
+    free = sorted(set(os.sched_getaffinity(0)) - parse_cpu_list(loop_cpus))
+    return ','.join(map(str, free))
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``panto view``."""
     p.add_argument('--host', default='127.0.0.1',
@@ -315,7 +339,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--full-rate', action='store_true',
                    help='forward every message to Foxglove (the page stays at --rate)')
     p.add_argument('--topics', default='',
-                   help='comma-separated topics (table names or name:pkg/msg/Type; default all)')
+                   help="comma-separated topics (table names or name:pkg/msg/Type), or 'all' "
+                        '(default: the page\'s topics, without the other 1 kHz ones)')
     p.add_argument('--model-force-topic', default='',
                    help='WrenchStamped topic with the virtual model\'s damper force, plotted '
                         'beside the measured F_d (HIL)')
@@ -328,15 +353,15 @@ def serve(args: argparse.Namespace) -> int:
         raise ParameterError('port', args.port, 'must be 0..65535')
     if not 1.0 <= args.rate <= 1000.0:
         raise ParameterError('rate', args.rate, 'must be within 1..1000 Hz')
-    entries = [e for e in args.topics.split(',') if e.strip()] or \
-        [spec.name for spec in topic_table.TOPICS]
+    entries = [spec.name for spec in topic_table.TOPICS] if args.topics.strip() == 'all' else \
+        [e for e in args.topics.split(',') if e.strip()] or list(page.DEFAULT_TOPICS)
     if args.model_force_topic:
         entries.append(f'{args.model_force_topic}:geometry_msgs/msg/WrenchStamped')
     recorded = parse_topic_list(entries)
     logging.getLogger('websockets').setLevel(logging.WARNING)     # not a line per HTTP request
-    if args.host not in LOCAL_HOSTS:
-        log.warning(f'panto view: serving on {args.host}, not on loopback: anyone who can reach '
-                    'this address sees the live data (read-only)')
+    warning = host_warning(args.host)
+    if warning:
+        log.warning(warning)
     os.nice(VIEW_NICE)
     node = create_node('panto_view', args=[])
     server = ViewServer(recorded, args.host, args.port, args.rate, args.full_rate,
