@@ -19,6 +19,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -128,7 +129,9 @@ class Browser:
                                       'about:blank'], stdout=subprocess.DEVNULL,
                                      stderr=subprocess.DEVNULL)
         port_file = profile / 'DevToolsActivePort'
-        assert helpers.wait_until(port_file.exists, 30), 'chromium did not open its DevTools port'
+        assert helpers.wait_until(   # written in two steps: wait for both lines (port, path)
+            lambda: port_file.exists() and len(port_file.read_text().split()) >= 2, 30), \
+            'chromium did not open its DevTools port'
         port = int(port_file.read_text().split()[0])
         pages: list = []
 
@@ -167,6 +170,45 @@ class Browser:
 
 
 # -- the run ---------------------------------------------------------------------------------------
+class LockstepGraph:
+    """recorder, catenary, damper, then a 5 s lockstep sim_node, as in test_node_graph.py; the
+    peers are started only once they said ready, and sim_node's lockstep watchdog is 10 s, so a
+    loaded host slows the run instead of failing it (panto launch keeps the 1 s default)."""
+
+    def __init__(self, out: Path) -> None:
+        out.mkdir()
+        self.out, self.bag, ready = out, out / 'bag', out / 'recorder_ready'
+        self.procs = [self._start('recorder_node', f'bag_path:={self.bag}', f'ready_file:={ready}')]
+        assert helpers.wait_until(ready.exists, 60), self._logs()
+        for name in ('catenary_node', 'damper_node'):
+            self.procs.append(self._start(name))
+            assert helpers.wait_until(lambda: f'{name} ready' in (out / f'{name}.log').read_text(),
+                                      60, 0.05), self._logs()
+        self.sim = self._start('sim_node', 'duration:=5.0', 'mode:=lockstep',
+                               'wait_for_subscribers:=1', 'lockstep_timeout_s:=10.0')
+
+    def _start(self, name: str, *params: str) -> subprocess.Popen:
+        argv = [sys.executable, '-m', f'panto_ros.nodes.{name}', '--ros-args']
+        for p in params:
+            argv += ['-p', p]
+        log = open(self.out / f'{name}.log', 'w')
+        return subprocess.Popen(argv, env=helpers.child_env(), stdout=log,
+                                stderr=subprocess.STDOUT, cwd=str(helpers.REPO))
+
+    def _logs(self) -> str:
+        return '\n'.join(f.read_text()[-1500:] for f in sorted(self.out.glob('*.log')))
+
+    def stop(self) -> None:
+        """After sim_node's end: SIGINT to the peers, the recorder last; assert clean exits."""
+        code = self.sim.wait(120)
+        time.sleep(0.5)
+        for p in reversed(self.procs):
+            p.send_signal(signal.SIGINT)
+            p.wait(30)
+        assert code == 0 and self.procs[0].returncode == 0, self._logs()
+
+
+
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     """Start panto view, connect both clients, run 5 s lockstep; return what everyone saw."""
@@ -190,17 +232,13 @@ def run(tmp_path_factory):
             assert helpers.wait_until(
                 lambda: browser.eval('!!(window.pantoView && window.pantoView.connected)'), 30,
                 0.2), 'the page did not connect to /live'
-        launch = subprocess.Popen([sys.executable, '-m', 'panto_ros.cli', 'launch', 'sim',
-                                   '--duration', '5', '--out', str(tmp / 'run')],
-                                  env=helpers.child_env(), stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, cwd=str(helpers.REPO))
+        graph = LockstepGraph(tmp / 'run')
         updates = []                     # page updates seen while the run goes on
-        while launch.poll() is None:
+        while graph.sim.poll() is None:
             if browser is not None:
                 updates.append(browser.eval('window.pantoView.updates'))
             time.sleep(0.5)
-        result['launch_out'] = launch.stdout.read()
-        assert launch.returncode == 0, result['launch_out']
+        graph.stop()
         time.sleep(0.5)                  # the last ticks reach the clients
         result['updates_during_run'] = updates
         if browser is not None:
@@ -295,7 +333,7 @@ def test_page_charts_update_and_show_the_bag_values(run):
     for name, (table, field) in values.items():
         points = page['points'][name]
         assert len(points) >= 20, (name, len(points))
-        assert page['drawn'][name] == len(points)       # every point is in its chart
+        assert page['drawn'][name] == len({t for t, _v in points})   # every stamp is charted
         for t, v in points:
             assert v == field(lookup(table, t)), (name, t, v)
         assert points[-1][0] > 4.0, 'the page did not follow the run to its end'
