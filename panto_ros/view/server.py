@@ -78,8 +78,11 @@ class _Client:
             self.dropped += 1
 
     async def writer(self) -> None:
-        while True:
-            await self.ws.send(await self.queue.get())
+        try:
+            while True:
+                await self.ws.send(await self.queue.get())
+        except Exception as err:  # noqa: BLE001 - the connection closed: the handler ends it
+            log.debug(f'{self.kind} client {self.ws.remote_address}: {err}')
 
 
 class ViewServer:
