@@ -71,9 +71,12 @@ def main() -> None:
     args = ap.parse_args()
     if args.view:   # the same measurement without and with the live view, one after the other
         argv = [a for a in sys.argv[1:] if a != '--view']
-        runs = {key: json.loads(subprocess.run([sys.executable, __file__, *argv, *extra], check=True,
-                                               capture_output=True, text=True).stdout.splitlines()[-1])
-                for key, extra in (('without_view', []), ('with_view', ['--with-view']))}
+        runs = {}
+        for key, extra in (('without_view', []), ('with_view', ['--with-view'])):
+            with tempfile.TemporaryFile('w+') as out:   # a file, not a pipe an orphan could hold
+                subprocess.run([sys.executable, __file__, *argv, *extra], check=True, stdout=out)
+                out.seek(0)
+                runs[key] = json.loads(out.read().splitlines()[-1])
         print(json.dumps({'benchmark': 'loop_timing --view', **runs}))
         return
     env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
