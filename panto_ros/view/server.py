@@ -10,8 +10,8 @@ One process, one port (default ``127.0.0.1:8765``):
 
 Data path: the node (:func:`panto_ros.middleware.create_node`, either backend) subscribes to
 every topic raw -- like recorder_node, no decoding in the receive callback, which only appends
-``(receive time, bytes)`` to a per-topic deque. By default the readers keep one sample (depth 1)
-and the main thread takes them once per tick, so the newest sample of each topic is all the
+``(receive time, bytes)`` to a per-topic deque. By default the readers are best effort and keep
+one sample (depth 1), and the main thread takes them once per tick, so the newest sample of each topic is all the
 process ever handles; ``--full-rate`` spins deep readers for every sample. An asyncio thread
 ticks at ``--rate`` (50 Hz): it hands each Foxglove subscriber what arrived since the last tick
 and decodes the newest sample per topic for the page. The process runs at nice +5. Every client has
@@ -40,7 +40,7 @@ from typing import Any
 
 from panto_ros.errors import ParameterError, PantoError
 from panto_ros.middleware import topics as topic_table
-from panto_ros.middleware.base import MessageInfo, create_node
+from panto_ros.middleware.base import MessageInfo, QosProfile, create_node
 from panto_ros.nodes.recorder_node import _subscription_qos, parse_topic_list
 from panto_ros.view import foxglove, page
 
@@ -369,15 +369,17 @@ def serve(args: argparse.Namespace) -> int:
     node = create_node('panto_view', args=[])
     server = ViewServer(recorded, args.host, args.port, args.rate, args.full_rate,
                         args.model_force_topic)
-    # Decimated (default): reader depth 1, taken once per tick -- the middleware keeps only the
-    # newest sample of each topic, so the process handles ~rate samples per topic and second
-    # instead of 1000. --full-rate: a deep reader, spun for every sample (as recorder_node).
-    depth = FULL_RATE_BACKLOG if args.full_rate else 1
+    # Decimated (default): best-effort readers of depth 1, taken once per tick -- the middleware
+    # keeps only the newest sample of each topic, so the process handles ~rate samples per topic
+    # and second instead of 1000, and the publishers keep no acknowledgement state for it (a
+    # best-effort reader matches a reliable writer). --full-rate: deep readers with the
+    # publishers' reliability, spun for every sample (as recorder_node).
     try:
         for channel, topic in zip(server.channels, recorded):
+            qos = _subscription_qos(topic.qos, FULL_RATE_BACKLOG) if args.full_rate else \
+                QosProfile(reliable=False, transient_local=False, depth=1)
             node.create_subscription(topic.type, topic.name, server.callback(channel.id),
-                                     qos=_subscription_qos(topic.qos, depth), raw=True,
-                                     with_info=True)
+                                     qos=qos, raw=True, with_info=True)
         server.start()
         host = f'[{args.host}]' if ':' in args.host else args.host
         node.logger.info(f'panto view: page http://{host}:{server.port}/ , Foxglove '
