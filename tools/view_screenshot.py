@@ -7,7 +7,8 @@ test/test_view.py), then ``panto launch GRAPH --mode realtime --duration 12``; t
 screenshot once the page has charted T_SHOT seconds of sim time (or the run ended). DDS on the
 loopback-only configuration, domain of test/_dds_helpers.py.
 
-Usage: ``PYTHONPATH=. python tools/view_screenshot.py [hil|sim] [T_SHOT] [OUT.png]``
+Usage: ``PYTHONPATH=. python tools/view_screenshot.py [hil|sim] [T_SHOT] [OUT.png] [LAUNCH OPTIONS]``
+(docs/live_view.png: ``sim 10 docs/live_view.png --realtime-timeout 0.5``, on a loaded host)
 """
 import base64
 import json
@@ -45,7 +46,7 @@ def main() -> None:
         browser.call('Page.navigate', url=f'http://127.0.0.1:{port}/')
         assert helpers.wait_until(lambda: browser.eval('!!(window.pantoView && window.pantoView.connected)'), 30)
         run = subprocess.Popen([sys.executable, '-m', 'panto_ros.cli', 'launch', graph, '--mode', 'realtime',
-                                '--duration', '12', '--out', str(tmp / 'run')], env=env)
+                                '--duration', '12', '--out', str(tmp / 'run'), *sys.argv[4:]], env=env)
         while run.poll() is None and not browser.eval(
                 f'((window.pantoView.points.F_c || []).slice(-1)[0] || [0])[0] > {t_shot}'):
             time.sleep(0.2)
