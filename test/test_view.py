@@ -261,7 +261,10 @@ def run(tmp_path_factory):
         assert helpers.wait_until(lambda: len([t for t in client.texts if t.get('op') == 'status']) >= 2, 5)
         conn = http.client.HTTPConnection('127.0.0.1', port, timeout=5)
         conn.request('POST', '/', headers={'Content-Length': '0'})
-        result['post_status'] = conn.getresponse().status
+        try:
+            result['post_status'] = conn.getresponse().status
+        except http.client.RemoteDisconnected:   # websockets 13 drops other methods unanswered
+            result['post_status'] = None
         conn.close()
     finally:
         if client is not None:
@@ -307,7 +310,7 @@ def test_foxglove_channels_and_messages_match_the_bag(run):
     # read-only: client publishing and other ops are refused with an error status
     errors = [t for t in client.texts if t.get('op') == 'status' and t.get('level') == 2]
     assert len(errors) >= 2 and all('read-only' in e['message'] for e in errors), errors
-    assert run['post_status'] == 405
+    assert run['post_status'] in (405, None)           # never served
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason='chromium is not installed (Debian package chromium)')
