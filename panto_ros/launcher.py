@@ -131,6 +131,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         'catenary and recorder normal); 0 = off')
     p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
                    "(a cpu-list, e.g. '0'); empty = all")
+    p.add_argument('--view', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+                   help='also run panto view (live page + Foxglove WebSocket on 127.0.0.1:PORT, 8765)')
     from panto_ros.bench.launch import add_hil_arguments   # --can-trace, --inject-* (bench's)
     add_hil_arguments(p)
     from panto_ros.outdir import add_overwrite_argument
@@ -178,9 +180,14 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         common, scenario=args.scenario, speed_kmh=speed, duration=dur, mode=args.mode,
         wait_for_subscribers=1, safe_hold_s=2.0, progress_file=os.path.join(out, PROGRESS_FILE),
         **watchdog))))
+    if getattr(args, 'view', None) is not None:     # the live view: its own process, normal scheduler
+        procs.insert(1, Proc('view', [sys.executable, '-m', 'panto_ros.view', '--port', str(args.view)]))
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+        if p.name == 'view':                      # off the loops' CPUs (panto_ros.view.server)
+            from panto_ros.view.server import cpus_apart
+            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
     require_cpus_for_loops(cpus, loops)
     return procs
 
