@@ -31,7 +31,7 @@ Departures from the printed equations (derived from the loop, then checked by te
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from panto_ros.errors import ModelError
 from panto_ros.model.params import G, PantographParams
@@ -259,6 +259,7 @@ class KinematicsTable:
             self.cells.append(tuple(v for pair in zip(r0, (b - a for a, b in zip(r0, r1)))
                                     for v in pair))
         self.kin = kin
+        self._arrays: Any = None
 
     def lookup(self, alpha: float) -> tuple[float, float, float, float, float, float, float]:
         """(y_e, k4, s, k5, J_f, U_f, G_f) at alpha; outside the table, exact evaluation."""
@@ -271,6 +272,17 @@ class KinematicsTable:
         c = self.cells[i]
         return (c[0] + w * c[1], c[2] + w * c[3], c[4] + w * c[5], c[6] + w * c[7],
                 c[8] + w * c[9], c[10] + w * c[11], c[12] + w * c[13])
+
+    def arrays(self) -> Any:
+        """The cells as one numpy array of shape (16, n - 1), built once: rows 0-7 the values
+        (y_e, k4, s, k5, J_f, U_f, G_f, dk4/dalpha) at the cell starts, rows 8-15 their
+        increments over the cell -- the same numbers as :attr:`cells`, for the batch stepper
+        (:mod:`panto_ros.sim.batch`), which interpolates ``v + r dv`` for many angles at once."""
+        if self._arrays is None:
+            import numpy as np
+            a = np.array(self.cells, dtype=float)
+            self._arrays = np.ascontiguousarray(np.concatenate([a[:, 0::2].T, a[:, 1::2].T]))
+        return self._arrays
 
     def dk4(self, alpha: float) -> float:
         """dk4/dalpha = -k10 [m/rad^2] (Eq. 20), for the acceleration of E."""

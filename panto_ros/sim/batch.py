@@ -1,0 +1,406 @@
+"""The coupled step for many cases at once: sweeps and optimisation as numpy arrays.
+
+:class:`BatchStepper` advances N cases of the pantograph (:mod:`panto_ros.model.pantograph`,
+Eqs. 5-22) together: the state is a (4, N) array (alpha, alpha_dot, y_h, y_h_dot), every
+parameter that may differ between cases (head, actuator, base stop, wire height, speed through
+the catenary and the aerodynamic uplift, damper) is an (N,) array, and the kinematics come from
+the shared :class:`~panto_ros.model.kinematics.KinematicsTable` for all N angles in one look-up.
+The step is the one of :class:`~panto_ros.sim.stepper.CoupledStepper`, with the same semantics:
+at t_n the host reads :meth:`BatchStepper.damper_kinematics`, obtains F_d(t_n) and k_c(t_n) for
+every case and calls :meth:`BatchStepper.step`, which advances one ODE3 step (Simulink's ode3,
+Bogacki-Shampine without its error estimate) with both held.
+
+Why a second form of the right-hand side: the scalar closure of
+:meth:`~panto_ros.model.pantograph.Pantograph._make_rhs` is written for CPython floats (about
+3 us a call; numpy on scalars would be several times slower and the 1 kHz nodes use it), while
+here every operation is one numpy call over N cases (about 1 us for N up to a few hundred), so
+a step costs the same for 1 or 200 cases.  The expressions are the same equations with the
+same order of operations, so a batch equals the scalar stepper to the last bit except where
+numpy's cos, tanh or power differ from libm's in the last bit (``test_batch`` checks <= 1e-9
+relative for every scenario and damper, through the shielding zone, the base stop and loss of
+contact).  Keeping the order matters: with the full model's |x_dot|^(2/3) law a pantograph at
+rest turns rounding noise in x_dot into force differences a million times larger.  The damper laws are the
+models' own (:func:`panto_ros.model.damper.batch_force`, self-checked against the scalar laws;
+a model without an array form is called per case), the catenary is Eq. 23 per case's speed.
+
+:func:`run_batch` is the embedded runner for a batch (:func:`panto_ros.sim.runner.run` for one
+case): it stores only the state, the stage-1 accelerations and the two held inputs per step
+(8 numbers per case and step) and derives every output of
+:class:`~panto_ros.sim.stepper.Sample` afterwards, vectorised over all steps and cases
+(:meth:`BatchResult.field`, :meth:`BatchResult.series`).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from panto_ros.errors import ModelError
+
+BYTES_PER_CASE_STEP = 8 * 8 + 6 * 8
+"""Memory of one case and step in :func:`run_batch` [bytes]: the stored state, accelerations and
+inputs (8 float64) plus the transient arrays of the output and metric stage (about 6 more)."""
+
+
+def _arr(values: Sequence[float]) -> np.ndarray:
+    return np.array([float(v) for v in values], dtype=float)
+
+
+class BatchStepper:
+    """Fixed-step ODE3 integration of N :class:`~panto_ros.model.pantograph.Pantograph` models.
+
+    Parameters
+    ----------
+    models : sequence of Pantograph
+        One per case; all must use the same kinematics table (the same geometry, masses and
+        mounting: :func:`~panto_ros.model.kinematics.shared_table` gives them one).
+    y0s : sequence of tuples
+        Initial states (alpha [rad], alpha_dot [rad/s], y_h [m], y_h_dot [m/s]).
+    h : float
+        Step [s] (1e-3: the paper's 1 kHz).
+    method : str
+        'ode3' only (the batch exists for the paper's integrator).
+    t0 : float
+        Initial time [s].
+    n_steps : int, optional
+        Keep the history of this many steps (for :func:`run_batch`).
+    """
+
+    def __init__(self, models: Sequence[Any], y0s: Sequence[Sequence[float]], h: float = 1e-3,
+                 method: str = 'ode3', t0: float = 0.0, n_steps: int | None = None) -> None:
+        if method != 'ode3':
+            raise ValueError(f'the batch stepper integrates with ode3 only, not {method!r}')
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f'step h = {h!r} must be finite and > 0')
+        models = list(models)
+        if not models or len(models) != len(y0s):
+            raise ValueError(f'{len(models)} models and {len(y0s)} initial states')
+        tab = models[0]._table
+        if tab is None or any(m._table is not tab for m in models):
+            raise ValueError('the cases of a batch must share one kinematics table '
+                             '(same geometry, masses and mounting)')
+        self.models, self.h, self.t0, self.n, self.N = models, float(h), float(t0), 0, len(models)
+        self.table = tab
+        self._R = np.ascontiguousarray(tab.arrays().T)    # (n - 1, 16): one row per cell
+        self._a0, self._inv_da, self._n_last = tab.a0, tab.inv_da, tab.n - 1
+        self._exact = tab.kin.eval
+        M = models
+        self.s0 = _arr(m.params.damper.s0 for m in M)
+        self.k_h, self.c_h, self.l_h = _arr(m.k_h for m in M), _arr(m.c_h for m in M), _arr(m.l_h for m in M)
+        self.m_h = _arr(m.m_h for m in M)
+        self.y_c = _arr(m.y_c for m in M)
+        self._F_aero, self._W_h = _arr(m.F_aero for m in M), _arr(m.W_h for m in M)
+        self._F_up = _arr(m.F_u + m.W_h for m in M)
+        self.y_stop, self.k_stop, self.c_stop = (_arr(m.y_stop for m in M), _arr(m.k_stop for m in M),
+                                                 _arr(m.c_stop for m in M))
+        M_fric = _arr(m.M_fric for m in M)
+        self._fric = M_fric if np.any(M_fric > 0.0) else None
+        self._w_fric = np.where(M_fric > 0.0, _arr(m.w_fric if m.M_fric > 0 else 1.0 for m in M), 1.0)
+        # actuator level lambda(t): constant before min(t_switch + dead_time) and, for ideal
+        # steps (tau = 0), after max(t_switch + dead_time)
+        c = [m.command for m in M]
+        self._lv0, self._lv1 = _arr(x.level0 for x in c), _arr(x.level1 for x in c)
+        self._t_on = _arr(x.t_switch for x in c) + _arr(m.dead_time for m in M)
+        self._tau = _arr(m.tau for m in M)
+        self._lam_const = all(x.level0 == x.level1 for x in c)
+        self._t_first = float(self._t_on.min())
+        self._t_last = float(self._t_on.max()) if np.all(self._tau <= 0.0) else math.inf
+        self._F_ext = [(j, m.F_ext) for j, m in enumerate(M) if m.F_ext is not None]
+        self._dy_c = [(j, m.dy_c) for j, m in enumerate(M) if m.dy_c is not None]
+        # y_e(alpha) increases over the table: y_e < y_stop only below the angle of the highest
+        # y_stop, i.e. below the table coordinate u_stop (checked on the look-up's minimum)
+        ye, dye = self._R[:, 0], self._R[:, 8]
+        self._u_stop = math.inf
+        if np.all(dye > 0.0):
+            self._u_stop = float(np.searchsorted(ye, self.y_stop.max())) + 1.0
+        N = self.N
+        self._u_min = -math.inf
+        self._K = [np.empty((4, N)) for _ in range(3)]
+        self._Ys = np.empty((4, N))
+        self._tmp = np.empty((4, N))
+        y = np.array([[float(v) for v in y0] for y0 in y0s], dtype=float).T.copy()
+        if n_steps is not None:
+            self.hist = np.empty((n_steps + 1, 4, N))
+            self.acc = np.empty((n_steps, 2, N))
+            self.hist[0] = y
+            self.y = self.hist[0]
+        else:
+            self.hist = self.acc = None
+            self._ping = [y, np.empty((4, N))]
+            self.y = y
+        self._q = self.lookup(self.y[0])
+
+    @property
+    def t(self) -> float:
+        """Current time [s] (t0 + n h)."""
+        return self.t0 + self.n * self.h
+
+    # -- kinematics -----------------------------------------------------------------------------
+    def lookup(self, alpha: np.ndarray) -> np.ndarray:
+        """(y_e, k4, s, k5, J_f, U_f, G_f, dk4/dalpha) at the angles alpha, shape (8,) + alpha.shape.
+
+        The table's linear interpolation ``v + r dv`` (the same numbers as the scalar look-up);
+        angles outside the table are evaluated exactly, as there.
+        """
+        u = alpha - self._a0
+        u *= self._inv_da
+        i = u.astype(np.intp)
+        lo = u.min()
+        self._u_min = lo
+        if lo < 0.0 or u.max() >= self._n_last:
+            return self._lookup_outside(alpha, u, i)
+        T = self._R[i]
+        q = T[..., 8:]
+        if u.ndim == 1:
+            u -= i
+            q *= u[:, None]
+            q += T[:, :8]
+            return q.T
+        q *= (u - i)[..., None]
+        q += T[..., :8]
+        return np.moveaxis(q, -1, 0)
+
+    def _lookup_outside(self, alpha: np.ndarray, u: np.ndarray, i: np.ndarray) -> np.ndarray:
+        bad = (u < 0.0) | (i >= self._n_last)
+        i = np.where(bad, 0, i)
+        T = self._R[i]
+        q = np.moveaxis(T[..., 8:] * (u - i)[..., None] + T[..., :8], -1, 0)
+        for idx in zip(*np.nonzero(bad)):
+            st = self._exact(float(alpha[idx]))
+            q[(slice(None),) + idx] = (st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10)
+        return q
+
+    def damper_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s [m], s_dot [m/s], x [m], x_dot [m/s]) of every case at the current state (Eqs. 10, 43)."""
+        q = self._q
+        s_dot = q[3] * self.y[1]
+        return q[2], s_dot, q[2] - self.s0, s_dot
+
+    # -- the step -------------------------------------------------------------------------------
+    def _levels(self, t: float) -> np.ndarray:
+        """lambda(t) of every case (:meth:`~panto_ros.model.pantograph.Pantograph.actuator_level`)."""
+        if self._lam_const or t < self._t_first:
+            return self._lv0
+        if t >= self._t_last:
+            return self._lv1
+        te = t - self._t_on
+        with np.errstate(over='ignore', divide='ignore', invalid='ignore'):
+            lag = self._lv1 + (self._lv0 - self._lv1) * np.exp(-te / np.where(self._tau > 0, self._tau, 1.0))
+        return np.where(te < 0.0, self._lv0, np.where(self._tau <= 0.0, self._lv1, lag))
+
+    def _rhs(self, t: float, Y: np.ndarray, q: np.ndarray, F_d: np.ndarray, k_c: np.ndarray,
+             K: np.ndarray) -> np.ndarray:
+        """dY/dt into K (Eqs. 8, 11, 21, 22 with the base stop and the actuator level)."""
+        w, y_h, v_h = Y[1], Y[2], Y[3]
+        y_e, k4, k5, J, U_f, G_f = q[0], q[1], q[3], q[4], q[5], q[6]
+        v_e = k4 * w
+        F_s = y_h - y_e
+        F_s -= self.l_h
+        F_s *= self.k_h
+        F_s += self.c_h * (v_h - v_e)                     # suspension force on E (Eq. 8)
+        pen = y_h - self.y_c
+        if self._dy_c:
+            pen -= self._wire(t)                          # wire-height disturbance
+        F_head = -F_s
+        F_head -= self._W_h
+        F_head += self._F_aero
+        np.maximum(pen, 0.0, out=pen)
+        pen *= k_c                                        # contact force (Eq. 22)
+        F_head -= pen
+        if self._F_ext:
+            for j, f in self._F_ext:
+                F_head[j] += f(t)
+        np.divide(F_head, self.m_h, out=K[3])             # Eq. 21
+        Q = k4 * self._F_up
+        Q += G_f
+        Q *= self._levels(t)
+        Q -= G_f                                          # lambda M_ideal - G_f (Eq. 16)
+        F_s *= k4
+        Q += F_s
+        Q -= k5 * F_d
+        if self._u_min < self._u_stop:                    # base stop (some y_e may be below y_stop)
+            d = self.y_stop - y_e
+            F_st = self.k_stop * d - self.c_stop * v_e
+            Q += np.where((d > 0.0) & (F_st > 0.0), k4 * F_st, 0.0)
+        if self._fric is not None:
+            Q -= self._fric * np.tanh(w / self._w_fric)
+        U_f = U_f * w
+        U_f *= w
+        Q -= U_f
+        np.divide(Q, J, out=K[1])                         # Eq. 11
+        K[0] = w
+        K[2] = v_h
+        return K
+
+    def _wire(self, t: float) -> np.ndarray:
+        dy = np.zeros(self.N)
+        for j, f in self._dy_c:
+            dy[j] = f(t)
+        return dy
+
+    def step(self, F_d: np.ndarray, k_c: np.ndarray) -> None:
+        """Advance every case one step with F_d [N] and k_c [N/m] (arrays of N) held.
+
+        Raises
+        ------
+        ModelError
+            If a new state is not finite (a non-finite input makes it so), naming the cases;
+            the state is left unchanged.
+        """
+        n, h, Y = self.n, self.h, self.y
+        t = self.t0 + n * h
+        K1, K2, K3 = self._K
+        Ys, tmp = self._Ys, self._tmp
+        self._rhs(t, Y, self._q, F_d, k_c, K1)
+        hh = 0.5 * h
+        np.multiply(K1, hh, out=Ys)
+        Ys += Y
+        self._rhs(t + hh, Ys, self.lookup(Ys[0]), F_d, k_c, K2)
+        h3 = 0.75 * h
+        np.multiply(K2, h3, out=Ys)
+        Ys += Y
+        self._rhs(t + h3, Ys, self.lookup(Ys[0]), F_d, k_c, K3)
+        np.multiply(K1, 2.0, out=tmp)
+        tmp += 3.0 * K2
+        tmp += 4.0 * K3
+        tmp *= h / 9.0
+        if self.hist is not None:
+            y_new = self.hist[n + 1]
+            self.acc[n, 0] = K1[1]
+            self.acc[n, 1] = K1[3]
+        else:
+            y_new = self._ping[(n + 1) % 2]
+        np.add(Y, tmp, out=y_new)
+        if not np.isfinite(y_new.sum()):
+            bad = np.flatnonzero(~np.isfinite(y_new).all(axis=0)).tolist()
+            raise ModelError(f'state became non-finite at t = {t:.4f} s in case(s) {bad}')
+        self.y = y_new
+        self._q = self.lookup(y_new[0])
+        self.n = n + 1
+
+
+def catenary_stiffness(catenaries: Sequence[Any], t: np.ndarray) -> np.ndarray:
+    """k_c [N/m] of Eq. 23 for every case's catenary (speed, start position) at the times t [s].
+
+    Returns shape (len(t), len(catenaries)); the same collected form as
+    :meth:`panto_ros.model.catenary.Catenary.k_at`.
+    """
+    K = np.array([c._K for c in catenaries]).T           # (4, N): K0, Kc, Kd, Kcc
+    wc, wd = _arr(c._wc for c in catenaries), _arr(c._wd for c in catenaries)
+    x = _arr(c.x0 for c in catenaries) + np.multiply.outer(t, _arr(c.v for c in catenaries))
+    cc = np.cos(wc * x)
+    return K[0] + (K[1] + K[3] * cc) * cc + K[2] * np.cos(wd * x)
+
+
+class BatchResult:
+    """Time series of a batch: :meth:`field` for one output over all cases, :meth:`series` for
+    one case in the layout of :class:`~panto_ros.sim.runner.RunResult`."""
+
+    def __init__(self, stepper: BatchStepper, F_d: np.ndarray, k_c: np.ndarray, setups: Sequence[Any],
+                 dampers: Sequence[Any], wall_time: float) -> None:
+        n = stepper.n
+        self.stepper, self.setups, self.dampers = stepper, list(setups), list(dampers)
+        self.h, self.n_steps, self.N, self.wall_time = stepper.h, n, stepper.N, wall_time
+        self.t = stepper.t0 + np.arange(n) * stepper.h
+        self.state = stepper.hist[:n]                     # (n, 4, N) at the step starts
+        self.acc = stepper.acc[:n]
+        self.F_d, self.k_c = F_d[:n], k_c[:n]
+        self._q: np.ndarray | None = None
+
+    def _kin(self) -> np.ndarray:
+        if self._q is None:
+            self._q = self.stepper.lookup(self.state[:, 0, :])
+        return self._q
+
+    def field(self, name: str) -> np.ndarray:
+        """Output ``name`` (a :data:`~panto_ros.sim.stepper.SAMPLE_FIELDS` name, 'x' or 'x_dot')
+        of every case, shape (n_steps, N)."""
+        S = self.state
+        if name == 't':
+            return np.repeat(self.t[:, None], self.N, axis=1)
+        simple = {'alpha': S[:, 0], 'alpha_dot': S[:, 1], 'y_h': S[:, 2], 'y_h_dot': S[:, 3],
+                  'alpha_ddot': self.acc[:, 0], 'y_h_ddot': self.acc[:, 1], 'F_d': self.F_d,
+                  'k_c': self.k_c}
+        if name in simple:
+            return simple[name]
+        if name == 'F_c':
+            pen = S[:, 2] - self.stepper.y_c
+            for j, f in self.stepper._dy_c:
+                pen[:, j] -= np.array([f(float(tt)) for tt in self.t])
+            return np.where(pen > 0.0, self.k_c * pen, 0.0)
+        q = self._kin()
+        w = S[:, 1]
+        if name == 'y_e':
+            return q[0]
+        if name == 'y_e_dot':
+            return q[1] * w
+        if name == 'y_e_ddot':
+            return q[1] * self.acc[:, 0] + q[7] * w * w
+        if name == 's':
+            return q[2]
+        if name in ('s_dot', 'x_dot'):
+            return q[3] * w
+        if name == 'x':
+            return q[2] - self.stepper.s0
+        raise KeyError(f'unknown output {name!r}')
+
+    def series(self, j: int) -> dict[str, np.ndarray]:
+        """Every output of case j (keys as :attr:`panto_ros.sim.runner.RunResult.series`)."""
+        from panto_ros.sim.stepper import SAMPLE_FIELDS
+        return {name: np.ascontiguousarray(self.field(name)[:, j])
+                for name in SAMPLE_FIELDS + ('x', 'x_dot')}
+
+    def run_result(self, j: int) -> Any:
+        """Case j as a :class:`~panto_ros.sim.runner.RunResult` (wall time: its share of the batch)."""
+        from panto_ros.sim.runner import RunResult
+        return RunResult(self.series(j), self.setups[j], self.dampers[j], self.h, 'ode3', 'sampled',
+                         self.wall_time / self.N)
+
+
+def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h: float = 1e-3,
+              case: int | None = None) -> BatchResult:
+    """Run N scenario set-ups of equal duration together (the batch form of
+    :func:`panto_ros.sim.runner.run` with ``coupling='sampled'``).
+
+    Parameters
+    ----------
+    setups : sequence of Setup
+        From :func:`panto_ros.sim.scenarios.build`, sharing one kinematics table.
+    dampers : sequence of DamperModel or str, optional
+        One per set-up (default each parameter set's model and case).
+    h : float
+        Step [s].
+    """
+    from panto_ros.model.damper import DamperModel, batch_force, make_damper
+    setups = list(setups)
+    if dampers is None:
+        dampers = [None] * len(setups)
+    models = [d if isinstance(d, DamperModel) else make_damper(d, s.params, case=case)
+              for d, s in zip(dampers, setups)]
+    for m in models:
+        m.reset()
+    n_steps = {int(round(s.duration / h)) for s in setups}
+    if len(n_steps) != 1:
+        raise ValueError(f'the set-ups of a batch must have one duration, got {sorted(n_steps)} steps')
+    n = n_steps.pop()
+    stepper = BatchStepper([s.model for s in setups], [s.y0 for s in setups], h=h, n_steps=n)
+    t_wall = time.perf_counter()
+    k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
+    F_d = np.empty((n, len(setups)))
+    law = batch_force(models)
+    temps = [s.temperature_c for s in setups]
+    t0 = stepper.t0
+    kin, step = stepper.damper_kinematics, stepper.step
+    for i in range(n):
+        _, _, x, x_dot = kin()
+        Fi = F_d[i]
+        if law is not None:
+            Fi[:] = law(x, x_dot)
+        else:
+            t = t0 + i * h
+            xl, vl = x.tolist(), x_dot.tolist()
+            Fi[:] = [m.step(t, a, b, T) for m, a, b, T in zip(models, xl, vl, temps)]
+        step(Fi, k_c[i])
+    return BatchResult(stepper, F_d, k_c, setups, models, time.perf_counter() - t_wall)
