@@ -1,8 +1,9 @@
 """``panto``: the command line of panto_ros.
 
 Sub-commands live in their own modules; each provides ``add_arguments(parser)`` and
-``main(args) -> int``.  This file only wires them, so it imports them lazily (``panto run`` does
-not pay for matplotlib or DDS).
+``main(args) -> int``.  This file only wires them: :func:`build_parser` imports the module of
+the sub-command named on the command line and no other, so ``panto --help`` and ``panto run``
+do not pay for scipy.signal, scipy.optimize, matplotlib or DDS (``benchmarks/cli_startup.py``).
 """
 from __future__ import annotations
 
@@ -97,11 +98,20 @@ SERIES_UNITS = {
 
 
 def write_series_csv(path: str, series: dict[str, Any]) -> None:
-    """Write the time series as CSV with a header row (SI units listed in the README)."""
+    """Write the time series as CSV with a header row (SI units listed in the README).
+
+    The text of ``np.savetxt(fmt='%.12g')``, formatted from Python floats in one pass (savetxt
+    formats numpy scalars row by row, the larger part of ``panto run``'s time after the run)."""
     import numpy as np
     names = list(series)
     data = np.column_stack([series[n] for n in names])
-    np.savetxt(path, data, delimiter=',', header=','.join(names), comments='', fmt='%.12g')
+    fmt = ','.join(['%.12g'] * len(names))
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write(','.join(names) + '\n')
+        rows = data.tolist()
+        for k in range(0, len(rows), 4096):
+            fh.write('\n'.join([fmt % tuple(r) for r in rows[k:k + 4096]]))
+            fh.write('\n')
 
 
 def summary(m: dict[str, Any]) -> str:
@@ -131,13 +141,34 @@ def summary(m: dict[str, Any]) -> str:
 
 
 # -- wiring ------------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    """The ``panto`` argument parser with every sub-command."""
+def command_of(argv: Sequence[str]) -> str | None:
+    """The sub-command named on a command line (the first word that is not an option), or None."""
+    for a in argv:
+        if a == '--':
+            return None
+        if not a.startswith('-'):
+            return a
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``panto`` argument parser.
+
+    Without ``argv`` every sub-command's arguments are declared (importing every sub-command
+    module).  With ``argv`` only the sub-command it names is: the others are listed with their
+    help text from :data:`SUBCOMMANDS` but their modules are not imported, so ``panto --help``
+    imports no sub-command module and ``panto run`` none but this one (no scipy.signal,
+    scipy.optimize, matplotlib or DDS).
+    """
     parser = argparse.ArgumentParser(prog='panto', description='panto_ros: pantograph damper HIL tool')
     parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
-    sub = parser.add_subparsers(dest='command', required=True)
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
+                                title='commands', description=', '.join(SUBCOMMANDS))
+    wanted = None if argv is None else command_of(argv)
     for name, (module, help_text) in SUBCOMMANDS.items():
-        sp = sub.add_parser(name, help=help_text)
+        sp = sub.add_parser(name, help=help_text, description=help_text)
+        if argv is not None and name != wanted:
+            continue                    # not chosen: its arguments are never parsed
         if module == 'panto_ros.cli':
             add_arguments(sp)
             sp.set_defaults(_main=main_run)
@@ -154,7 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``panto`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format='%(levelname)s %(name)s: %(message)s')

@@ -2,8 +2,8 @@
 
 The paper reads "main frequencies" off PSD plots of the contact force, the collector height,
 the velocity and acceleration of joint E and the vertical momentum.  Here a PSD is Welch's
-estimate (:func:`scipy.signal.welch`, Hann window, mean removed) and a dominant peak is a local
-maximum of the PSD found with :func:`scipy.signal.find_peaks`, ranked by height, its frequency
+estimate (as :func:`scipy.signal.welch`, Hann window, mean removed; computed in numpy) and a
+dominant peak is a local maximum of the PSD (as :func:`scipy.signal.find_peaks`), ranked by height, its frequency
 refined by a parabola through the three bins around it (the usual quadratic interpolation of a
 spectral peak; it is exact for a Gaussian peak shape in log power).
 
@@ -22,8 +22,6 @@ import math
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import signal as _signal
-from scipy.integrate import trapezoid as _trapezoid
 
 from panto_ros.errors import DataError
 
@@ -74,9 +72,44 @@ def psd(x: np.ndarray, fs: float, *, nperseg: int | None = None, nfft: int | Non
         raise DataError(f'psd: sampling frequency fs = {fs!r} Hz must be finite and > 0')
     n = len(x) if nperseg is None else int(min(nperseg, len(x)))
     nfft = 4 * n if nfft is None else max(int(nfft), n)
-    f, P = _signal.welch(x, fs=fs, window='hann', nperseg=n, nfft=nfft, detrend=detrend,
-                         scaling='density')
-    return f, P
+    if detrend not in ('constant', False):
+        from scipy import signal
+        return signal.welch(x, fs=fs, window='hann', nperseg=n, nfft=nfft, detrend=detrend,
+                            scaling='density')
+    return _welch(x, fs, n, nfft, detrend == 'constant')
+
+
+def _welch(x: np.ndarray, fs: float, n: int, nfft: int, remove_mean: bool) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scipy.signal.welch` with a periodic Hann window, half-overlapping segments,
+    density scaling and the mean over segments, in numpy (importing scipy.signal costs 0.5-1.3 s,
+    more than a ``panto run``); ``test_spectra`` checks it against scipy's."""
+    win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n) if n > 1 else np.ones(1)
+    step = n - n // 2
+    nseg = (len(x) - n // 2) // step
+    seg = np.lib.stride_tricks.as_strided(x, shape=(nseg, n), strides=(step * x.strides[0], x.strides[0]))
+    if remove_mean:
+        seg = seg - seg.mean(axis=1, keepdims=True)
+    X = np.fft.rfft(seg * win, n=nfft, axis=1)
+    P = (X.real ** 2 + X.imag ** 2) / (fs * float(np.sum(win * win)))
+    if nfft % 2:
+        P[:, 1:] *= 2.0
+    else:
+        P[:, 1:-1] *= 2.0
+    return np.fft.rfftfreq(nfft, 1.0 / fs), P.mean(axis=0)
+
+
+def _local_maxima(x: np.ndarray) -> np.ndarray:
+    """Indices of the local maxima of x, plateaus at their middle (left) sample: the peaks of
+    :func:`scipy.signal.find_peaks` without conditions."""
+    d = np.diff(x)
+    nz = np.flatnonzero(d)                       # where the signal changes
+    if len(nz) < 2:
+        return np.zeros(0, dtype=np.intp)
+    rise = d[nz[:-1]] > 0.0
+    fall = d[nz[1:]] < 0.0
+    k = np.flatnonzero(rise & fall)
+    left, right = nz[k] + 1, nz[k + 1]           # the plateau (or single sample) of each peak
+    return (left + right) // 2
 
 
 def dominant_peaks(f: np.ndarray, P: np.ndarray, *, n: int = 3, fmin: float = 0.1,
@@ -109,7 +142,7 @@ def dominant_peaks(f: np.ndarray, P: np.ndarray, *, n: int = 3, fmin: float = 0.
     if len(sel) < 3:
         return []
     Ps = P[sel]
-    idx, _ = _signal.find_peaks(Ps)
+    idx = _local_maxima(Ps)
     if len(idx) == 0:
         return []
     top = Ps[idx].max()
@@ -144,7 +177,8 @@ def band_power(f: np.ndarray, P: np.ndarray, f0: float, half_width: float) -> fl
     m = (f >= f0 - half_width) & (f <= f0 + half_width)
     if not np.any(m):
         return 0.0
-    return float(_trapezoid(P[m], f[m])) if np.count_nonzero(m) > 1 else float(P[m][0] * (f[1] - f[0]))
+    from scipy.integrate import trapezoid
+    return float(trapezoid(P[m], f[m])) if np.count_nonzero(m) > 1 else float(P[m][0] * (f[1] - f[0]))
 
 
 def spectrum_summary(t: np.ndarray, x: np.ndarray, *, n: int = 3, fmin: float = 0.1,

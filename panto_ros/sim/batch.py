@@ -146,12 +146,12 @@ class BatchStepper:
         """
         u = alpha - self._a0
         u *= self._inv_da
-        i = u.astype(np.intp)
         lo = u.min()
         self._u_min = lo
-        if lo < 0.0 or u.max() >= self._n_last:
-            return self._lookup_outside(alpha, u, i)
-        T = self._R[i]
+        if not (lo >= 0.0 and u.max() < self._n_last):     # outside the table, or NaN
+            return self._lookup_outside(alpha, u)
+        i = u.astype(np.intp)
+        T = self._R.take(i, axis=0)
         q = T[..., 8:]
         if u.ndim == 1:
             u -= i
@@ -162,13 +162,18 @@ class BatchStepper:
         q += T[..., :8]
         return np.moveaxis(q, -1, 0)
 
-    def _lookup_outside(self, alpha: np.ndarray, u: np.ndarray, i: np.ndarray) -> np.ndarray:
-        bad = (u < 0.0) | (i >= self._n_last)
-        i = np.where(bad, 0, i)
+    def _lookup_outside(self, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._u_min = -math.inf
+        bad = ~((u >= 0.0) & (u < self._n_last))
+        i = np.where(bad, 0, u).astype(np.intp)
         T = self._R[i]
-        q = np.moveaxis(T[..., 8:] * (u - i)[..., None] + T[..., :8], -1, 0)
+        q = np.moveaxis(T[..., 8:] * (np.where(bad, 0.0, u) - i)[..., None] + T[..., :8], -1, 0)
         for idx in zip(*np.nonzero(bad)):
-            st = self._exact(float(alpha[idx]))
+            a = float(alpha[idx])
+            if not math.isfinite(a):          # a non-finite state: step() refuses it
+                q[(slice(None),) + idx] = math.nan
+                continue
+            st = self._exact(a)
             q[(slice(None),) + idx] = (st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10)
         return q
 

@@ -1,0 +1,157 @@
+"""The batch stepper (sim/batch.py) against its truth, the scalar CoupledStepper run case by case."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from panto_ros.errors import ModelError
+from panto_ros.model.damper import batch_force, make_damper
+from panto_ros.model.params import load_params
+from panto_ros.sim.batch import BatchStepper, run_batch
+from panto_ros.sim.runner import run
+from panto_ros.sim.scenarios import build
+from panto_ros.sim.stepper import CoupledStepper
+
+TOL = 1e-9
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest difference relative to the field's largest magnitude."""
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+    return float(np.max(np.abs(a - b))) / scale
+
+
+def _cases(scenario: str):
+    """Mixed cases of one scenario: damper cases, C0, F_const, b-c-d level and speed differ."""
+    base = load_params()
+    out = []
+    for case, c0, fc, lvl, v in ((1, 15570.0, 927.7, 3.2, 250.0), (2, 9000.0, 480.0, 1.0, 200.0),
+                                 (3, 4000.0, 31.0, 0.32, 120.0), (2, 6000.0, 200.0, 2.0, 300.0)):
+        p = base.replace(**{'damper.case': case, f'damper.cases.{case}.C0': c0,
+                            f'damper.cases.{case}.F_const': fc, f'damper.cases.{case}.bcd_level': lvl})
+        out.append((p, v))
+    return out
+
+
+DURATION = {'operating': 1.0, 'raising': 1.5, 'lowering': 2.0, 'force_pulse': 0.7,
+            'displacement_pulse': 0.7}
+
+
+@pytest.mark.parametrize('damper', ['simplified', 'full', 'linear'])
+@pytest.mark.parametrize('scenario', sorted(DURATION))
+def test_every_case_of_a_batch_equals_its_scalar_run(scenario, damper):
+    setups = [build(scenario, p, speed_kmh=v if scenario == 'operating' else None,
+                    duration=DURATION[scenario]) for p, v in _cases(scenario)]
+    b = run_batch(setups, [damper] * len(setups))
+    worst = 0.0
+    for j, st in enumerate(setups):
+        r = run(st, damper)
+        s = b.series(j)
+        assert set(s) == set(r.series)
+        for k in r.series:
+            worst = max(worst, _rel(s[k], r[k]))
+    assert worst <= TOL, worst
+
+
+def test_lowering_crosses_the_shielding_zone_and_hits_the_stop_equal_to_scalar():
+    p = load_params(case=1)
+    setups = [build('lowering', p, duration=3.0)]
+    b = run_batch(setups)
+    r = run(setups[0])
+    zone_start = p.damper.s_a / 2.0 - p.damper.s1
+    x = b.field('x')[:, 0]
+    assert x.max() > zone_start + p.damper.ds1 + p.damper.ds2          # several stages covered
+    assert b.field('y_e')[:, 0].min() < p.base_stop.y_stop            # the base stop acted
+    for k in ('x', 'F_d', 'y_e', 'y_e_ddot'):
+        assert _rel(b.field(k)[:, 0], r[k]) <= TOL
+
+
+def test_loss_of_contact_is_the_scalar_ones():
+    """A large wire lift and a high speed with a weak damper lose contact; the batch agrees."""
+    p = load_params(case=3)
+    lift = build('displacement_pulse', p, duration=1.0)
+    lift.model.dy_c = lambda t: 0.05 if 0.5 <= t < 0.55 else 0.0      # 50 mm for 50 ms
+    lift.model._rhs = lift.model._make_rhs()
+    lift.model._out = lift.model._make_out()
+    fast = build('operating', p, speed_kmh=400.0, duration=1.0)
+    b = run_batch([lift, fast])
+    for j, st in enumerate((lift, fast)):
+        r = run(st)
+        F = b.field('F_c')[:, j]
+        assert np.array_equal(F == 0.0, r['F_c'] == 0.0)
+        assert _rel(F, r['F_c']) <= TOL
+    assert np.count_nonzero(b.field('F_c')[:, 0] == 0.0) > 10
+
+
+def test_a_batch_of_one_steps_as_the_coupled_stepper():
+    """The step API: read kinematics, apply the held inputs, step -- as sim_node drives it."""
+    p = load_params(case=2)
+    st = build('raising', p, duration=1.0)
+    damper = make_damper(None, p)
+    one = CoupledStepper(st.model, st.y0)
+    bat = BatchStepper([st.model], [st.y0])
+    for _ in range(1000):
+        t = one.t
+        assert bat.t == t
+        s1, sd1, x1, xd1 = one.damper_kinematics()
+        s2, sd2, x2, xd2 = bat.damper_kinematics()
+        assert (s2[0], sd2[0], x2[0], xd2[0]) == (s1, sd1, x1, xd1)
+        F = damper.force(x1, xd1)
+        k = st.catenary.k_c(t)
+        one.step(F, k)
+        bat.step(np.array([F]), np.array([k]))
+    assert np.max(np.abs(bat.y[:, 0] - np.array(one.y)) / (np.abs(one.y) + 1e-12)) <= TOL
+
+
+def test_look_up_outside_the_table_is_the_exact_evaluation():
+    p = load_params()
+    st = build('operating', p, duration=0.01)
+    bat = BatchStepper([st.model] * 3, [st.y0] * 3)
+    tab = st.model._table
+    alpha = np.array([tab.a0 - 0.01, 0.5 * (tab.a0 + tab.a1), tab.a1 + 0.01])
+    q = bat.lookup(alpha)
+    for j, a in enumerate(alpha):
+        want = st.model.lookup(float(a)) + (st.model.dk4(float(a)),)
+        np.testing.assert_allclose(q[:, j], want, rtol=1e-13, atol=0.0)
+
+
+def test_a_non_finite_input_is_refused_naming_the_case_and_keeps_the_state():
+    p = load_params()
+    st = build('operating', p, duration=0.01)
+    bat = BatchStepper([st.model] * 3, [st.y0] * 3)
+    y = bat.y.copy()
+    with pytest.raises(ModelError, match=r'case\(s\) \[1\]'):
+        bat.step(np.array([0.0, math.nan, 0.0]), np.full(3, 1e4))
+    assert np.array_equal(bat.y, y) and bat.n == 0
+
+
+def test_array_damper_laws_equal_the_scalar_laws_across_every_stage():
+    p = load_params()
+    for name in ('simplified', 'full', 'linear'):
+        models = [make_damper(name, p, case=c) for c in (1, 2, 3)]
+        law = batch_force(models)
+        assert law is not None
+        for xv in np.linspace(-0.07, 0.07, 57):
+            for vv in (-0.8, -0.01, 0.0, 0.02, 0.9):
+                got = law(np.full(3, xv), np.full(3, vv))
+                want = [m.force(xv, vv) for m in models]
+                np.testing.assert_allclose(got, want, rtol=1e-15, atol=0.0)
+
+
+def test_an_array_law_that_no_longer_matches_its_model_is_not_used(monkeypatch):
+    """A changed scalar law (as an edit of damper.py would make) makes batch_force decline:
+    the batch then calls the scalar laws per case and stays equal to the scalar runs."""
+    from panto_ros.model.damper import SimplifiedDamper
+    original = SimplifiedDamper.force
+
+    def changed(self, x, xdot, temperature_c=None):
+        return original(self, x, xdot, temperature_c) * (1.0 + 0.1 * math.tanh(x))
+
+    monkeypatch.setattr(SimplifiedDamper, 'force', changed)
+    p = load_params(case=2)
+    assert batch_force([make_damper('simplified', p)]) is None
+    st = build('lowering', p, duration=1.0)
+    b = run_batch([st], ['simplified'])
+    assert _rel(b.field('F_d')[:, 0], run(st, 'simplified')['F_d']) <= TOL
