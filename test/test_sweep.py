@@ -81,8 +81,9 @@ def test_sweep_resumes_without_rerunning_finished_cases(tmp_path, monkeypatch):
     assert (s1['ran'], s1['skipped']) == (2, 0)
     before = {r['hash']: r for r in csv.DictReader(open(path))}
     ran = []
-    real = sweep.evaluate_case
-    monkeypatch.setattr(sweep, 'evaluate_case', lambda c: ran.append(case_hash(c)) or real(c))
+    real = sweep.evaluate_batch
+    monkeypatch.setattr(sweep, 'evaluate_batch',
+                        lambda cs: ran.extend(case_hash(c) for c in cs) or real(cs))
     more = _cases([4000.0, 9500.0, 12000.0, 15570.0])
     with ResultTable(path, cols) as t:
         s2 = run_sweep(more, t, workers=1, progress=False)
@@ -205,3 +206,38 @@ def test_optimise_refuses_bad_bounds_and_methods():
         optimise(Objective(), {'C0': (5.0, 1.0), 'F_const': (1.0, 2.0), 'bcd_level': (1.0, 2.0)})
     with pytest.raises(ScenarioError, match='valid: de, powell'):
         optimise(Objective(), method='magic')
+
+
+def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path):
+    """The batch path (cases stepped together) against the scalar path, case by case; a refused
+    case in the middle of a batch keeps its error row."""
+    for scenario, metric_set in (('operating', 'operating'), ('lowering', 'lowering')):
+        base = {'scenario': scenario, 'case': 2, 'duration': 0.6 if scenario == 'operating' else 1.5}
+        cases = grid_cases([('C0', [4000.0, 15570.0]), ('F_const', [31.0, 927.7])], base)
+        cases += grid_cases([('base_stop.k_stop', [-5.0])], base)
+        if scenario == 'operating':
+            cases += grid_cases([('speed', [120.0, 300.0])], base)
+        cols = columns_for(metric_set, ['C0', 'F_const', 'base_stop.k_stop', 'speed'])
+        rows = {}
+        for batch in (True, False):
+            path = str(tmp_path / f'{scenario}-{batch}.csv')
+            with ResultTable(path, cols) as t:
+                run_sweep(cases, t, workers=1, progress=False, batch=batch)
+            rows[batch] = {r['hash']: r for r in sweep.read_table(path)}
+        assert set(rows[True]) == set(rows[False]) == {case_hash(c) for c in cases}
+        for h, a in rows[True].items():
+            b = rows[False][h]
+            assert a['status'] == b['status'] and a['error'] == b['error']
+            for k in cols:
+                if k.startswith(('cf.', f'{metric_set}.')) and a['status'] == 'ok':
+                    assert a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-9, nan_ok=True), (h, k)
+
+
+def test_batches_respect_keys_workers_and_memory():
+    cases = _cases([4000.0, 9500.0, 12000.0, 15570.0], [160.0, 200.0])
+    cases += grid_cases([('C0', [5000.0])], {'scenario': 'lowering', 'case': 2, 'duration': SHORT})
+    b = sweep.make_batches(cases, workers=2)
+    assert sorted(len(x) for x in b) == [1, 4, 4]
+    assert all(len({sweep.batch_key(c) for c in x}) == 1 for x in b)
+    small = sweep.make_batches(cases, workers=1, memory=3.5 * 300 * 112)
+    assert max(len(x) for x in small) == 3

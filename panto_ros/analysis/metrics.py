@@ -99,19 +99,33 @@ def contact_force_stats(F: np.ndarray) -> dict[str, float]:
     :func:`en50317_stats` ``stat_max``, ``stat_min`` (F_m +- 3 sigma).
     """
     F = _check_series('contact force', F)
-    n = len(F)
-    en = en50317_stats(F)
-    out = {'mean': en['mean'], 'std': en['std'], 'max': en['actual_max'], 'min': en['actual_min']}
-    out['share_lt50'] = _f(100.0 * np.count_nonzero(F < 50.0) / n)
-    out['share_50_60'] = _f(100.0 * np.count_nonzero((F >= 50.0) & (F < 60.0)) / n)
-    out['share_60_80'] = _f(100.0 * np.count_nonzero((F >= 60.0) & (F <= 80.0)) / n)
-    out['share_80_90'] = _f(100.0 * np.count_nonzero((F > 80.0) & (F <= 90.0)) / n)
-    out['share_gt90'] = _f(100.0 * np.count_nonzero(F > 90.0) / n)
+    return {k: float(v[0]) for k, v in contact_force_stats_rows(F[None, :]).items()}
+
+
+def contact_force_stats_rows(F: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`contact_force_stats` of every row of F (shape (cases, samples)) at once, arrays
+    of shape (cases,) -- the same numbers (each row is reduced as the 1-D series would be)."""
+    F = np.ascontiguousarray(F, dtype=float)
+    if F.ndim != 2 or F.shape[1] == 0:
+        raise DataError(f'contact force: expected (cases, samples) with samples > 0, got {F.shape}')
+    if not np.all(np.isfinite(F)):
+        raise DataError(f'contact force: {np.count_nonzero(~np.isfinite(F))} non-finite samples')
+    n = F.shape[1]
+    mean, std = F.mean(axis=1), F.std(axis=1)
+
+    def share(mask: np.ndarray) -> np.ndarray:
+        return 100.0 * np.count_nonzero(mask, axis=1) / n
+    out = {'mean': mean, 'std': std, 'max': F.max(axis=1), 'min': F.min(axis=1)}
+    out['share_lt50'] = share(F < 50.0)
+    out['share_50_60'] = share((F >= 50.0) & (F < 60.0))
+    out['share_60_80'] = share((F >= 60.0) & (F <= 80.0))
+    out['share_80_90'] = share((F > 80.0) & (F <= 90.0))
+    out['share_gt90'] = share(F > 90.0)
     out['share_normal'] = out['share_60_80']
     out['share_extreme'] = out['share_lt50'] + out['share_gt90']
-    out['loss_of_contact_share'] = en['loss_of_contact_share']
-    out['stat_max'] = en['stat_max']
-    out['stat_min'] = en['stat_min']
+    out['loss_of_contact_share'] = share(F <= 0.0)
+    out['stat_max'] = mean + 3.0 * std
+    out['stat_min'] = mean - 3.0 * std
     return out
 
 

@@ -201,7 +201,9 @@ def spectrum_summary(t: np.ndarray, x: np.ndarray, *, n: int = 3, fmin: float = 
     t = np.asarray(t, dtype=float)
     if len(t) < 8:
         raise DataError(f'spectrum_summary needs at least 8 samples, got {len(t)}')
-    dt = float(np.median(np.diff(t)))
+    d = np.sort(np.diff(t))                   # the median step (np.median imports numpy.ma)
+    m = len(d) // 2
+    dt = float(d[m]) if len(d) % 2 else float(0.5 * (d[m - 1] + d[m]))
     if not dt > 0.0:
         raise DataError('spectrum_summary: time must increase')
     f, P = psd(x, 1.0 / dt)

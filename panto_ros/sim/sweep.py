@@ -77,7 +77,14 @@ def fast_setup(scenario: Any, params: Any, **kwargs: Any) -> Any:
     than a 20 s run) is shared per process by :func:`panto_ros.model.kinematics.shared_table`,
     since a damper or speed sweep does not change geometry, masses or mounting."""
     from panto_ros.sim.scenarios import build
-    return build(scenario, params, **kwargs)
+    return build(_scenario(scenario) if isinstance(scenario, str) else scenario, params, **kwargs)
+
+
+@lru_cache(maxsize=32)
+def _scenario(name: str) -> Any:
+    """The scenario file, read once per process (a 1000-case sweep reads it once, not 1000 times)."""
+    from panto_ros.sim.scenarios import load_scenario
+    return load_scenario(name)
 
 
 @lru_cache(maxsize=8)
@@ -265,10 +272,7 @@ def evaluate_case(case: Mapping[str, Any]) -> dict[str, Any]:
     from panto_ros.errors import PantoError
     from panto_ros.sim.scenarios import load_scenario
     t0 = time.perf_counter()
-    row: dict[str, Any] = {'hash': case_hash(case), 'scenario': case['scenario'],
-                           'case': case['case'], 'duration': case.get('duration')}
-    for name, v in (case.get('axes') or {}).items():
-        row[f'axis.{name}'] = v
+    row = _case_row(case)
     try:
         _, m = simulate(case)
     except (PantoError, ValueError, ArithmeticError) as err:
@@ -276,17 +280,151 @@ def evaluate_case(case: Mapping[str, Any]) -> dict[str, Any]:
                    speed_kmh=case.get('speed_kmh'))
         row['wall_time'] = time.perf_counter() - t0
         return row
-    speed = case.get('speed_kmh')
-    row.update(status='ok', error='', speed_kmh=m['speed_kmh'] if speed is None else speed,
-               duration=m['duration'])
-    for c in CONTACT_COLUMNS:
-        row[f'cf.{c}'] = m['contact_force'][c]
     metric_set = load_scenario(case['scenario']).metrics
-    for c in SET_COLUMNS[metric_set]:
-        row[f'{metric_set}.{c}'] = m[metric_set][c]
+    _fill_row(row, case, m['speed_kmh'], m['duration'], m['contact_force'], metric_set,
+              m[metric_set] if metric_set in m else {})
     row['wall_time'] = time.perf_counter() - t0
-    row['sim_time'] = m['duration']
     return row
+
+
+def _case_row(case: Mapping[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {'hash': case_hash(case), 'scenario': case['scenario'],
+                           'case': case['case'], 'duration': case.get('duration')}
+    for name, v in (case.get('axes') or {}).items():
+        row[f'axis.{name}'] = v
+    return row
+
+
+def _fill_row(row: dict[str, Any], case: Mapping[str, Any], speed_kmh: float, duration: float,
+              cf: Mapping[str, float], metric_set: str, set_metrics: Mapping[str, float]) -> None:
+    """The columns of a finished case (the one layout of the scalar and the batch path)."""
+    speed = case.get('speed_kmh')
+    row.update(status='ok', error='', speed_kmh=speed_kmh if speed is None else speed,
+               duration=duration)
+    for c in CONTACT_COLUMNS:
+        row[f'cf.{c}'] = cf[c]
+    for c in SET_COLUMNS[metric_set]:
+        row[f'{metric_set}.{c}'] = set_metrics[c]
+    row['sim_time'] = duration
+
+
+def batch_key(case: Mapping[str, Any]) -> tuple:
+    """Cases with equal keys run in one batch (:mod:`panto_ros.sim.batch`): the same scenario,
+    run length, step, damper model, parameter file and kinematics (geometry, masses, mounting);
+    speed, damper case and every other parameter may differ."""
+    geo = tuple(sorted((k, v) for k, v in (case.get('overrides') or {}).items()
+                       if k.startswith(_TABLE_GROUPS)))
+    return (case['scenario'], case.get('duration'), float(case.get('h', 1e-3)), str(case.get('damper')),
+            case.get('params_file'), geo)
+
+
+BATCH_MEMORY = 384 * 2 ** 20
+"""Memory a batch may use [bytes] (its stored series, :data:`panto_ros.sim.batch.BYTES_PER_CASE_STEP`)."""
+
+
+def make_batches(cases: Sequence[Mapping[str, Any]], workers: int = 1,
+                 memory: float = BATCH_MEMORY) -> list[list[Mapping[str, Any]]]:
+    """Group the cases by :func:`batch_key` and cut each group into batches: at least one per
+    worker (so every core has work), none larger than ``memory`` allows."""
+    from panto_ros.sim.batch import BYTES_PER_CASE_STEP
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for c in cases:
+        groups.setdefault(batch_key(c), []).append(c)
+    out = []
+    for key, group in groups.items():
+        dur = key[1]
+        if dur is None:
+            dur = _scenario(key[0]).duration
+        per_case = max(1, round(dur / key[2])) * BYTES_PER_CASE_STEP
+        cap = max(1, int(memory // per_case))
+        size = min(cap, max(1, math.ceil(len(group) / max(1, workers))))
+        out.extend(list(group[i:i + size]) for i in range(0, len(group), size))
+    return out
+
+
+def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of :func:`evaluate_case` for cases of one :func:`batch_key`, stepped together.
+
+    Cases whose parameters are refused give their error rows; if the integration of the batch
+    fails (a non-finite state), every case is run on its own by :func:`evaluate_case`, so the
+    rows are the scalar path's.  Contact-force statistics are computed for all cases at once
+    (:func:`panto_ros.analysis.metrics.contact_force_stats_rows`).
+    """
+    from panto_ros.analysis.metrics import contact_force_stats_rows
+    from panto_ros.errors import PantoError
+    from panto_ros.model.damper import make_damper
+    from panto_ros.sim.batch import run_batch
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = [_case_row(c) for c in cases]
+    setups, dampers, idx = [], [], []
+    for k, c in enumerate(cases):
+        try:
+            params = _case_params(c)
+            st = fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'), duration=c.get('duration'))
+            dampers.append(make_damper(c.get('damper'), params))
+        except (PantoError, ValueError, ArithmeticError) as err:
+            rows[k].update(status='error', error=f'{type(err).__name__}: {err}',
+                           speed_kmh=c.get('speed_kmh'), wall_time=time.perf_counter() - t0)
+            continue
+        setups.append(st)
+        idx.append(k)
+    if not setups:
+        return rows
+    h = float(cases[idx[0]].get('h', 1e-3))
+    try:
+        b = run_batch(setups, dampers, h=h)
+    except (PantoError, ValueError, ArithmeticError):
+        log.debug('batch of %d failed; running its cases one by one', len(setups), exc_info=True)
+        return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
+                for k in range(len(cases))]
+    t = b.t
+    F = b.field('F_c')
+    windows: dict[tuple[float, float], list[int]] = {}
+    for j, st in enumerate(setups):
+        windows.setdefault(tuple(st.window), []).append(j)
+    cf: list[dict[str, float]] = [{} for _ in setups]
+    for (w0, w1), cols in windows.items():
+        m = (t >= w0) & (t < w1 + 0.5 * h)
+        stats = contact_force_stats_rows(F[m][:, cols].T)
+        for i, j in enumerate(cols):
+            cf[j] = {k: float(v[i]) for k, v in stats.items()}
+    metric_set = setups[0].scenario.metrics
+    set_metrics = _set_metrics_batch(b, metric_set) if SET_COLUMNS[metric_set] else [{}] * len(setups)
+    wall = (time.perf_counter() - t0) / len(setups)
+    for j, (k, st) in enumerate(zip(idx, setups)):
+        _fill_row(rows[k], cases[k], st.speed * 3.6, st.duration, cf[j], metric_set, set_metrics[j])
+        rows[k]['wall_time'] = wall
+    return rows
+
+
+def _set_metrics_batch(b: Any, metric_set: str) -> list[dict[str, float]]:
+    """The metric set of :func:`panto_ros.analysis.metrics.run_metrics` for each case of a batch."""
+    from panto_ros.analysis import metrics as M
+    t = b.t
+    F = b.field('F_c')
+    out = []
+    if metric_set == 'lowering':
+        x, y_e, a_e, v_e, F_d = (b.field(k) for k in ('x', 'y_e', 'y_e_ddot', 'y_e_dot', 'F_d'))
+    if metric_set == 'pulse':
+        y_h = b.field('y_h')
+    for j, st in enumerate(b.setups):
+        p = st.params
+        if metric_set == 'raising':
+            out.append(M.raising_metrics(t, np.ascontiguousarray(F[:, j])))
+        elif metric_set == 'lowering':
+            zone_start = p.damper.s_a / 2.0 - p.damper.s1
+            out.append(M.lowering_metrics(t, x[:, j], y_e[:, j], a_e[:, j], zone_start,
+                                          p.base_stop.y_stop, v_e=v_e[:, j], F_d=F_d[:, j]))
+        elif metric_set == 'pulse':
+            sc = st.scenario
+            t_p = float(sc.pulse['t_start']) if sc.pulse else 0.0
+            Fj = np.ascontiguousarray(F[:, j])
+            out.append({'settling_time_force': M.settling_time(t, Fj, t_p, 0.02 * p.actuator.F_u),
+                        'settling_time_height': M.settling_time(t, np.ascontiguousarray(y_h[:, j]), t_p, 5e-4),
+                        'max_contact_force': float(Fj.max()), 'min_contact_force': float(Fj.min())})
+        else:
+            out.append({})
+    return out
 
 
 # -- the result table -------------------------------------------------------------------------
@@ -347,11 +485,16 @@ class ResultTable:
 
     def append(self, row: Mapping[str, Any]) -> None:
         """Write one row and flush it to disk."""
-        out = {k: _fmt(row.get(k)) for k in self.columns}
-        self._writer.writerow(out)
+        self.extend([row])
+
+    def extend(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Write rows and flush them to disk (one fsync for all)."""
+        outs = [{k: _fmt(row.get(k)) for k in self.columns} for row in rows]
+        self._writer.writerows(outs)
         self._fh.flush()
         os.fsync(self._fh.fileno())
-        self.rows[str(row['hash'])] = out
+        for row, out in zip(rows, outs):
+            self.rows[str(row['hash'])] = out
 
     def close(self) -> None:
         """Close the file (idempotent)."""
@@ -416,7 +559,10 @@ def _warm(items: Sequence[Any]) -> None:
     not sweep cases (or that wrap one under ``'case'``) are looked into, anything else ignored.
     """
     seen = set()
-    for it in items:
+    flat: list[Any] = []
+    for it in items:                     # a batch (list of cases) is looked into as well
+        flat.extend(it if isinstance(it, (list, tuple)) else [it])
+    for it in flat:
         c = it.get('case') if isinstance(it, Mapping) and isinstance(it.get('case'), Mapping) else it
         if not isinstance(c, Mapping) or 'scenario' not in c:
             continue
@@ -564,9 +710,14 @@ class PoolMap:
 
 
 def run_sweep(cases: Sequence[Mapping[str, Any]], table: ResultTable, *, workers: int | None = None,
-              scheduler: Any = None, progress: bool = True, retry_errors: bool = False
-              ) -> dict[str, Any]:
+              scheduler: Any = None, progress: bool = True, retry_errors: bool = False,
+              batch: bool = True) -> dict[str, Any]:
     """Run the cases not yet in ``table``, appending each row as it finishes.
+
+    With ``batch`` (default) the cases are grouped into batches (:func:`make_batches`) that are
+    stepped together (:func:`evaluate_batch`), one batch per task; the rows of a batch are
+    written (and flushed) when it finishes.  Without, every case is one task
+    (:func:`evaluate_case`).  Both give the same rows to rounding (``test_sweep``).
 
     Returns
     -------
@@ -579,13 +730,38 @@ def run_sweep(cases: Sequence[Mapping[str, Any]], table: ResultTable, *, workers
     t0 = time.perf_counter()
     errors = 0
     sim = 0.0
-    for _, row in run_cases(todo, workers=workers, scheduler=scheduler, progress=progress):
-        table.append(row)
-        if row.get('status') != 'ok':
-            errors += 1
-            log.warning('case %s failed: %s', row.get('hash'), row.get('error'))
-        else:
-            sim += float(row.get('sim_time') or 0.0)
+    if batch and todo:
+        n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+        if scheduler is not None:
+            n_workers = max(n_workers, 8)
+        batches = make_batches(todo, n_workers)
+        bar = _progress(len(todo), progress, 'sweep')
+        try:
+            if scheduler is None and n_workers > 1 and len(batches) > 1:
+                _warm(todo)
+            results = run_cases(batches, evaluate_batch, workers=workers, scheduler=scheduler,
+                                progress=False)
+            for _, rows in results:
+                table.extend(rows)
+                if bar is not None:
+                    bar.update(len(rows))
+                for row in rows:
+                    if row.get('status') != 'ok':
+                        errors += 1
+                        log.warning('case %s failed: %s', row.get('hash'), row.get('error'))
+                    else:
+                        sim += float(row.get('sim_time') or 0.0)
+        finally:
+            if bar is not None:
+                bar.close()
+    else:
+        for _, row in run_cases(todo, workers=workers, scheduler=scheduler, progress=progress):
+            table.append(row)
+            if row.get('status') != 'ok':
+                errors += 1
+                log.warning('case %s failed: %s', row.get('hash'), row.get('error'))
+            else:
+                sim += float(row.get('sim_time') or 0.0)
     return {'total': len(cases), 'skipped': len(cases) - len(todo), 'ran': len(todo),
             'errors': errors, 'wall_time': time.perf_counter() - t0, 'sim_time': sim}
 
@@ -613,6 +789,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run on this Dask distributed scheduler (e.g. tcp://10.0.0.5:8786)')
     p.add_argument('--retry-errors', action='store_true', help='run failed cases again')
+    p.add_argument('--no-batch', action='store_true',
+                   help='run the cases one by one instead of stepping compatible cases together')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
@@ -671,7 +849,8 @@ def main(args: argparse.Namespace) -> int:
     csv_path = os.path.join(args.out, 'sweep.csv')
     with ResultTable(csv_path, columns) as table:
         stats = run_sweep(cases, table, workers=args.workers, scheduler=args.scheduler,
-                          progress=not args.no_progress, retry_errors=args.retry_errors)
+                          progress=not args.no_progress, retry_errors=args.retry_errors,
+                          batch=not getattr(args, 'no_batch', False))
     rows = read_table(csv_path)
     spec = {'scenario': args.scenario, 'case': args.case, 'axes': args.param, 'sample': args.sample,
             'seed': args.seed, 'duration': args.duration, 'h': args.step, 'damper': args.damper,
