@@ -1,23 +1,31 @@
 #!/usr/bin/env python3
-"""Sweep throughput: simulated case-seconds per wall-second, all cores against one by one.
+"""Sweep throughput: simulated case-seconds per wall-second, batched against one by one.
 
-A grid of operating cases at 200 km/h (default 8 C0 x 4 F_const = 32 cases of 20 s, the
-paper's operating run) is evaluated twice with :func:`panto_ros.sim.sweep.run_cases` and
-:func:`panto_ros.sim.sweep.evaluate_case` (exactly what ``panto sweep`` runs): once in this
-process, case after case, and once on the process pool with every core.  Both start with warm
-per-process caches (parameter set and kinematics table), as a long sweep has; the pool's
-start-up is inside its timing.  The two result tables must agree to the last bit.
+A grid of operating cases at 200 km/h (default 16 C0 x 16 F_const = 256 cases of 20 s, the
+paper's operating run) is evaluated on the process pool with every core, in the same run:
 
-Goal: >= 200 simulated case-seconds per wall-second on the 2-core machine.
+* **one by one** -- :func:`panto_ros.sim.sweep.run_cases` with
+  :func:`~panto_ros.sim.sweep.evaluate_case` (one task per case, the scalar coupled stepper);
+* **batch** -- the same with :func:`~panto_ros.sim.sweep.make_batches` and
+  :func:`~panto_ros.sim.sweep.evaluate_batch` (what ``panto sweep`` runs: each task steps a
+  batch of cases together, :mod:`panto_ros.sim.batch`).
 
-Usage: python benchmarks/sweep_throughput.py [--cases-c0 8] [--cases-fconst 4] [--duration 20]
-       [--workers N]
+Both start with warm per-process caches (parameter set, kinematics table), as a long sweep has;
+the pool's start-up is inside each timing.  The largest relative difference between the two
+result tables over every contact-force column is reported (goal: <= 1e-9).  With ``--repeat``
+the pair is timed several times, alternating, and the spread reported (the host is shared).
+
+Goal: >= 2000 simulated case-seconds per wall-second on the 2-core machine (issue 16).
+
+Usage: python benchmarks/sweep_throughput.py [--cases-c0 16] [--cases-fconst 16] [--duration 20]
+       [--workers N] [--repeat 1]
 Prints one JSON object on its last line.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -26,18 +34,32 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'
 
 import numpy as np  # noqa: E402
 
-from panto_ros.sim.sweep import _warm, evaluate_case, grid_cases, run_cases  # noqa: E402
+from panto_ros.sim.sweep import (_warm, case_hash, evaluate_batch, evaluate_case,  # noqa: E402
+                                 grid_cases, make_batches, run_cases)
 
-GOAL = 200.0
-"""Simulated case-seconds per wall-second on 2 cores (issue 3)."""
+GOAL = 2000.0
+"""Simulated case-seconds per wall-second on 2 cores (issue 16)."""
+
+
+def _one_by_one(cases, workers):
+    return dict(run_cases(cases, evaluate_case, workers=workers, progress=False))
+
+
+def _batched(cases, workers):
+    out = {}
+    for _, rows in run_cases(make_batches(cases, workers), evaluate_batch, workers=workers,
+                             progress=False):
+        out.update((r['hash'], r) for r in rows)
+    return {i: out[case_hash(c)] for i, c in enumerate(cases)}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--cases-c0', type=int, default=8)
-    ap.add_argument('--cases-fconst', type=int, default=4)
+    ap.add_argument('--cases-c0', type=int, default=16)
+    ap.add_argument('--cases-fconst', type=int, default=16)
     ap.add_argument('--duration', type=float, default=20.0, help='simulated time per case [s]')
     ap.add_argument('--workers', type=int, default=None, help='pool size (default all cores)')
+    ap.add_argument('--repeat', type=int, default=1, help='timed pairs (default 1)')
     a = ap.parse_args()
     axes = [('C0', list(np.linspace(4000.0, 16000.0, a.cases_c0))),
             ('F_const', list(np.linspace(30.0, 930.0, a.cases_fconst)))]
@@ -47,35 +69,44 @@ def main() -> int:
     sim = n * a.duration
     workers = a.workers or os.cpu_count() or 1
     _warm(cases)
-
-    t0 = time.perf_counter()
-    serial = dict(run_cases(cases, evaluate_case, workers=1, progress=False))
-    t_serial = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    parallel = dict(run_cases(cases, evaluate_case, workers=workers, progress=False))
-    t_par = time.perf_counter() - t0
-
-    keys = [k for k in serial[0] if k.startswith('cf.')]
-    identical = all(serial[i][k] == parallel[i][k] for i in range(n) for k in keys)
-    errors = sum(1 for r in parallel.values() if r['status'] != 'ok')
-    per_case = [r['wall_time'] for r in serial.values()]
+    t_one, t_bat = [], []
+    for _ in range(max(1, a.repeat)):
+        t0 = time.perf_counter()
+        one = _one_by_one(cases, workers)
+        t_one.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        bat = _batched(cases, workers)
+        t_bat.append(time.perf_counter() - t0)
+    keys = [k for k in one[0] if k.startswith('cf.')]
+    worst = 0.0
+    for i in range(n):
+        for k in keys:
+            x, y = float(bat[i][k]), float(one[i][k])
+            if x != y:
+                worst = max(worst, abs(x - y) / max(abs(y), 1e-300))
+    errors = sum(1 for r in list(one.values()) + list(bat.values()) if r['status'] != 'ok')
+    rate_one = [sim / t for t in t_one]
+    rate_bat = [sim / t for t in t_bat]
+    ratio = [b / o for b, o in zip(rate_bat, rate_one)]
     out = {
         'benchmark': 'sweep_throughput', 'cases': n, 'sim_seconds_per_case': a.duration,
-        'workers': workers, 'cpu_count': os.cpu_count(),
+        'workers': workers, 'cpu_count': os.cpu_count(), 'repeat': len(t_one),
+        'batches': len(make_batches(cases, workers)),
         'load_average_1min': os.getloadavg()[0] if hasattr(os, 'getloadavg') else None,
-        'serial_wall_s': round(t_serial, 3), 'parallel_wall_s': round(t_par, 3),
-        'serial_case_s_per_wall_s': round(sim / t_serial, 1),
-        'parallel_case_s_per_wall_s': round(sim / t_par, 1),
-        'speedup': round(t_serial / t_par, 2),
-        'serial_wall_per_case_s': round(float(np.median(per_case)), 4),
-        'goal_case_s_per_wall_s': GOAL, 'meets_goal': sim / t_par >= GOAL,
-        'results_identical': identical, 'errors': errors,
+        'one_by_one_wall_s': [round(t, 2) for t in t_one], 'batch_wall_s': [round(t, 2) for t in t_bat],
+        'one_by_one_case_s_per_wall_s': round(float(np.median(rate_one)), 1),
+        'batch_case_s_per_wall_s': round(float(np.median(rate_bat)), 1),
+        'batch_case_s_per_wall_s_range': [round(min(rate_bat), 1), round(max(rate_bat), 1)],
+        'speedup_batch_over_one_by_one': round(float(np.median(ratio)), 2),
+        'speedup_range': [round(min(ratio), 2), round(max(ratio), 2)],
+        'max_rel_difference': worst,
+        'goal_case_s_per_wall_s': GOAL, 'meets_goal': float(np.median(rate_bat)) >= GOAL,
+        'identical_within_1e-9': worst <= 1e-9, 'errors': errors,
     }
-    print(f'{n} operating cases of {a.duration:g} s: serial {t_serial:.2f} s, '
-          f'{workers} workers {t_par:.2f} s')
+    print(f'{n} operating cases of {a.duration:g} s on {workers} workers: one by one '
+          f'{min(t_one):.2f} s, batched {min(t_bat):.2f} s')
     print(json.dumps(out))
-    return 0 if identical and errors == 0 else 1
+    return 0 if worst <= 1e-9 and errors == 0 and math.isfinite(worst) else 1
 
 
 if __name__ == '__main__':
