@@ -14,8 +14,10 @@ Constraints enter as penalties, ``J = -objective + W sum(max(0, g_i / limit_i - 
 W = :data:`PENALTY` percentage points per 100 % violation, so an infeasible candidate always
 ranks below a feasible one of any normal share.
 
-Methods: ``de`` -- :func:`scipy.optimize.differential_evolution` with its ``workers`` set to
-the sweep pool (all cores or a Dask cluster), deterministic for a seed; ``powell`` and
+Methods: ``de`` -- :func:`scipy.optimize.differential_evolution` with ``vectorized=True``
+(scipy >= 1.9): each generation is one call, whose operating and lowering runs are stepped as
+batches (:mod:`panto_ros.sim.batch`) on the sweep pool (all cores or a Dask cluster),
+deterministic for a seed; ``powell`` and
 ``nelder-mead`` -- bounded :func:`scipy.optimize.minimize` from a start point (serial).  The
 optimum is reported with its full metrics (operating, lowering, raising) beside the paper's
 three cases, as ``OUT/optimum.json``, ``OUT/optimize.md`` and a damper model file
@@ -97,8 +99,24 @@ class Objective:
         """Metrics, constraint ratios and J of one candidate."""
         from panto_ros.sim.sweep import evaluate_case
         op, low = self.cases(x)
-        r_op = evaluate_case(op)
-        r_low = evaluate_case(low)
+        return self.judge(x, evaluate_case(op), evaluate_case(low))
+
+    def evaluate_many(self, X: Sequence[Sequence[float]], pool: Any = None,
+                      workers: int = 1) -> list[dict[str, Any]]:
+        """:meth:`evaluate` of many candidates, their operating and lowering runs stepped as
+        batches (:func:`panto_ros.sim.sweep.evaluate_batch`) on ``pool`` (a
+        :class:`~panto_ros.sim.sweep.PoolMap`; None: in this process), split in ``workers``
+        batches of each kind."""
+        from panto_ros.sim.sweep import case_hash, evaluate_batch, make_batches
+        pairs = [self.cases(x) for x in X]
+        batches = make_batches([c for pr in pairs for c in pr], workers)
+        results = pool(evaluate_batch, batches) if pool is not None else map(evaluate_batch, batches)
+        rows = {r['hash']: r for rs in results for r in rs}
+        return [self.judge(x, rows[case_hash(op)], rows[case_hash(low)])
+                for x, (op, low) in zip(X, pairs)]
+
+    def judge(self, x: Sequence[float], r_op: Mapping[str, Any], r_low: Mapping[str, Any]) -> dict[str, Any]:
+        """J, objective and constraint ratios of a candidate from its two sweep rows."""
         if r_op['status'] != 'ok' or r_low['status'] != 'ok':
             return {'x': list(map(float, x)), 'J': math.inf,
                     'error': r_op.get('error') or r_low.get('error')}
@@ -156,13 +174,21 @@ def optimise(obj: Objective, bounds: Mapping[str, tuple[float, float]] = DEFAULT
         def callback(*_a: Any, **_k: Any) -> None:
             if bar is not None:
                 bar.update(1)
+        n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
         with PoolMap(workers=workers, scheduler=scheduler) as pool:
-            res = differential_evolution(obj, b, maxiter=maxiter, popsize=popsize, seed=seed,
-                                         workers=pool, updating='deferred', polish=False, tol=0.0,
-                                         init='latinhypercube', callback=callback)
+            def generation(X: np.ndarray) -> np.ndarray:
+                """J of a whole population (X of shape (variables, S)), one batch per worker."""
+                ev = obj.evaluate_many(list(np.asarray(X, dtype=float).T), pool, n_workers)
+                evaluated[0] += len(ev)
+                return np.array([e['J'] for e in ev], dtype=float)
+            evaluated = [0]
+            res = differential_evolution(generation, b, maxiter=maxiter, popsize=popsize, seed=seed,
+                                         vectorized=True, updating='deferred', polish=False,
+                                         tol=0.0, init='latinhypercube', callback=callback)
         if bar is not None:
             bar.close()
-        stats = {'nit': int(res.nit), 'nfev': int(res.nfev), 'message': str(res.message)}
+        stats = {'nit': int(res.nit), 'nfev': evaluated[0], 'generations_evaluated': int(res.nfev),
+                 'message': str(res.message)}
     elif method in ('powell', 'nelder-mead'):
         lo = np.array([v[0] for v in b])
         hi = np.array([v[1] for v in b])
