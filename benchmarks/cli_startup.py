@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""Command-line start-up: wall time of ``panto --help`` and ``panto run operating``, end to end.
+
+Each command runs as a fresh process (``python -m panto_ros.cli ...``, what the console script
+runs), ``--repeat`` times (default 5), alternating; the median, minimum and maximum are
+reported.  ``panto run operating`` is the full 20 s operating study at 200 km/h with
+``series.csv`` and ``metrics.json`` written to a temporary folder.  Beside each, the modules a
+run must not import (scipy.signal, scipy.optimize, matplotlib, cyclonedds) are checked in a
+process of its own, and as a reference in the same run the time to build the parser with every
+sub-command module imported (the wiring before issue 16).
+
+Goal: both under 1 s on this machine (issue 16).
+
+Usage: python benchmarks/cli_startup.py [--repeat 5]
+Prints one JSON object on its last line.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
+GOAL = 1.0
+"""[s] end to end (issue 16)."""
+HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds')
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.path.abspath(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    return env
+
+
+def _time(argv: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, '-m', 'panto_ros.cli'] + argv, check=True, env=_env(),
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def _heavy_imports(argv: list[str]) -> list[str]:
+    code = ('import sys\nfrom panto_ros.cli import main\n'
+            'try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n'
+            f'print("HEAVY:" + ",".join(m for m in {HEAVY!r} if m in sys.modules))')
+    r = subprocess.run([sys.executable, '-c', code] + argv, check=True, env=_env(),
+                       capture_output=True, text=True)
+    line = [x for x in r.stdout.splitlines() if x.startswith('HEAVY:')][-1]
+    return [m for m in line[6:].split(',') if m]
+
+
+def _time_all_modules() -> float:
+    """Reference: building the parser with every sub-command module (the wiring before issue 16)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, '-c', 'from panto_ros.cli import build_parser; build_parser()'],
+                   check=True, env=_env())
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--repeat', type=int, default=5)
+    a = ap.parse_args()
+    out_dir = tempfile.mkdtemp(prefix='panto-cli-')
+    cmds = {'help': ['--help'], 'run_operating': ['run', 'operating', '--out', out_dir]}
+    times: dict[str, list[float]] = {k: [] for k in cmds}
+    ref: list[float] = []
+    for _ in range(max(1, a.repeat)):
+        for k, argv in cmds.items():
+            times[k].append(_time(argv))
+        ref.append(_time_all_modules())
+    out = {'benchmark': 'cli_startup', 'repeat': max(1, a.repeat), 'cpu_count': os.cpu_count(),
+           'load_average_1min': os.getloadavg()[0] if hasattr(os, 'getloadavg') else None}
+    ok = True
+    for k, ts in times.items():
+        med = statistics.median(ts)
+        heavy = _heavy_imports(cmds[k] if k == 'help' else ['run', 'operating', '--duration', '0.1'])
+        out[k] = {'median_s': round(med, 3), 'min_s': round(min(ts), 3), 'max_s': round(max(ts), 3),
+                  'heavy_modules_imported': heavy, 'meets_goal': med < GOAL}
+        ok = ok and med < GOAL and not heavy
+    out['parser_with_every_module_s'] = {'median_s': round(statistics.median(ref), 3),
+                                         'min_s': round(min(ref), 3), 'max_s': round(max(ref), 3)}
+    out['goal_s'] = GOAL
+    out['meets_goal'] = ok
+    print(f"panto --help {out['help']['median_s']:.2f} s, panto run operating "
+          f"{out['run_operating']['median_s']:.2f} s (median of {out['repeat']})")
+    print(json.dumps(out))
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
