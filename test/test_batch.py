@@ -155,3 +155,20 @@ def test_an_array_law_that_no_longer_matches_its_model_is_not_used(monkeypatch):
     st = build('lowering', p, duration=1.0)
     b = run_batch([st], ['simplified'])
     assert _rel(b.field('F_d')[:, 0], run(st, 'simplified')['F_d']) <= TOL
+
+
+def test_reproduce_batches_give_the_runs_of_one_by_one():
+    """panto reproduce's batched worker against its one-by-one worker (series and metrics)."""
+    from panto_ros.analysis.reproduce import run_item, run_items
+    from panto_ros.sim.sweep import make_case
+    items = [{'key': f'low/{c}', 'case': make_case('lowering', case=c, duration=1.2)} for c in (1, 2, 3)]
+    batched = run_items(items)
+    for it, b in zip(items, batched):
+        a = run_item(it)
+        assert a['key'] == b['key'] and set(a['series']) == set(b['series'])
+        for k in a['series']:
+            np.testing.assert_allclose(b['series'][k], a['series'][k], rtol=1e-6, atol=0.0)
+        for k, v in a['metrics']['lowering'].items():
+            assert b['metrics']['lowering'][k] == pytest.approx(v, rel=1e-9, nan_ok=True)
+        for k, v in a['metrics']['spectra']['F_c'].items():
+            assert b['metrics']['spectra']['F_c'][k] == pytest.approx(v, rel=1e-9)

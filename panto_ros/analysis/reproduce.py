@@ -125,17 +125,53 @@ def run_item(item: Mapping[str, Any]) -> dict[str, Any]:
             'wall_time': time.perf_counter() - t0}
 
 
+def run_items(items: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Worker: :func:`run_item` for planned runs of one batch key, stepped together
+    (:func:`panto_ros.sim.sweep.simulate_batch`)."""
+    from panto_ros.sim.sweep import simulate_batch
+    t0 = time.perf_counter()
+    res = simulate_batch([it['case'] for it in items], spectra=True)
+    wall = (time.perf_counter() - t0) / len(items)
+    return [{'key': it['key'], 'metrics': metrics, 'wall_time': wall,
+             'series': {k: np.asarray(v, dtype=np.float64 if k == 't' else np.float32)
+                        for k, v in series.items() if k in KEEP}}
+            for it, (series, metrics) in zip(items, res)]
+
+
 def run_studies(quick: bool = False, *, workers: int | None = None, scheduler: Any = None,
                 progress: bool = True, params_file: str | None = None) -> dict[str, Any]:
-    """Run every planned study; return {key: {'series', 'metrics', 'group', 'label'}}."""
-    from panto_ros.sim.sweep import run_cases
+    """Run every planned study; return {key: {'series', 'metrics', 'group', 'label'}}.
+
+    Runs of equal scenario, length and kinematics (e.g. the speed study, the three operating
+    and the lowering cases) are stepped as batches (:mod:`panto_ros.sim.batch`), one task each.
+    """
+    from panto_ros.sim.sweep import _progress, batch_key, run_cases
     items = plan(quick, params_file)
+    n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for it in items:
+        groups.setdefault(batch_key(it['case']), []).append(it)
+    batches = []
+    for g in groups.values():                 # at most one batch per worker and group
+        size = max(1, -(-len(g) // n_workers))
+        batches.extend(g[i:i + size] for i in range(0, len(g), size))
+    batches.sort(key=len, reverse=True)
+    group_of = {it['key']: it for it in items}
     out: dict[str, Any] = {}
-    for i, res in run_cases(items, run_item, workers=workers, scheduler=scheduler,
-                            progress=progress, desc='reproduce'):
-        res.update(group=items[i]['group'], label=items[i]['label'])
-        out[res['key']] = res
-    return out
+    bar = _progress(len(items), progress, 'reproduce')
+    try:
+        for _, results in run_cases(batches, run_items, workers=workers, scheduler=scheduler,
+                                    progress=False):
+            for res in results:
+                it = group_of[res['key']]
+                res.update(group=it['group'], label=it['label'])
+                out[res['key']] = res
+            if bar is not None:
+                bar.update(len(results))
+    finally:
+        if bar is not None:
+            bar.close()
+    return {it['key']: out[it['key']] for it in items}
 
 
 # -- assessment ------------------------------------------------------------------------------

@@ -254,6 +254,36 @@ def simulate(case: Mapping[str, Any], spectra: bool = False) -> tuple[dict[str, 
     return result.series, metrics
 
 
+def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
+                   ) -> list[tuple[dict[str, np.ndarray], dict[str, Any]]]:
+    """:func:`simulate` for cases of one :func:`batch_key`, stepped together
+    (:func:`panto_ros.sim.batch.run_batch`); the same (series, metrics) per case.
+
+    Raises
+    ------
+    ParameterError, ScenarioError, ModelError
+        As :func:`simulate` (for the first case that fails).
+    """
+    from panto_ros.analysis.metrics import run_metrics, vertical_momentum
+    from panto_ros.model.damper import make_damper
+    from panto_ros.sim.batch import run_batch
+    setups, dampers = [], []
+    for c in cases:
+        params = _case_params(c)
+        setups.append(fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'),
+                                 duration=c.get('duration')))
+        dampers.append(make_damper(c.get('damper'), params))
+    b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)))
+    out = []
+    for j, st in enumerate(setups):
+        result = b.run_result(j)
+        metrics = run_metrics(result, spectra=spectra)
+        if spectra and st.scenario.metrics == 'lowering':
+            result.series['momentum'] = vertical_momentum(result)
+        out.append((result.series, metrics))
+    return out
+
+
 def columns_for(metric_set: str, axes: Sequence[str] = ()) -> list[str]:
     """CSV header: key columns, axis columns, contact-force and metric-set columns, timing."""
     if metric_set not in SET_COLUMNS:
