@@ -157,9 +157,11 @@ def test_an_array_law_that_no_longer_matches_its_model_is_not_used(monkeypatch):
     assert _rel(b.field('F_d')[:, 0], run(st, 'simplified')['F_d']) <= TOL
 
 
-def test_reproduce_batches_give_the_runs_of_one_by_one():
+def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):
     """panto reproduce's batched worker against its one-by-one worker (series and metrics)."""
     from panto_ros.analysis.reproduce import run_item, run_items
+    from panto_ros.sim import sweep
+    monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
     from panto_ros.sim.sweep import make_case
     items = [{'key': f'low/{c}', 'case': make_case('lowering', case=c, duration=1.2)} for c in (1, 2, 3)]
     batched = run_items(items)

@@ -208,9 +208,14 @@ def test_optimise_refuses_bad_bounds_and_methods():
         optimise(Objective(), method='magic')
 
 
-def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path):
+def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypatch):
     """The batch path (cases stepped together) against the scalar path, case by case; a refused
     case in the middle of a batch keeps its error row."""
+    monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
+    stepped = []
+    import panto_ros.sim.batch as batch_mod
+    orig = batch_mod.run_batch
+    monkeypatch.setattr(batch_mod, 'run_batch', lambda *a, **k: stepped.append(len(a[0])) or orig(*a, **k))
     for scenario, metric_set in (('operating', 'operating'), ('lowering', 'lowering')):
         base = {'scenario': scenario, 'case': 2, 'duration': 0.6 if scenario == 'operating' else 1.5}
         cases = grid_cases([('C0', [4000.0, 15570.0]), ('F_const', [31.0, 927.7])], base)
@@ -225,6 +230,7 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path):
                 run_sweep(cases, t, workers=1, progress=False, batch=batch)
             rows[batch] = {r['hash']: r for r in sweep.read_table(path)}
         assert set(rows[True]) == set(rows[False]) == {case_hash(c) for c in cases}
+        assert stepped and max(stepped) >= 4          # the batch path did step cases together
         for h, a in rows[True].items():
             b = rows[False][h]
             assert a['status'] == b['status'] and a['error'] == b['error']

@@ -267,6 +267,8 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
     from panto_ros.analysis.metrics import run_metrics, vertical_momentum
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    if len(cases) < BATCH_MIN:
+        return [simulate(c, spectra=spectra) for c in cases]
     setups, dampers = [], []
     for c in cases:
         params = _case_params(c)
@@ -348,6 +350,10 @@ def batch_key(case: Mapping[str, Any]) -> tuple:
             case.get('params_file'), geo)
 
 
+BATCH_MIN = 16
+"""Fewer cases than this run one by one: a batch step costs about as much as 15-20 scalar steps
+(numpy's per-call overhead, measured with ``benchmarks/sweep_throughput.py``), so a small batch
+would be slower than its cases one after the other."""
 BATCH_MEMORY = 384 * 2 ** 20
 """Memory a batch may use [bytes] (its stored series, :data:`panto_ros.sim.batch.BYTES_PER_CASE_STEP`)."""
 
@@ -373,7 +379,8 @@ def make_batches(cases: Sequence[Mapping[str, Any]], workers: int = 1,
 
 
 def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """The rows of :func:`evaluate_case` for cases of one :func:`batch_key`, stepped together.
+    """The rows of :func:`evaluate_case` for cases of one :func:`batch_key`, stepped together
+    (fewer than :data:`BATCH_MIN`: one by one).
 
     Cases whose parameters are refused give their error rows; if the integration of the batch
     fails (a non-finite state), every case is run on its own by :func:`evaluate_case`, so the
@@ -384,6 +391,8 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     from panto_ros.errors import PantoError
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    if len(cases) < BATCH_MIN:
+        return [evaluate_case(c) for c in cases]
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = [_case_row(c) for c in cases]
     setups, dampers, idx = [], [], []
