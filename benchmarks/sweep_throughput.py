@@ -11,7 +11,9 @@ paper's operating run) is evaluated on the process pool with every core, in the 
   batch of cases together, :mod:`panto_ros.sim.batch`).
 
 Both start with warm per-process caches (parameter set, kinematics table), as a long sweep has;
-the pool's start-up is inside each timing.  The largest relative difference between the two
+the pool's start-up is inside each timing.  ``step_cost`` adds, in this process, one scalar
+coupled step against one batch step per case for N = 1, 16, 128, 512 (the gain batching can give
+on this host, without the pool).  The largest relative difference between the two
 result tables over every contact-force column is reported (goal: <= 1e-9).  With ``--repeat``
 the pair is timed several times, alternating, and the spread reported (the host is shared).
 
@@ -53,6 +55,40 @@ def _batched(cases, workers):
     return {i: out[case_hash(c)] for i, c in enumerate(cases)}
 
 
+def _step_cost(sizes=(1, 16, 128, 512), case_steps: int = 20000, repeat: int = 5) -> dict:
+    """In this process: the cost of one scalar coupled step against one batch step per case of N
+    cases (operating, the same held inputs): each timing covers about ``case_steps`` case-steps
+    (so each lasts about as long under the same load), alternating, the median of ``repeat`` --
+    the gain batching can give on this host, without the pool."""
+    from panto_ros.model.params import load_params
+    from panto_ros.sim.batch import BatchStepper
+    from panto_ros.sim.scenarios import build
+    from panto_ros.sim.stepper import CoupledStepper
+    st = build('operating', load_params(case=2), duration=1.0)
+    k = st.catenary.k_c(0.0)
+    times: dict = {'scalar': [], **{n: [] for n in sizes}}
+    for _ in range(repeat):
+        one = CoupledStepper(st.model, st.y0)
+        t0 = time.perf_counter()
+        for _ in range(case_steps // 4):
+            one.step(0.0, k)
+        times['scalar'].append((time.perf_counter() - t0) / (case_steps // 4))
+        for n in sizes:
+            b = BatchStepper([st.model] * n, [st.y0] * n)
+            F, K = np.zeros(n), np.full(n, k)
+            steps = max(20, case_steps // n // (4 if n < 16 else 1))
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                b.step(F, K)
+            times[n].append((time.perf_counter() - t0) / steps / n)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {'scalar_us_per_step': round(med['scalar'] * 1e6, 2),
+            'batch_us_per_case_step': {str(n): round(med[n] * 1e6, 2) for n in sizes},
+            'gain': {str(n): round(med['scalar'] / med[n], 2) for n in sizes},
+            'gain_range': {str(n): [round(min(times['scalar']) / max(times[n]), 2),
+                                    round(max(times['scalar']) / min(times[n]), 2)] for n in sizes}}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--cases-c0', type=int, default=16)
@@ -84,6 +120,7 @@ def main() -> int:
             x, y = float(bat[i][k]), float(one[i][k])
             if x != y:
                 worst = max(worst, abs(x - y) / max(abs(y), 1e-300))
+    step_cost = _step_cost()
     errors = sum(1 for r in list(one.values()) + list(bat.values()) if r['status'] != 'ok')
     rate_one = [sim / t for t in t_one]
     rate_bat = [sim / t for t in t_bat]
@@ -99,7 +136,7 @@ def main() -> int:
         'batch_case_s_per_wall_s_range': [round(min(rate_bat), 1), round(max(rate_bat), 1)],
         'speedup_batch_over_one_by_one': round(float(np.median(ratio)), 2),
         'speedup_range': [round(min(ratio), 2), round(max(ratio), 2)],
-        'max_rel_difference': worst,
+        'max_rel_difference': worst, 'step_cost': step_cost,
         'goal_case_s_per_wall_s': GOAL, 'meets_goal': float(np.median(rate_bat)) >= GOAL,
         'identical_within_1e-9': worst <= 1e-9, 'errors': errors,
     }

@@ -278,7 +278,7 @@ class BatchStepper:
         else:
             y_new = self._ping[(n + 1) % 2]
         np.add(Y, tmp, out=y_new)
-        if not np.isfinite(y_new.sum()):
+        if not math.isfinite(y_new.sum()):
             bad = np.flatnonzero(~np.isfinite(y_new).all(axis=0)).tolist()
             raise ModelError(f'state became non-finite at t = {t:.4f} s in case(s) {bad}')
         self.y = y_new
