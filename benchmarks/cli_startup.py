@@ -62,27 +62,6 @@ def _time_all_modules() -> float:
     return time.perf_counter() - t0
 
 
-def _csv_writers(out_dir: str) -> dict:
-    """series.csv of a 20 s run: :func:`panto_ros.cli.write_series_csv` against np.savetxt
-    (the writer before issue 16) on the same series, in this process; same text checked."""
-    sys.path.insert(0, os.path.abspath(ROOT))
-    import numpy as np
-    from panto_ros.cli import write_series_csv
-    series = {f'c{i}': np.random.default_rng(i).normal(size=20000) * 10.0 ** (i - 8) for i in range(17)}
-    a, b = os.path.join(out_dir, 'new.csv'), os.path.join(out_dir, 'old.csv')
-    t0 = time.perf_counter()
-    write_series_csv(a, series)
-    t_new = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    np.savetxt(b, np.column_stack(list(series.values())), delimiter=',', header=','.join(series),
-               comments='', fmt='%.12g')
-    t_old = time.perf_counter() - t0
-    with open(a) as fa, open(b) as fb:
-        same = fa.read() == fb.read()
-    return {'write_series_csv_s': round(t_new, 3), 'savetxt_s': round(t_old, 3),
-            'speedup': round(t_old / t_new, 2), 'same_text': same}
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeat', type=int, default=5)
@@ -106,7 +85,6 @@ def main() -> int:
         ok = ok and med < GOAL and not heavy
     out['parser_with_every_module_s'] = {'median_s': round(statistics.median(ref), 3),
                                          'min_s': round(min(ref), 3), 'max_s': round(max(ref), 3)}
-    out['series_csv'] = _csv_writers(out_dir)
     out['goal_s'] = GOAL
     out['meets_goal'] = ok
     print(f"panto --help {out['help']['median_s']:.2f} s, panto run operating "

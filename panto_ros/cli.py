@@ -98,20 +98,11 @@ SERIES_UNITS = {
 
 
 def write_series_csv(path: str, series: dict[str, Any]) -> None:
-    """Write the time series as CSV with a header row (SI units listed in the README).
-
-    The text of ``np.savetxt(fmt='%.12g')``, formatted from Python floats in one pass (savetxt
-    formats numpy scalars row by row, the larger part of ``panto run``'s time after the run)."""
+    """Write the time series as CSV with a header row (SI units listed in the README)."""
     import numpy as np
     names = list(series)
     data = np.column_stack([series[n] for n in names])
-    fmt = ','.join(['%.12g'] * len(names))
-    with open(path, 'w', encoding='utf-8') as fh:
-        fh.write(','.join(names) + '\n')
-        rows = data.tolist()
-        for k in range(0, len(rows), 4096):
-            fh.write('\n'.join([fmt % tuple(r) for r in rows[k:k + 4096]]))
-            fh.write('\n')
+    np.savetxt(path, data, delimiter=',', header=','.join(names), comments='', fmt='%.12g')
 
 
 def summary(m: dict[str, Any]) -> str:
