@@ -131,6 +131,7 @@ class BatchStepper:
             self._ping = [y, np.empty((4, N))]
             self.y = y
         self._q = self.lookup(self.y[0])
+        self._q_u_min = self._u_min
 
     @property
     def t(self) -> float:
@@ -258,6 +259,7 @@ class BatchStepper:
         t = self.t0 + n * h
         K1, K2, K3 = self._K
         Ys, tmp = self._Ys, self._tmp
+        self._u_min = self._q_u_min               # the stage-1 look-up's minimum (base stop)
         self._rhs(t, Y, self._q, F_d, k_c, K1)
         hh = 0.5 * h
         np.multiply(K1, hh, out=Ys)
@@ -283,6 +285,7 @@ class BatchStepper:
             raise ModelError(f'state became non-finite at t = {t:.4f} s in case(s) {bad}')
         self.y = y_new
         self._q = self.lookup(y_new[0])
+        self._q_u_min = self._u_min
         self.n = n + 1
 
 
