@@ -231,7 +231,7 @@ def make_motion(kind: str, duration: float, rng: np.random.Generator, z0: float)
     """An excitation programme: 'sines', 'multisine' or 'random', each with shielding strokes."""
     m = Motion()
     t = 0.3
-    n_strokes = max(1, int(duration // 12))
+    n_strokes = max(2, int(duration // 8))
     stroke_every = duration / n_strokes
     next_stroke = 0.5 * stroke_every
     while t < duration - 1.0:
@@ -271,10 +271,11 @@ def make_motion(kind: str, duration: float, rng: np.random.Generator, z0: float)
 # effects (own forms)
 
 def _series_spring(law: Law, F_f: float, Fg: Any, c2: float, x: np.ndarray, v: np.ndarray,
-                   dt: float, k_s: float, sub: int = 2) -> np.ndarray:
+                   dt: float, k_s: float, sub: int = 8) -> np.ndarray:
     """Damper in series with a spring k_s: backward Euler on the spring deflection d at
-    ``sub`` steps per sample; the damper rate v_d solves F(x - d, v_d) = k_s d by bisection
-    (the laws are non-decreasing in v, so bisection is safe for the flat relief law too)."""
+    ``sub`` steps per sample (error ~ h / (2 C / k_s), 0.3 % of the lag at 8 kHz); the damper
+    rate v_d solves F(x - d, v_d) = k_s d, an increasing function of v_d even with the flat
+    relief law, by the Illinois (regula falsi) method inside an expanding bracket."""
     f1 = law.scalar_fn(F_f, Fg, c2)
     n = x.size
     out = np.empty(n)
@@ -287,20 +288,35 @@ def _series_spring(law: Law, F_f: float, Fg: Any, c2: float, x: np.ndarray, v: n
             w = (s + 1) / sub
             xs = (xl[i - 1] * (1 - w) + xl[i] * w) if i else xl[0]
             vs = (vl[i - 1] * (1 - w) + vl[i] * w) if i else vl[0]
-            # d_new = d + h (vs - vd); g(vd) = F(xs - d_new, vd) - k_s d_new is increasing in vd
-            lo, hi = vd - 0.02, vd + 0.02
-            while f1(xs - d - h * (vs - lo), lo) - k_s * (d + h * (vs - lo)) > 0:
-                lo -= 0.1
-            while f1(xs - d - h * (vs - hi), hi) - k_s * (d + h * (vs - hi)) < 0:
-                hi += 0.1
-            for _ in range(34):
-                vm = 0.5 * (lo + hi)
-                dn = d + h * (vs - vm)
-                if f1(xs - dn, vm) - k_s * dn > 0:
-                    hi = vm
+
+            def g(u: float) -> float:
+                dn = d + h * (vs - u)
+                return f1(xs - dn, u) - k_s * dn
+            lo, hi = vd - 0.005, vd + 0.005
+            glo, ghi = g(lo), g(hi)
+            while glo > 0:
+                lo -= 0.05
+                glo = g(lo)
+            while ghi < 0:
+                hi += 0.05
+                ghi = g(hi)
+            side = 0
+            for _ in range(60):
+                u = (lo * ghi - hi * glo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
+                gu = g(u)
+                if abs(gu) < 1e-7 or hi - lo < 1e-12:
+                    break
+                if gu > 0:
+                    hi, ghi = u, gu
+                    if side == 1:
+                        glo *= 0.5
+                    side = 1
                 else:
-                    lo = vm
-            vd = 0.5 * (lo + hi)
+                    lo, glo = u, gu
+                    if side == -1:
+                        ghi *= 0.5
+                    side = -1
+            vd = u
             d = d + h * (vs - vd)
         out[i] = k_s * d
     return out
@@ -364,7 +380,7 @@ def generate(effects: dict[str, float] | None = None, *, seed: int, duration: fl
     # polytropic gas: F = -p0 A_r (V0 / (V0 - A_r x))^kappa, A_r rod area; V0 so that k ~ 3 kN/m
     A_r = math.pi / 4 * g['d'] ** 2
     kappa = 1.3
-    V0 = 1.2e-5    # [m^3] gas volume at mid-stroke: k_gas about 1.2 kN/m per 100 N of preload
+    V0 = 3.0e-5    # [m^3] gas volume at mid-stroke: calibrated to k_gas ~ 0.5 kN/m per 100 N preload (inside 0.2-5 kN/m)
 
     def extra(xx: np.ndarray, vv: np.ndarray) -> np.ndarray:
         e = F_f * vv / np.sqrt(vv * vv + 1e-6)

@@ -1,0 +1,258 @@
+"""Step 4: candidate effects as composable terms of one damper predictor, and their fits.
+
+A model is a baseline form (:mod:`.forms`) plus any set of effects of
+:data:`panto_ros.model.damper_effects.EFFECTS`, composed in the order of the model file
+(:data:`ORDER`): ``temperature_viscosity`` scales the viscous laws; ``coulomb_friction`` and
+``gas_spring`` add to the base force; ``series_compliance`` evaluates that stateless part at
+the damper's own stroke (equation error: ``x - c_s F``, ``xdot - c_s Fdot`` with the smoothed
+measured force); ``fluid_inertia`` adds ``m_f xddot``; ``sensor_delay`` evaluates the whole
+chain at ``t - tau_s`` (the measured force at t is the damper's force of t - tau_s, so the
+compliance term keeps the measured force at t).
+
+Fits (:func:`fit`) are bounded least squares over the baseline parameters and every effect
+parameter jointly, on decimated training samples, from *global starts*: the sensor delay on a
+grid over 0-20 ms, the compliance over decades (1e-8 to 1e-5 m/N), the transition velocity of
+a compression form over 1-150 mm/s, and linear sizes by regression of the current residual on
+the effect's signature.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from panto_ros.analysis.fitting import Fit, fit_least_squares
+from panto_ros.diagnosis import forms
+
+ORDER = ('temperature_viscosity', 'coulomb_friction', 'gas_spring', 'series_compliance',
+         'fluid_inertia', 'sensor_delay')
+"""Effects in model-file order (inner first)."""
+
+EFFECT_PARAMS = {
+    'coulomb_friction': ('F_fric', 'v_eps'),
+    'gas_spring': ('F_gas0', 'k_gas'),
+    'fluid_inertia': ('m_f',),
+    'sensor_delay': ('tau_s',),
+    'series_compliance': ('c_s',),
+    'temperature_viscosity': ('b',),
+}
+SIZE_PARAM = {'coulomb_friction': 'F_fric', 'gas_spring': 'F_gas0', 'fluid_inertia': 'm_f',
+              'sensor_delay': 'tau_s', 'series_compliance': 'c_s', 'temperature_viscosity': 'b'}
+V_EPS_GRID = (5e-4, 1e-3, 2e-3, 5e-3)
+"""Global starts of the friction smoothing speed v_eps [m/s]."""
+TAU_GRID = tuple(i * 1e-3 for i in range(0, 21))
+"""Global starts of the sensor delay [s]: 0-20 ms in 1 ms steps."""
+C_S_GRID = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5)
+"""Global starts of the series compliance [m/N] (k_s from 100 MN/m down to 100 kN/m)."""
+
+
+@dataclass
+class Model:
+    """A baseline form and a set of effects with all parameter values."""
+
+    family: str = 'nominal'
+    n_free: bool = False
+    effects: tuple[str, ...] = ()
+    values: dict[str, float] = field(default_factory=dict)
+    cover: bool = False
+
+    def with_(self, *, family: str | None = None, n_free: bool | None = None,
+              cover: bool | None = None, effect: str | None = None) -> 'Model':
+        eff = self.effects + ((effect,) if effect and effect not in self.effects else ())
+        eff = tuple(e for e in ORDER if e in eff)
+        return Model(self.family if family is None else family,
+                     self.n_free if n_free is None else n_free, eff, dict(self.values),
+                     self.cover if cover is None else cover)
+
+    def copy(self, **values: float) -> 'Model':
+        return Model(self.family, self.n_free, self.effects, {**self.values, **values}, self.cover)
+
+    @property
+    def label(self) -> str:
+        parts = []
+        if self.family != 'nominal':
+            parts.append(f'form:{self.family}')
+        if self.n_free:
+            parts.append('form:exponent')
+        if self.cover:
+            parts.append('form:covering')
+        return '+'.join(parts + list(self.effects)) or 'baseline'
+
+
+class Data:
+    """What a damper predictor needs: the signals, the law, and the sample subsets."""
+
+    def __init__(self, sig: Any, law: forms.Law, T_ref: float = 20.0) -> None:
+        self.sig, self.law, self.T_ref = sig, law, T_ref
+        self.t = sig.t
+
+    def inputs(self, idx: np.ndarray | None, tau: float) -> tuple[np.ndarray, ...]:
+        s = self.sig
+        if idx is None:
+            idx = slice(None)
+        if tau > 0.0:
+            tt = s.t[idx] - tau
+            x = np.interp(tt, s.t, s.x, left=s.x[0])
+            v = np.interp(tt, s.t, s.v, left=s.v[0])
+            a = np.interp(tt, s.t, s.a, left=s.a[0])
+            T = None if s.T is None else np.interp(tt, s.t, s.T, left=s.T[0])
+        else:
+            x, v, a = s.x[idx], s.v[idx], s.a[idx]
+            T = None if s.T is None else s.T[idx]
+        return x, v, a, s.F_s[idx], s.Fdot[idx], T
+
+
+def predict(m: Model, D: Data, idx: np.ndarray | None = None,
+            dx: np.ndarray | None = None, dv: np.ndarray | None = None) -> np.ndarray:
+    """Predicted measured force [N] at the samples ``idx`` (all: None); ``dx, dv`` perturb the
+    inputs (the noise-floor estimate)."""
+    p = m.values
+    eff = m.effects
+    tau = p['tau_s'] if 'sensor_delay' in eff else 0.0
+    x, v, a, Fs, Fd, T = D.inputs(idx, tau)
+    if dx is not None:
+        sl = slice(None) if idx is None else idx
+        x = x + dx[sl]
+        v = v + dv[sl]
+    if 'series_compliance' in eff:
+        c = p['c_s']
+        x = x - c * Fs
+        v = v - c * Fd
+    visc: Any = 1.0
+    if 'temperature_viscosity' in eff and T is not None:
+        visc = np.exp(-p['b'] * (T - D.T_ref))
+    vals = {**p, 'n_e': p.get('n_e', 1.0) if m.n_free else 1.0,
+            'w_cov': p.get('w_cov', 0.0) if m.cover else 0.0}
+    F = D.law.force(m.family, vals, x, v, visc)
+    if 'coulomb_friction' in eff:
+        F = F + p['F_fric'] * np.tanh(v / p['v_eps'])
+    if 'gas_spring' in eff:
+        F = F + p['F_gas0'] + p['k_gas'] * x
+    if 'fluid_inertia' in eff:
+        F = F + p['m_f'] * a
+    return F
+
+
+def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
+    """(lower, upper, scale) of a fitted parameter (SI units)."""
+    if name in nominal:                   # baseline parameter: factors 0.2-5 on the nominal
+        return 0.2 * nominal[name], 5.0 * nominal[name], nominal[name]
+    return {
+        'v_t': (forms.V_T_BOUNDS[0], forms.V_T_BOUNDS[1], 0.01),
+        'n_e': (forms.N_E_BOUNDS[0], forms.N_E_BOUNDS[1], 1.0),
+        'w_cov': (forms.W_COV_BOUNDS[0], forms.W_COV_BOUNDS[1], 1e-3),
+        'F_fric': (0.0, 1000.0, 20.0),     # ParamSpec of coulomb_friction
+        'v_eps': (2e-4, 0.02, 0.002),
+        'F_gas0': (-3000.0, 3000.0, 50.0),  # ParamSpec of gas_spring
+        'k_gas': (0.0, 2.0e5, 1000.0),
+        'm_f': (0.0, 500.0, 5.0),           # ParamSpec of fluid_inertia
+        'tau_s': (0.0, 0.05, 0.002),        # 0-50 ms (ParamSpec allows 0.1 s)
+        'c_s': (0.0, 2.0e-5, 1e-6),         # ParamSpec FIT of series_compliance
+        'b': (0.0, 0.1, 0.01),              # ParamSpec of temperature_viscosity
+    }[name]
+
+
+def free_params(m: Model, base_free: Sequence[str]) -> list[str]:
+    """The parameters a fit of ``m`` varies."""
+    names = list(base_free)
+    if m.family in ('tanh', 'min'):
+        names.append('v_t')
+    if m.n_free:
+        names.append('n_e')
+    if m.cover:
+        names.append('w_cov')
+    for e in m.effects:
+        names += EFFECT_PARAMS[e]
+    return names
+
+
+def _rss(m: Model, D: Data, idx: np.ndarray) -> float:
+    r = predict(m, D, idx) - D.sig.F[idx]
+    return float(np.dot(r, r))
+
+
+def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
+    """Global start of the part ``new`` of ``m`` (a form name or an effect) from the current
+    values: grid searches and linear regressions."""
+    m = m.copy()
+    p = m.values
+    if new in ('tanh', 'min'):
+        if 'v_t' not in p or new != m.family:
+            p['v_t'] = min(forms.V_T_GRID, key=lambda vt: _rss(m.copy(v_t=vt), D, idx))
+    elif new == 'exponent':
+        p.setdefault('n_e', 1.0)
+    elif new == 'covering':
+        p['w_cov'] = min(forms.W_COV_GRID, key=lambda w: _rss(m.copy(w_cov=w), D, idx))
+    elif new == 'sensor_delay':
+        p['tau_s'] = min(TAU_GRID, key=lambda tau: _rss(m.copy(tau_s=tau), D, idx))
+    elif new == 'series_compliance':
+        cands = [0.0] + list(C_S_GRID)
+        p['c_s'] = min(cands, key=lambda c: _rss(m.copy(c_s=c), D, idx))
+    elif new in ('coulomb_friction', 'gas_spring', 'fluid_inertia', 'temperature_viscosity'):
+        zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0}
+        lin = [k for k in EFFECT_PARAMS[new] if k in zero]
+        for k in lin:
+            p[k] = zero[k]
+        if new == 'coulomb_friction':   # smoothing speed: the grid point whose regression fits best
+            r = D.sig.F[idx] - predict(m.copy(v_eps=1e-3), D, idx)
+            sv = D.sig.v[idx]
+
+            def rss_eps(e: float) -> float:
+                s_ = np.tanh(sv / e)
+                c = float(np.dot(s_, r) / max(np.dot(s_, s_), 1e-12))
+                return float(np.sum((r - c * s_) ** 2))
+            p['v_eps'] = min(V_EPS_GRID, key=rss_eps)
+        r = D.sig.F[idx] - predict(m, D, idx)
+        sigs = []
+        for k in lin:
+            h = bounds(k, {})[2] * 1e-2
+            q = m.copy(**{k: p[k] + h})
+            sigs.append((predict(q, D, idx) - (D.sig.F[idx] - r)) / h)
+        A = np.column_stack(sigs)
+        try:
+            coef = np.linalg.lstsq(A, r, rcond=None)[0]
+        except np.linalg.LinAlgError:  # pragma: no cover
+            coef = np.zeros(len(sigs))
+        for k, c in zip(lin, coef):
+            lo, hi, _ = bounds(k, {})
+            p[k] = float(np.clip(c, lo, hi))
+    return m
+
+
+def fit(m: Model, D: Data, idx: np.ndarray, base_free: Sequence[str],
+        nominal: dict[str, float], max_nfev: int = 60) -> tuple[Model, Fit]:
+    """Least squares of every free parameter of ``m`` on the samples ``idx``."""
+    names = free_params(m, base_free)
+    lo, hi, sc = zip(*(bounds(n, nominal) for n in names))
+    x0 = [float(np.clip(m.values[n], lo[i], hi[i])) for i, n in enumerate(names)]
+    F = D.sig.F[idx]
+
+    def res(u: np.ndarray) -> np.ndarray:
+        q = m.copy(**dict(zip(names, u)))
+        return predict(q, D, idx) - F
+
+    f = fit_least_squares(res, x0, lo, hi, names, scale=sc, max_nfev=max_nfev)
+    out = m.copy(**f.params)
+    return out, f
+
+
+def to_model_params(effect: str, vals: dict[str, float]) -> dict[str, float]:
+    """Model-file parameters of an effect (``c_s`` -> ``k_s``; friction with its v_eps)."""
+    if effect == 'series_compliance':
+        c = vals['c_s']
+        return {'k_s': 1.0 / c if c > 0.0 else math.inf}
+    return {k: vals[k] for k in EFFECT_PARAMS[effect]}
+
+
+def size_ci(effect: str, vals: dict[str, float], se: dict[str, float],
+            z: float = 1.96) -> dict[str, Any]:
+    """Size of an effect in its model-file unit with a 95 % confidence interval."""
+    k = SIZE_PARAM[effect]
+    v, s = vals[k], se.get(k, math.nan)
+    lo, hi = v - z * s, v + z * s
+    if effect == 'series_compliance':   # k_s = 1 / c_s: transform the interval
+        return {'param': 'k_s', 'value': 1.0 / v if v > 0 else math.inf,
+                'ci95': [1.0 / hi if hi > 0 else math.inf, 1.0 / lo if lo > 0 else math.inf]}
+    return {'param': k, 'value': v, 'ci95': [lo, hi]}

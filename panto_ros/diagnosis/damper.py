@@ -1,0 +1,502 @@
+"""The damper level: data, baseline, candidates and regimes of a damper bench record.
+
+Given a record of stroke x(t), force F(t) and optionally xdot(t) and oil temperature T(t)
+(read by :mod:`panto_ros.analysis.recording`), :func:`diagnose_damper` runs the engine's steps
+(:mod:`panto_ros.diagnosis`):
+
+1. signals and the interleaved-block split (every third block held out; fits on training
+   samples decimated to 500 Hz, scores on held-out samples);
+2. the noise of force, stroke and rate from the data, and the residual noise floor;
+3. the nominal replay and the refit of the baseline's own parameters (C0, F_const, bcd_level,
+   each only where the data exercise it) in the nominal form: ``baseline_refit``;
+4. forward selection over the baseline *forms* (:mod:`.forms`) and the candidate *effects*
+   (:mod:`.candidates`) with the noise-aware test (:mod:`.selection`);
+5. the residual verdict (:mod:`.verdict`): ``unexplained`` and where, if structure remains;
+6. ``cause`` (the largest contribution: an effect, ``unexplained``, or ``none``), ``causes``
+   (all of them in order), ``ambiguous`` pairs, every size with a 95 % interval;
+7. the model file (all chosen effects; the refitted baseline), reloaded through make_damper and
+   compared; ``diagnosis.json``, ``report.md`` and the figures.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from panto_ros.analysis.fitting import block_split, effective_n, gain, nrmse
+from panto_ros.analysis.jsonable import jsonable
+from panto_ros.diagnosis import candidates as C
+from panto_ros.diagnosis import forms, noise, selection, verdict
+from panto_ros.diagnosis.signals import (REGIMES, SG_WINDOW_S, fit_indices, prepare_signals,
+                                         regime_masks)
+from panto_ros.errors import DataError, ScenarioError
+
+MIN_REGIME_SAMPLES = 200
+"""A baseline parameter is fitted only where at least this many samples exercise it."""
+MIN_SPEED = 0.005
+"""|xdot| [m/s] above which a sample exercises the viscous laws."""
+FORMS = ('form:constant', 'form:tanh', 'form:min', 'form:exponent', 'form:covering')
+UNITS = {'C0': 'N s/m', 'F_const': 'N', 'bcd_level': '-', 'C_lin': 'N s/m', 'v_t': 'm/s',
+         'n_e': '-'}
+MISMATCH_Z = 3.0
+"""A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
+
+
+def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
+    """Training samples that exercise each baseline parameter."""
+    v, x = sig.v[train], sig.x[train]
+    moving = np.abs(v) > MIN_SPEED
+    if law.kind == 'linear':
+        return {'C_lin': int(np.sum(moving))}
+    return {'C0': int(np.sum(moving & (v > 0) & (x < law.z0))),
+            'F_const': int(np.sum(moving & (v < 0))),
+            'bcd_level': int(np.sum(moving & (v > 0) & (x >= law.z0)))}
+
+
+class _Ctx:
+    """Everything one diagnosis shares between its steps."""
+
+    def __init__(self, sig: Any, law: forms.Law, train: np.ndarray, held: np.ndarray,
+                 rate: float, nominal: dict[str, float], base_free: list[str]) -> None:
+        self.sig, self.law, self.train, self.held = sig, law, train, held
+        self.D = C.Data(sig, law)
+        self.idx = fit_indices(train, rate)
+        self.hidx = np.flatnonzero(held)
+        self.nominal, self.base_free = nominal, base_free
+        self.F = sig.F
+
+    def score(self, name: str, m: C.Model, f: Any, ref: selection.Score | None,
+              z: float) -> selection.Score:
+        r_tr = self.F[self.idx] - C.predict(m, self.D, self.idx)
+        r_h = self.F[self.hidx] - C.predict(m, self.D, self.hidx)
+        rss = float(np.dot(r_tr, r_tr))
+        ms = float(np.mean(r_h ** 2))
+        diverged = not (math.isfinite(rss) and math.isfinite(ms)) or (
+            ref is not None and not f.success and rss > ref.rss_train)
+        return selection.Score(name, m, f, rss, ms, f.k, z, diverged)
+
+
+def _z(m: C.Model, f: Any, name: str) -> float:
+    if name.startswith('form:'):
+        if name == 'form:exponent':
+            return f.z('n_e', 1.0)
+        if name == 'form:covering':
+            return f.z('w_cov', 0.0)
+        return math.inf      # a law family has no no-effect value; BIC and size decide
+    return max(f.z(k, 0.0) for k in C.EFFECT_PARAMS[name])
+
+
+def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: str = 'simplified',
+                    case: int | None = None, params: Any = None, rule: Any = None,
+                    sg_window_s: float = SG_WINDOW_S, figures: bool = True,
+                    effects: Sequence[str] | None = None,
+                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Diagnose a damper bench record (see the module docstring for the steps).
+
+    Parameters
+    ----------
+    rec : DamperRecording
+        From :func:`panto_ros.analysis.recording.read_damper_recording` (or
+        :func:`~panto_ros.analysis.recording.damper_recording`).
+    out_dir : path-like or None
+        Where diagnosis.json, report.md, model.yaml and the PNGs go (created); None: nothing
+        written.
+    base : str
+        Baseline model: 'simplified' (Eqs. 41-42; the only one with alternative forms),
+        'full' (Eqs. 24-40) or 'linear'.
+    case : int, optional
+        Damper case (default: the parameter file's).
+    params : PantographParams, optional
+        Nominal parameters (default ``config/pantograph.yaml``).
+    rule : ignored
+        Kept for callers of the former engine; the test is :mod:`panto_ros.diagnosis.selection`.
+    effects : sequence of str, optional
+        Candidate effects (default: every registered effect).
+    progress : callable, optional
+        Called with a short text before each step and candidate fit (the CLI's progress bar).
+
+    Returns
+    -------
+    dict
+        The content of diagnosis.json.
+
+    Raises
+    ------
+    DataError
+        The record does not exercise the damper, or is too short.
+    ScenarioError
+        Unknown base model, case or effect.
+    """
+    from panto_ros.model.damper import DAMPERS
+    from panto_ros.model.damper_effects import EFFECTS
+    from panto_ros.model.params import load_params
+    t_start = time.perf_counter()
+    tick = progress or (lambda s: None)
+    params = params or load_params()
+    case = params.damper.case if case is None else int(case)
+    if case not in params.damper.cases:
+        raise ScenarioError(f'unknown damper case {case!r}; valid: {sorted(params.damper.cases)}')
+    if base not in DAMPERS:
+        raise ScenarioError(f'unknown base damper {base!r}; valid: {", ".join(DAMPERS)}')
+    names = list(EFFECTS) if effects is None else list(effects)
+    for n in names:
+        if n not in EFFECTS:
+            raise ScenarioError(f'unknown damper effect {n!r}; valid: {", ".join(EFFECTS)}')
+    tick('signals')
+    law = forms.Law(base, params, case)
+    sig, prep = prepare_signals(rec, sg_window_s)
+    try:
+        train, held = block_split(sig.t)
+    except ValueError as err:
+        raise DataError(f'{rec.source}: {err}') from None
+    rate = 1.0 / prep['sample_interval_s']
+    counts = _counts(law, sig, train)
+    base_free = [n for n in law.names if counts[n] >= MIN_REGIME_SAMPLES]
+    if not base_free:
+        raise DataError('the record does not exercise the damper: fewer than '
+                        f'{MIN_REGIME_SAMPLES} samples faster than {MIN_SPEED} m/s')
+    nominal = dict(zip(law.names, law.theta_nom))
+    ctx = _Ctx(sig, law, train, held, rate, nominal, base_free)
+    D, F = ctx.D, sig.F
+
+    # -- noise ----------------------------------------------------------------------------------
+    tick('noise')
+    nz = noise.estimate(sig, prep)
+    nx, nv = noise.input_noise(sig, prep, nz)
+
+    # -- nominal replay and the refit in the nominal form --------------------------------------
+    tick('baseline')
+    m_nom = C.Model('nominal', False, (), dict(nominal))
+    F_nom = C.predict(m_nom, D)
+    m_ref, f_ref = C.fit(m_nom, D, ctx.idx, base_free, nominal)
+    ref = ctx.score('baseline', m_ref, f_ref, None, math.inf)
+    F_ref = C.predict(m_ref, D)
+
+    def floor_of(m: C.Model, Fm: np.ndarray) -> np.ndarray:
+        dF = C.predict(m, D, None, nx, nv) - Fm
+        return nz['force_N'] ** 2 + dF ** 2
+
+    floor_local = floor_of(m_ref, F_ref)
+    floor_ms = float(np.mean(floor_local[held]))
+
+    # -- forward selection over forms and effects ----------------------------------------------
+    applicable, not_applicable = [], {}
+    for n in names:
+        missing = [s for s in EFFECTS[n].needs if getattr(sig, 'T' if s == 'temperature' else s) is None]
+        if missing:
+            not_applicable[n] = f'needs the {", ".join(missing)} column'
+        else:
+            applicable.append(n)
+    cand_names = (list(FORMS) if law.has_forms else []) + applicable
+
+    def fit_one(cur: selection.Score, name: str) -> selection.Score | None:
+        m = cur.model
+        if name.startswith('form:'):
+            kind = name[5:]
+            if kind == 'exponent':
+                m = m.with_(n_free=True)
+                m = C.starts(m, 'exponent', D, ctx.idx)
+            elif kind == 'covering':
+                m = m.with_(cover=True)
+                m = C.starts(m, 'covering', D, ctx.idx)
+            else:
+                m = m.with_(family=kind)
+                m = C.starts(m, kind, D, ctx.idx)
+        else:
+            m = m.with_(effect=name)
+            m = C.starts(m, name, D, ctx.idx)
+        m, f = C.fit(m, D, ctx.idx, base_free, nominal)
+        return ctx.score(name, m, f, cur, _z(m, f, name))
+
+    def n_eff_of(s: selection.Score) -> float:
+        r = F[ctx.idx] - C.predict(s.model, D, ctx.idx)
+        return effective_n(r)
+
+    def exclusive(name: str, chosen: list[str]) -> bool:
+        fams = ('form:constant', 'form:tanh', 'form:min')
+        return name in fams and any(c in fams for c in chosen)
+
+    sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_ms, exclusive,
+                            progress=lambda n: tick(f'fit {n}'))
+    fin: selection.Score = sel['final']
+    m_fin = fin.model
+    F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
+
+    # -- residual verdict ------------------------------------------------------------------------
+    tick('verdict')
+    floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
+    floor_fin_ms = float(np.mean(floor_fin[held]))
+    v_low = 3.0 * float(np.std(nv))
+    if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
+        v_low = max(v_low, 3.0 * m_fin.values['v_t'])
+    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low)
+
+    # -- causes ----------------------------------------------------------------------------------
+    chosen = sel['chosen']
+    eff_rows = [c for c in chosen if not c['name'].startswith('form:')]
+    form_rows = [c for c in chosen if c['name'].startswith('form:')]
+    remaining = max(fin.ms_held - floor_fin_ms, 0.0)
+    contrib = [(c['name'], c['held_drop_N2']) for c in eff_rows]
+    if ver['unexplained']:
+        contrib.append(('unexplained', remaining))
+    contrib.sort(key=lambda p: -p[1])
+    causes = [n for n, _ in contrib]
+    cause = causes[0] if causes else 'none'
+    law_differs = bool(form_rows)
+
+    # -- ranking (the effects' first-round scores; selected ones first) -----------------------
+    first = {r['name']: r for r in (sel['rounds'][0] if sel['rounds'] else [])}
+    final_se = dict(zip(fin.fit.names, fin.fit.se)) if fin.fit is not None else {}
+    ranking = []
+    for n in applicable:
+        r = first.get(n)
+        if r is None:
+            continue
+        ranking.append(_rank_entry(n, r, ref, ctx, EFFECTS[n], n in causes,
+                                   m_fin if n in m_fin.effects else None, final_se))
+    order = {n: i for i, n in enumerate(causes)}
+    ranking.sort(key=lambda e: (order.get(e['name'], 99), e['nrmse_val']))
+    for n, why in not_applicable.items():
+        ranking.append({'name': n, 'kind': EFFECTS[n].kind, 'status': 'not applicable',
+                        'reason': why, 'significant': False})
+    for i, e in enumerate(ranking):
+        e['rank'] = i + 1
+    form_cands = [{'name': r['name'], 'accepted': r['accepted'], 'reason': r['reason'],
+                   'delta_bic_improvement': r['delta_bic_improvement'],
+                   'held_drop_N2': r['held_drop_N2'], 'diverged': r['score'].diverged,
+                   'share_of_explainable': r['share_of_explainable'],
+                   'selected': r['name'] in [c['name'] for c in chosen],
+                   'form': law.describe(r['score'].model.family, r['score'].model.values),
+                   'nrmse_val': nrmse(F, C.predict(r['score'].model, D), held)}
+                  for r in (sel['rounds'][0] if sel['rounds'] else []) if r['name'].startswith('form:')]
+
+    # -- baseline refit block (keys of the former engine kept) ----------------------------------
+    nrmse_nominal = nrmse(F, F_nom, held)
+    nrmse_refit = nrmse(F, F_ref, held)
+    bref = _baseline_refit(law, nominal, m_ref, f_ref, counts, base_free, nrmse_nominal,
+                           nrmse_refit)
+    fin_from = ('jointly with ' + ' + '.join(c['name'] for c in chosen)) if chosen else 'baseline alone'
+    _final_baseline(bref, m_fin.values if chosen else m_ref.values,
+                    final_se if chosen else dict(zip(f_ref.names, f_ref.se)), fin_from)
+    bref['form'] = law.describe(m_fin.family, m_fin.values)
+    bref['form_nominal'] = law.describe('nominal', m_ref.values)
+    bref['law_differs'] = law_differs
+    bref['form_candidates'] = form_cands
+    if law_differs:
+        fd = bref['form']
+        bits = [f"compression law {fd['compression_family']}"]
+        if 'v_t_m_s' in fd:
+            bits.append(f"transition velocity {1e3 * fd['v_t_m_s']:.1f} mm/s")
+        if m_fin.n_free:
+            bits.append(f"extension exponent {fd['extension_exponent']:.3f}")
+        if m_fin.cover:
+            bits.append(f"b-c-d orifices covered over {1e3 * fd['covering_width_m']:.2f} mm")
+        bref['verdict'] = 'baseline law differs: ' + ', '.join(bits)
+    else:
+        bref['verdict'] = 'baseline law confirmed' + (' (parameters refitted)' if bref['mismatch'] else '')
+    form_se = {k: final_se.get(k) for k in ('v_t', 'n_e', 'w_cov') if k in final_se}
+    bref['form_ci95'] = {k: [m_fin.values[k] - 1.96 * s, m_fin.values[k] + 1.96 * s]
+                         for k, s in form_se.items() if s is not None}
+
+    # -- cause parameters and sizes ------------------------------------------------------------
+    sizes = {}
+    for e in m_fin.effects:
+        sizes[e] = {**C.size_ci(e, m_fin.values, final_se),
+                    'params': C.to_model_params(e, m_fin.values),
+                    'se': {k: final_se.get(k) for k in C.EFFECT_PARAMS[e]}}
+    cause_params = dict(sizes[cause]['params']) if cause in sizes else {}
+
+    spec = _model_spec(base, case, law, m_fin if chosen else m_ref)
+    nrmse_after = nrmse(F, F_fin, held)
+    result: dict[str, Any] = {
+        'level': 'damper',
+        'cause': cause,
+        'causes': causes,
+        'params': cause_params,
+        'sizes': sizes,
+        'ambiguous': sel['ambiguous'],
+        'unexplained': {k: ver[k] for k in ('unexplained', 'where', 'excess_over_floor',
+                                             'held_rms_N', 'floor_rms_N', 'rule')},
+        'nrmse_before': nrmse_refit,
+        'nrmse_after': nrmse_after,
+        'gain': gain(nrmse_refit, nrmse_after),
+        'baseline_refit': bref,
+        'ranking': ranking,
+        'selection': [{'round': i + 1, 'name': c['name'], 'reason': c['reason'],
+                       'held_drop_N2': c['held_drop_N2'],
+                       'delta_bic_improvement': c['delta_bic_improvement']}
+                      for i, c in enumerate(chosen)],
+        'nrmse_nominal': nrmse_nominal,
+        'gain_vs_nominal': gain(nrmse_nominal, nrmse_after),
+        'base': base, 'case': case,
+        'noise': {**nz, 'floor_rms_N_baseline': math.sqrt(floor_ms),
+                  'floor_rms_N_final': math.sqrt(floor_fin_ms)},
+        'significance_rule': _rule_dict(),
+        'verdict': ver,
+        'model': spec,
+        'data': rec.summary(),
+        'preprocessing': {**prep, 'split': f'blocks, every 3rd held out; {int(held.sum())} held-out '
+                                           f'and {int(train.sum())} training samples (fits on '
+                                           f'{ctx.idx.size}, decimated)'},
+        'scores': 'NRMSE = RMS(measured - predicted) / std(measured) over the held-out samples; '
+                  'gain = (before - after) / before, before = refitted baseline (nominal form)',
+    }
+    result['regimes'] = _regime_table(sig, law.z0, held, {'nominal': F_nom, 'refit': F_ref,
+                                                         'extended': F_fin})
+    result['residual_psd'] = _psd_summary(sig, F - F_ref, F - F_fin, floor_fin_ms)
+    if out_dir is not None:
+        from panto_ros.diagnosis import figures as figs
+        from panto_ros.diagnosis import modelfile, report
+        out = os.fspath(out_dir)
+        os.makedirs(out, exist_ok=True)
+        tick('model file')
+        result['model_file'] = modelfile.write_and_check(out, spec, params, sig, F_fin, result,
+                                                         math.sqrt(floor_fin_ms))
+        if figures:
+            tick('figures')
+            result['figures'] = figs.damper_figures(out, sig, F_nom, F_ref, F_fin, held, result,
+                                                    law.z0, floor_fin_ms)
+        result['timing_s'] = time.perf_counter() - t_start
+        tick('report')
+        with open(os.path.join(out, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
+            json.dump(jsonable(result, nonfinite_as_null=True), fh, indent=2)
+        with open(os.path.join(out, 'report.md'), 'w', encoding='utf-8') as fh:
+            fh.write(report.damper_report(result))
+    result['timing_s'] = time.perf_counter() - t_start
+    return result
+
+
+def _rule_dict() -> dict[str, Any]:
+    s = selection
+    return {'min_delta_bic': s.MIN_DELTA_BIC, 'min_share_of_explainable': s.MIN_SHARE,
+            'min_share_of_floor': s.MIN_FLOOR, 'min_z': s.MIN_Z,
+            'ambiguous_ratio': s.AMBIGUOUS_RATIO,
+            'text': ('accepted over the current model when the training BIC on the effective '
+                     f'sample size improves by >= {s.MIN_DELTA_BIC:g} AND the held-out mean '
+                     f'square drops by >= {100 * s.MIN_SHARE:.0f} % of the explainable residual '
+                     f'(above the noise floor) and >= {100 * s.MIN_FLOOR:.0f} % of the floor AND '
+                     f'the size is >= {s.MIN_Z:g} standard errors from zero; forward selection '
+                     'over baseline forms and effects, largest held-out drop first')}
+
+
+def _rank_entry(name: str, row: dict[str, Any], ref: selection.Score, ctx: _Ctx, eff: Any,
+                selected: bool, m_fin: C.Model | None, final_se: dict[str, Any]) -> dict[str, Any]:
+    sc: selection.Score = row['score']
+    m = sc.model
+    se = dict(zip(sc.fit.names, sc.fit.se))
+    Fc = C.predict(m, ctx.D)
+    nv = nrmse(ctx.F, Fc, ctx.held)
+    nb = nrmse(ctx.F, C.predict(ref.model, ctx.D), ctx.held)
+    mp = C.to_model_params(name, m.values)
+    size_param = eff.SIZE
+    n_eff = ref.fit.n_eff if ref.fit is not None else float(ctx.idx.size)
+    entry = {
+        'name': name, 'kind': eff.kind, 'status': 'fitted', 'equation': eff.equation,
+        'params': mp, 'fit_params': {k: m.values[k] for k in C.EFFECT_PARAMS[name]},
+        'se': {k: se.get(k) for k in C.EFFECT_PARAMS[name]}, 'size_param': size_param,
+        'size': mp.get(size_param), 'size_ci95': C.size_ci(name, m.values, se)['ci95'],
+        'z_size': sc.z, 'nrmse_val': nv, 'gain': gain(nb, nv),
+        'delta_bic': -row['delta_bic_improvement'], 'lr': row['lr'],
+        'held_drop_N2': row['held_drop_N2'], 'share_of_explainable': row['share_of_explainable'],
+        'n_eff': n_eff, 'k': sc.k, 'diverged': sc.diverged,
+        'significant': bool(row['accepted'] or selected), 'selected': selected,
+        'reason': row['reason'] if not selected else 'selected: ' + row['reason'],
+        'baseline': {k: m.values[k] for k in ctx.law.names},
+        'baseline_se': {k: se.get(k) for k in ctx.law.names}, 'nfev': sc.fit.nfev,
+    }
+    if m_fin is not None:
+        entry['final_size'] = C.size_ci(name, m_fin.values, final_se)
+    return entry
+
+
+def _baseline_refit(law: forms.Law, nominal: dict[str, float], m: C.Model, f: Any,
+                    counts: dict[str, int], free: list[str], nrmse_nominal: float,
+                    nrmse_refit: float) -> dict[str, Any]:
+    fitted = {n: float(m.values[n]) for n in law.names}
+    se = {n: (float(f.se[f.names.index(n)]) if n in f.names else None) for n in law.names}
+    return {
+        'nominal': dict(nominal), 'fitted': fitted, 'se': se,
+        'change_pct': {n: 100.0 * (fitted[n] - nominal[n]) / nominal[n] for n in law.names},
+        'units': {n: UNITS[n] for n in law.names}, 'fixed': [n for n in law.names if n not in free],
+        'samples': counts, 'nrmse_nominal': nrmse_nominal, 'nrmse_refit': nrmse_refit,
+        'gain': gain(nrmse_nominal, nrmse_refit),
+        'ci95': {n: ([fitted[n] - 1.96 * se[n], fitted[n] + 1.96 * se[n]] if se[n] is not None else None)
+                 for n in law.names},
+    }
+
+
+def _final_baseline(b: dict[str, Any], values: Mapping[str, float], se: Mapping[str, Any],
+                    how: str) -> None:
+    """The baseline parameters that go into the model file (fitted jointly with the causes);
+    a parameter is mismatched when it moved by >= 1 % and >= MISMATCH_Z standard errors."""
+    nominal = b['nominal']
+    final = {k: float(values.get(k, nominal[k])) for k in nominal}
+    change = {k: 100.0 * (final[k] - nominal[k]) / nominal[k] for k in nominal}
+    moved = []
+    for k in nominal:
+        e = se.get(k)
+        if e is not None and e > 0.0 and abs(change[k]) >= 1.0 \
+                and abs(final[k] - nominal[k]) / e >= MISMATCH_Z:
+            moved.append(k)
+    b.update({'final': final, 'final_se': {k: (float(se[k]) if se.get(k) is not None else None)
+                                           for k in nominal},
+              'final_change_pct': change, 'final_from': how,
+              'mismatch': bool(moved), 'mismatch_params': moved})
+
+
+def _model_spec(base: str, case: int, law: forms.Law, m: C.Model) -> dict[str, Any]:
+    from panto_ros.model.damper_effects import model_spec
+    overrides = {k: m.values[k] for k in law.names}
+    effs = [{'name': e, **C.to_model_params(e, m.values)} for e in m.effects]
+    spec = model_spec(base, case, overrides, effs)
+    if m.family != 'nominal' or m.n_free or m.cover:
+        spec['baseline_form'] = {k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
+                                 for k, v in law.describe(m.family, m.values).items()}
+    return spec
+
+
+def _regime_table(sig: Any, z0: float, held: np.ndarray,
+                  preds: Mapping[str, np.ndarray]) -> list[dict[str, Any]]:
+    masks = regime_masks(sig.x, sig.v, z0)
+    scale = float(np.std(sig.F[held]))
+    rows = []
+    for name in REGIMES:
+        m = masks[name] & held
+        row: dict[str, Any] = {'regime': name, 'samples': int(m.sum())}
+        for label, P in preds.items():
+            if m.any():
+                e = sig.F[m] - P[m]
+                row[f'rms_{label}_N'] = float(np.sqrt(np.mean(e ** 2)))
+                row[f'bias_{label}_N'] = float(np.mean(e))
+                row[f'nrmse_{label}'] = float(np.sqrt(np.mean(e ** 2)) / scale) if scale > 0 else math.nan
+            else:
+                row[f'rms_{label}_N'] = row[f'bias_{label}_N'] = row[f'nrmse_{label}'] = None
+        rows.append(row)
+    return rows
+
+
+def welch(sig: Any, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Welch PSD [N^2/Hz] of a residual."""
+    from scipy.signal import welch as _w
+    fs = 1.0 / float(np.median(np.diff(sig.t)))
+    nper = int(min(4096, max(256, r.size // 8)))
+    return _w(r, fs=fs, nperseg=nper)
+
+
+def _psd_summary(sig: Any, r_before: np.ndarray, r_after: np.ndarray,
+                 floor_ms: float) -> dict[str, Any]:
+    f, p0 = welch(sig, r_before)
+    _, p1 = welch(sig, r_after)
+    band = f > 0.2
+    i = int(np.argmax(np.where(band, p0, -np.inf)))
+    fs = 1.0 / float(np.median(np.diff(sig.t)))
+    return {'peak_hz_before': float(f[i]), 'peak_psd_before_N2_per_Hz': float(p0[i]),
+            'psd_at_that_frequency_after_N2_per_Hz': float(p1[i]),
+            'rms_before_N': float(np.sqrt(np.mean(r_before ** 2))),
+            'rms_after_N': float(np.sqrt(np.mean(r_after ** 2))),
+            'noise_floor_psd_N2_per_Hz': 2.0 * floor_ms / fs,
+            'method': f'scipy.signal.welch, {min(4096, max(256, r_before.size // 8))}-sample segments'}

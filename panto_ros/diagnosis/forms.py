@@ -1,0 +1,111 @@
+"""Step 3: the damper baseline's structure -- law families with free form parameters.
+
+The project's simplified damper (Eqs. 41-42, :mod:`panto_ros.model.damper`) has one
+compression law (``damper.compression_law``, default ``tanh`` with its transition velocity tied
+to ``F_const / C0``) and a linear a-b extension law.  A real relief valve may open at a few
+mm/s, or saturate sharply, and an extension valve may not be linear; no parameter of the
+nominal law absorbs that, and a candidate effect would soak up the misfit.  The forms here
+are fitted as baseline candidates before (and in competition with) the effects:
+
+``nominal``   the parameter file's law, v_t = F_const / C0 (what the model file can hold)
+``constant``  F = -F_const for every xdot < 0 (Eq. 41 as printed)
+``tanh``      F = -F_const tanh(|xdot| / v_t), v_t free
+``min``       F = -min(F_const, F_const |xdot| / v_t), v_t free
+``exponent``  a-b extension ``C0 v_r (xdot / v_r)^n_e`` with n_e free (linearity check),
+              v_r = ``damper.v_ref`` (0.05 m/s, the parameter file)
+``covering``  b-c-d: each rod orifice is covered *gradually* over a width w_cov [m] centred
+              on its stage bound (Eq. 42 steps at once, a real piston edge sweeps over the
+              hole's diameter), A_n(x) = A_0 + sum_i clip((b_i + w/2 - x) / w, 0, 1) A_1
+
+The b-c-d law is Eq. 42 (``bcd_level`` times the orifice law of
+:class:`panto_ros.model.damper_effects.BaseLaw`) in every form.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+COMPRESSION_FAMILIES = ('constant', 'tanh', 'min')
+V_T_BOUNDS = (2e-4, 0.3)
+"""Bounds of the transition velocity v_t [m/s] (0.2 mm/s to 0.3 m/s)."""
+V_T_GRID = (0.001, 0.002, 0.004, 0.008, 0.015, 0.03, 0.05, 0.08, 0.15)
+"""Global starts of v_t [m/s] (the objective has a minimum per knee position)."""
+N_E_BOUNDS = (0.4, 2.0)
+W_COV_BOUNDS = (1e-5, 5e-3)
+"""Bounds of the covering width w_cov [m] (0.01-5 mm)."""
+W_COV_GRID = (2e-4, 5e-4, 1e-3, 2e-3, 4e-3)
+
+
+class Law:
+    """Vectorised base law with form parameters, over the project's damper geometry."""
+
+    def __init__(self, base: str, params: Any, case: int) -> None:
+        from panto_ros.model.damper import make_damper
+        from panto_ros.model.damper_effects import BaseLaw
+        self.base = base
+        self.nominal_model = make_damper(base, params, case=case)
+        self.bl, self.theta_nom = BaseLaw.of_model(self.nominal_model)
+        self.kind = self.bl.kind
+        self.names = self.bl.names
+        self.nominal_family = params.damper.compression_law if self.kind == 'simplified' else 'nominal'
+        self.v_r = float(params.damper.v_ref)
+        self.z0 = float(self.bl.z0) if self.kind != 'linear' else float('inf')
+        self.has_forms = self.kind == 'simplified'
+        if self.has_forms:
+            from panto_ros.model.damper import k11_of, orifice_areas
+            _, A_f, A_n = orifice_areas(params.damper)
+            self.k11, self.A_f2 = k11_of(params.damper), A_f ** 2
+            self.A0, self.A1 = A_n[0], A_n[1] - A_n[0]
+
+    def K_bcd(self, x: np.ndarray, w: float) -> np.ndarray:
+        """Orifice-law factor k11 (1 + A_f^2 / A_n(x)^2) [N s^2/m^2] (bcd_level 1); w > 0: the
+        gradual covering of the ``covering`` form."""
+        if w <= 0.0:
+            return self.bl.K_unit[self.bl.n_open(x)]
+        A = np.full_like(x, self.A0)
+        for b in self.bl.bounds:
+            A = A + np.clip((b + 0.5 * w - x) / w, 0.0, 1.0) * self.A1
+        return self.k11 * (1.0 + self.A_f2 / (A * A))
+
+    def force(self, family: str, vals: dict[str, float], x: np.ndarray, v: np.ndarray,
+              visc: float | np.ndarray = 1.0) -> np.ndarray:
+        """F [N] of the base law of ``family`` (see the module docstring)."""
+        if not self.has_forms:
+            theta = tuple(vals[n] for n in self.names)
+            return self.bl.force(theta, x, v, visc)
+        C0, F_c, bcd = vals['C0'], vals['F_const'], vals['bcd_level']
+        n_e = vals.get('n_e', 1.0)
+        C = C0 * visc
+        ve = np.maximum(v, 0.0)
+        if n_e == 1.0:
+            f_ab = C * ve
+        else:
+            f_ab = C * self.v_r * (ve / self.v_r) ** n_e
+        f_bcd = bcd * self.K_bcd(x, vals.get('w_cov', 0.0)) * ve * ve
+        f_ext = np.where(x < self.z0, f_ab, f_bcd)
+        u = np.maximum(-v, 0.0)
+        fam = self.nominal_family if family == 'nominal' else family
+        if family == 'nominal':
+            v_t = F_c / C            # the project's law: knee tied to F_const / C0
+        else:
+            v_t = vals['v_t'] / visc if fam != 'constant' else 1.0
+        if fam == 'tanh':
+            f_c = -F_c * np.tanh(u / v_t)
+        elif fam == 'min':
+            f_c = -np.minimum(F_c, F_c * u / v_t)
+        else:
+            f_c = np.where(v < 0.0, -F_c, 0.0)
+        return np.where(v >= 0.0, f_ext, f_c)
+
+    def describe(self, family: str, vals: dict[str, float]) -> dict[str, Any]:
+        """The form in words and numbers (JSON-friendly)."""
+        fam = self.nominal_family if family == 'nominal' else family
+        d: dict[str, Any] = {'compression_family': fam,
+                             'tied_to_F_const_over_C0': family == 'nominal'}
+        if self.has_forms:
+            if fam != 'constant':
+                d['v_t_m_s'] = (vals['F_const'] / vals['C0']) if family == 'nominal' else vals['v_t']
+            d['extension_exponent'] = vals.get('n_e', 1.0)
+            d['covering_width_m'] = vals.get('w_cov', 0.0)
+        return d

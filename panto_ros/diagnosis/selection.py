@@ -1,0 +1,156 @@
+"""Step 5: when does a candidate improve a model -- the noise-aware test, and forward selection.
+
+A candidate (a baseline form or an effect) is *accepted* over the current model when all hold:
+
+1. **Likelihood ratio / BIC on the effective sample size**: on the training samples,
+   ``dBIC = n_eff ln(RSS_ref / RSS_cand) - dk ln(n_eff) >= MIN_DELTA_BIC`` (10: "very strong"
+   on the Kass-Raftery scale), ``n_eff`` the AR(1) effective size of the reference residual
+   (:func:`panto_ros.analysis.fitting.effective_n`);
+2. **practical size against the explainable residual**: on the held-out samples the mean
+   square drops by at least ``MIN_SHARE`` of the *explainable* residual of the reference
+   (its mean square minus the noise floor of :mod:`.noise`) and by at least ``MIN_FLOOR`` of
+   the noise floor -- a candidate that only nibbles at a large misfit is not a cause;
+3. the size parameter is at least ``MIN_Z`` standard errors from its no-effect value.
+
+Forward selection (:func:`forward`) adds, round after round, the accepted candidate with the
+largest held-out drop, refitting everything jointly, until none is accepted.  Two candidates
+that were both accepted in a round, with drops within ``AMBIGUOUS_RATIO``, of which the loser
+is no longer accepted once the winner is in, explain the same residual: they are reported as an
+*ambiguous* pair, with the excitation that would separate them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+MIN_DELTA_BIC = 10.0
+MIN_SHARE = 0.25
+MIN_FLOOR = 0.03
+MIN_Z = 3.0
+AMBIGUOUS_RATIO = 0.6
+MAX_ROUNDS = 5
+
+SEPARATING = {
+    frozenset({'sensor_delay', 'series_compliance'}):
+        'sine blocks at higher frequency (10-20 Hz, small amplitude): a delay shifts the phase '
+        'in proportion to frequency at any force level, a series spring only where the force '
+        'changes fast, and its lag saturates with the damper slope',
+    frozenset({'fluid_inertia', 'series_compliance'}):
+        'high-frequency sines at constant peak velocity: inertia force grows with f, the spring '
+        'lag with the force rate',
+    frozenset({'fluid_inertia', 'sensor_delay'}):
+        'sines at two frequencies with the same peak velocity: inertia is in phase with xddot, '
+        'a delay with Fdot',
+    frozenset({'coulomb_friction', 'form:tanh'}):
+        'very slow strokes (1-5 mm/s) in both directions: friction is symmetric, a relief-valve '
+        'knee acts in compression only',
+    frozenset({'coulomb_friction', 'form:min'}):
+        'very slow strokes (1-5 mm/s) in both directions: friction is symmetric, a relief-valve '
+        'knee acts in compression only',
+    frozenset({'gas_spring', 'coulomb_friction'}):
+        'a slow full-stroke ramp with a hold: a gas force stays at rest, friction vanishes',
+}
+DEFAULT_SEPARATING = ('blocks that excite the two candidates differently: vary frequency at '
+                      'constant peak velocity, and add slow strokes in both directions')
+
+
+@dataclass
+class Score:
+    """A fitted candidate against its reference model."""
+
+    name: str
+    model: Any
+    fit: Any
+    rss_train: float
+    ms_held: float
+    k: int
+    z: float
+    diverged: bool = False
+
+
+def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, Any]:
+    """Apply the rule of the module docstring; returns the numbers and the verdict."""
+    dk = max(cand.k - ref.k, 1)
+    ratio = ref.rss_train / cand.rss_train if cand.rss_train > 0 else math.inf
+    lr = n_eff * math.log(ratio) if ratio > 0 else -math.inf
+    dbic = lr - dk * math.log(max(n_eff, 2.0))
+    explainable = max(ref.ms_held - floor_ms, 0.0)
+    drop = ref.ms_held - cand.ms_held
+    need = max(MIN_SHARE * explainable, MIN_FLOOR * floor_ms)
+    fails = []
+    if cand.diverged:
+        fails.append('fit diverged')
+    if not dbic >= MIN_DELTA_BIC:
+        fails.append(f'BIC improvement {dbic:.1f} < {MIN_DELTA_BIC:g}')
+    if not drop >= need:
+        share = drop / explainable if explainable > 0 else math.nan
+        fails.append(f'held-out drop {drop:.3g} N^2 = {100 * share:.0f} % of the explainable '
+                     f'{explainable:.3g} N^2 (need {100 * MIN_SHARE:.0f} % and '
+                     f'{100 * MIN_FLOOR:.0f} % of the floor)')
+    if not cand.z >= MIN_Z:
+        fails.append(f'size {cand.z:.1f} standard errors from zero < {MIN_Z:g}')
+    ok = not fails
+    reason = ('; '.join(fails) if fails else
+              f'BIC improvement {dbic:.1f}, held-out drop {100 * drop / explainable if explainable > 0 else math.inf:.0f} % '
+              f'of the explainable residual, size {cand.z:.1f} standard errors from zero')
+    return {'accepted': ok, 'reason': reason, 'delta_bic_improvement': dbic, 'lr': lr,
+            'held_drop_N2': drop, 'explainable_N2': explainable,
+            'share_of_explainable': drop / explainable if explainable > 0 else None,
+            'z_size': cand.z}
+
+
+def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], Score | None],
+            n_eff_of: Callable[[Score], float], floor_ms: float,
+            exclusive: Callable[[str, list[str]], bool],
+            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Forward selection over ``candidates`` (names); ``fit_one(current, name)`` fits the
+    current model plus ``name`` (None: not applicable); ``exclusive(name, chosen)`` says whether
+    ``name`` can no longer be added."""
+    chosen: list[dict[str, Any]] = []
+    rounds: list[list[dict[str, Any]]] = []
+    ambiguous: list[dict[str, Any]] = []
+    current = ref
+    pending: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    for _ in range(MAX_ROUNDS):
+        n_eff = n_eff_of(current)
+        rows = []
+        for name in candidates:
+            if name in [c['name'] for c in chosen] or exclusive(name, [c['name'] for c in chosen]):
+                continue
+            if progress:
+                progress(name)
+            sc = fit_one(current, name)
+            if sc is None:
+                continue
+            row = {'name': name, 'score': sc, **test(current, sc, n_eff, floor_ms)}
+            rows.append(row)
+        rounds.append(rows)
+        # candidates close to the previous winner that are no longer accepted: ambiguous
+        for win, other in pending:
+            again = next((r for r in rows if r['name'] == other['name']), None)
+            if again is not None and not again['accepted']:
+                ambiguous.append({'pair': [win['name'], other['name']],
+                                  'held_drop_N2': [win['held_drop_N2'], other['held_drop_N2']],
+                                  'delta_bic_improvement': [win['delta_bic_improvement'],
+                                                            other['delta_bic_improvement']],
+                                  'separating_excitation': SEPARATING.get(
+                                      frozenset({win['name'], other['name']}), DEFAULT_SEPARATING)})
+        pending = []
+        ok = [r for r in rows if r['accepted']]
+        if not ok:
+            break
+        best = max(ok, key=lambda r: r['held_drop_N2'])
+        for r in ok:
+            if r is not best and r['held_drop_N2'] >= AMBIGUOUS_RATIO * best['held_drop_N2']:
+                pending.append((best, r))
+        chosen.append(best)
+        current = best['score']
+    return {'chosen': chosen, 'rounds': rounds, 'ambiguous': ambiguous, 'final': current}
+
+
+def held_ms(r: np.ndarray, held: np.ndarray) -> float:
+    """Mean square [N^2] of a residual over the held-out samples."""
+    return float(np.mean(r[held] ** 2))
