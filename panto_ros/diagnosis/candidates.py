@@ -105,17 +105,19 @@ class Data:
 
 
 def predict(m: Model, D: Data, idx: np.ndarray | None = None,
-            dx: np.ndarray | None = None, dv: np.ndarray | None = None) -> np.ndarray:
-    """Predicted measured force [N] at the samples ``idx`` (all: None); ``dx, dv`` perturb the
-    inputs (the noise-floor estimate)."""
+            noise: dict[str, np.ndarray] | None = None) -> np.ndarray:
+    """Predicted measured force [N] at the samples ``idx`` (all: None); ``noise`` (keys x, v,
+    F_s, Fdot, full length) perturbs the inputs (the noise-floor estimate)."""
     p = m.values
     eff = m.effects
     tau = p['tau_s'] if 'sensor_delay' in eff else 0.0
     x, v, a, Fs, Fd, T = D.inputs(idx, tau)
-    if dx is not None:
+    if noise is not None:
         sl = slice(None) if idx is None else idx
-        x = x + dx[sl]
-        v = v + dv[sl]
+        x = x + noise['x'][sl]
+        v = v + noise['v'][sl]
+        Fs = Fs + noise['F_s'][sl]
+        Fd = Fd + noise['Fdot'][sl]
     if 'series_compliance' in eff:
         c = p['c_s']
         x = x - c * Fs

@@ -5,7 +5,7 @@ Given a record of stroke x(t), force F(t) and optionally xdot(t) and oil tempera
 (:mod:`panto_ros.diagnosis`):
 
 1. signals and the interleaved-block split (every third block held out; fits on training
-   samples decimated to 500 Hz, scores on held-out samples);
+   samples decimated to 250 Hz, scores on held-out samples);
 2. the noise of force, stroke and rate from the data, and the residual noise floor;
 3. the nominal replay and the refit of the baseline's own parameters (C0, F_const, bcd_level,
    each only where the data exercise it) in the nominal form: ``baseline_refit``;
@@ -166,7 +166,7 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
     # -- noise ----------------------------------------------------------------------------------
     tick('noise')
     nz = noise.estimate(sig, prep)
-    nx, nv = noise.input_noise(sig, prep, nz)
+    nzs = noise.input_noise(sig, prep, nz)
 
     # -- nominal replay and the refit in the nominal form --------------------------------------
     tick('baseline')
@@ -177,7 +177,7 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
     F_ref = C.predict(m_ref, D)
 
     def floor_of(m: C.Model, Fm: np.ndarray) -> np.ndarray:
-        dF = C.predict(m, D, None, nx, nv) - Fm
+        dF = C.predict(m, D, None, nzs) - Fm
         return nz['force_N'] ** 2 + dF ** 2
 
     floor_local = floor_of(m_ref, F_ref)
@@ -230,7 +230,7 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
     tick('verdict')
     floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
     floor_fin_ms = float(np.mean(floor_fin[held]))
-    v_low = 3.0 * float(np.std(nv))
+    v_low = 3.0 * float(np.std(nzs['v']))
     if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
         v_low = max(v_low, 3.0 * m_fin.values['v_t'])
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low)

@@ -8,13 +8,14 @@ the few samples where the force jumps (a relief valve opening at a few mm/s).
 
 The *noise floor* of a model's residual is what a perfect model would leave: the force noise
 plus the model's response to the input noise (noisy x and xdot through the force law; where
-xdot is the Savitzky-Golay derivative of x, through that filter).  It is computed by driving
+xdot is the Savitzky-Golay derivative of x, through that filter; the force noise through the
+smoothed force a series-compliance predictor reads).  It is computed by driving
 the model with a synthetic copy of the estimated input noise (Monte Carlo, fixed seed).
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -41,8 +42,9 @@ def estimate(sig: Any, info: dict[str, Any]) -> dict[str, Any]:
 
 
 def input_noise(sig: Any, info: dict[str, Any], noise: dict[str, Any],
-                seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:
-    """A synthetic copy of the input noise: (noise of x [m], noise of xdot [m/s])."""
+                seed: int = 12345) -> dict[str, np.ndarray]:
+    """A synthetic copy of the input noise: of x [m], xdot [m/s], and of the smoothed force
+    [N] and its derivative [N/s] (which the series-compliance predictor reads)."""
     from scipy.signal import savgol_filter
     rng = np.random.default_rng(seed)
     n = sig.t.size
@@ -52,13 +54,8 @@ def input_noise(sig: Any, info: dict[str, Any], noise: dict[str, Any],
     else:
         nv = savgol_filter(nx, info['sg_window_samples'], info['sg_order'], deriv=1,
                            delta=info['sample_interval_s'])
-    return nx, nv
+    w, o, dt = info['sg_window_samples'], info['sg_order'], info['sample_interval_s']
+    nF = rng.normal(0.0, noise['force_N'], n)
+    return {'x': nx, 'v': nv, 'F_s': savgol_filter(nF, w, o), 'Fdot': savgol_filter(nF, w, o, deriv=1, delta=dt)}
 
 
-def floor_ms(predict_perturbed: Callable[[np.ndarray, np.ndarray], np.ndarray],
-             predict: np.ndarray, mask: np.ndarray, sigma_F: float, nx: np.ndarray,
-             nv: np.ndarray) -> float:
-    """Mean square [N^2] of the residual of a perfect model over ``mask``: force noise plus the
-    model's response to the input noise ``(nx, nv)``."""
-    dF = predict_perturbed(nx, nv) - predict
-    return float(sigma_F ** 2 + np.mean(dF[mask] ** 2))

@@ -28,10 +28,13 @@ import numpy as np
 
 MIN_DELTA_BIC = 10.0
 MIN_SHARE = 0.25
-MIN_FLOOR = 0.03
+MIN_FLOOR = 0.10
 MIN_Z = 3.0
 AMBIGUOUS_RATIO = 0.6
 MAX_ROUNDS = 5
+PROMISING_DBIC = -math.inf
+"""A candidate is refitted in the next round only if its BIC improvement exceeded this
+(-inf: always; a large misfit can mask an effect completely in the first round)."""
 
 SEPARATING = {
     frozenset({'sensor_delay', 'series_compliance'}):
@@ -114,11 +117,13 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
     ambiguous: list[dict[str, Any]] = []
     current = ref
     pending: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    promising = set(candidates)
     for _ in range(MAX_ROUNDS):
         n_eff = n_eff_of(current)
         rows = []
         for name in candidates:
-            if name in [c['name'] for c in chosen] or exclusive(name, [c['name'] for c in chosen]):
+            if name in [c['name'] for c in chosen] or exclusive(name, [c['name'] for c in chosen]) \
+                    or name not in promising:
                 continue
             if progress:
                 progress(name)
@@ -128,6 +133,9 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
             row = {'name': name, 'score': sc, **test(current, sc, n_eff, floor_ms)}
             rows.append(row)
         rounds.append(rows)
+        # later rounds refit only what improved the BIC at all in this one (a candidate that a
+        # chosen one masked improves it a little already; one that fits nothing never will)
+        promising = {r['name'] for r in rows if r['delta_bic_improvement'] > PROMISING_DBIC}
         # candidates close to the previous winner that are no longer accepted: ambiguous
         for win, other in pending:
             again = next((r for r in rows if r['name'] == other['name']), None)

@@ -65,9 +65,9 @@ def regime_masks(x: np.ndarray, v: np.ndarray, z0: float) -> dict[str, np.ndarra
             'compression a-b': ~ext & ab, 'compression b-c-d': ~ext & ~ab}
 
 
-def fit_indices(train: np.ndarray, rate: float, fit_rate: float = 500.0) -> np.ndarray:
+def fit_indices(train: np.ndarray, rate: float, fit_rate: float = 250.0) -> np.ndarray:
     """Indices of the training samples the fits use: decimated to about ``fit_rate`` Hz
-    (the signals are smooth well below 50 Hz; a 1 kHz record costs twice as much for nothing)."""
+    (the excitation stays below 20 Hz; a 1 kHz record costs four times as much for little)."""
     q = max(1, int(round(rate / fit_rate)))
     idx = np.flatnonzero(train)
     return idx[::q]

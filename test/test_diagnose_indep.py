@@ -1,0 +1,93 @@
+"""Damper diagnosis on data the project's model did not write (test/_indep_damper.py).
+
+The generator shares nothing with panto_ros.model or panto_ros.analysis.synth (own laws,
+effects, series-spring integrator, excitation); its truth is used only to assert.  Seeds are
+fixed per test (repeatable), different across tests.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import _indep_damper as gen
+from panto_ros.analysis.recording import damper_recording
+from panto_ros.diagnosis.damper import diagnose_damper
+
+DURATION = 16.0   # s at 1 kHz: two strokes into b-c-d plus the blocks, ~2-5 s per diagnosis
+
+
+def _diagnose(r, out=None):
+    return diagnose_damper(damper_recording(r.t, r.x, r.force, r.xdot), out, figures=out is not None)
+
+
+def test_generator_is_independent_of_the_model_under_test():
+    import ast
+    tree = ast.parse(open(gen.__file__, encoding='utf-8').read())
+    mods = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    mods += [n.module or '' for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    assert mods and not [m for m in mods if m.startswith('panto_ros')], mods
+
+
+@pytest.mark.parametrize('family, v_t, C_scale, F_scale, excitation, with_xdot, seed', [
+    ('constant', None, 1.2, 0.8, 'sines', True, 501),
+    ('min', 0.004, 0.8, 1.2, 'multisine', False, 502),
+])
+def test_law_mismatch_is_a_baseline_difference_not_an_effect(family, v_t, C_scale, F_scale,
+                                                              excitation, with_xdot, seed):
+    r = gen.generate({}, seed=seed, duration=DURATION, family=family, v_t=v_t, C_scale=C_scale,
+                     F_scale=F_scale, excitation=excitation, with_xdot=with_xdot, noise=2.0)
+    d = _diagnose(r)
+    assert d['cause'] == 'none', (d['causes'], d['unexplained'])
+    b = d['baseline_refit']
+    assert b['law_differs'] and b['verdict'].startswith('baseline law differs')
+    assert b['final']['C0'] == pytest.approx(r.truth['C0'], rel=0.05)
+    assert b['final']['F_const'] == pytest.approx(r.truth['F_const'], rel=0.05)
+    # the noise estimate is the generator's (3 N x 2, quantised at 0.5 N)
+    assert d['noise']['force_N'] == pytest.approx(6.0, rel=0.1)
+
+
+@pytest.mark.parametrize('effect, size, seed, with_xdot', [
+    ('coulomb_friction', 25.0, 511, False),
+    ('sensor_delay', 0.004, 512, True),
+    ('fluid_inertia', 10.0, 513, True),
+])
+def test_single_effect_is_named_and_sized(effect, size, seed, with_xdot):
+    r = gen.generate({effect: size}, seed=seed, duration=DURATION, family='tanh', v_t=0.02,
+                     C_scale=1.1, excitation='multisine', with_xdot=with_xdot, noise=1.5)
+    d = _diagnose(r)
+    assert d['cause'] == effect and d['causes'] == [effect], (d['causes'], d['unexplained'])
+    s = d['sizes'][effect]
+    assert s['value'] == pytest.approx(size, rel=0.25)
+    assert s['ci95'][0] <= s['value'] <= s['ci95'][1]
+
+
+def test_two_effects_are_both_named_and_the_model_file_carries_them(tmp_path):
+    r = gen.generate({'gas_spring': -120.0, 'sensor_delay': 0.008}, seed=521, duration=DURATION,
+                     excitation='random', with_xdot=True)
+    d = _diagnose(r, tmp_path)
+    assert set(d['causes']) == {'gas_spring', 'sensor_delay'}, (d['causes'], d['unexplained'])
+    assert d['sizes']['sensor_delay']['value'] == pytest.approx(0.008, rel=0.25)
+    assert d['sizes']['gas_spring']['value'] == pytest.approx(-120.0, rel=0.25)
+    spec = json.loads((tmp_path / 'diagnosis.json').read_text())['model']
+    assert [e['name'] for e in spec['effects']] == ['gas_spring', 'sensor_delay']
+    report = (tmp_path / 'report.md').read_text()
+    for png in d['figures']:
+        assert f'`{png.split("/")[-1]}`' in report
+
+
+def test_out_of_list_effect_is_unexplained_with_where():
+    r = gen.generate({'dead_band': 0.5e-3}, seed=531, duration=DURATION, excitation='sines',
+                     with_xdot=True)
+    d = _diagnose(r)
+    assert d['cause'] == 'unexplained', d['causes']
+    assert d['unexplained']['unexplained'] and d['unexplained']['where']['regime']
+
+
+def test_clean_record_in_the_nominal_law_gives_none_and_no_structure():
+    r = gen.generate({}, seed=541, duration=DURATION, excitation='random', with_xdot=False)
+    d = _diagnose(r)
+    assert d['cause'] == 'none' and d['causes'] == []
+    assert not d['unexplained']['unexplained']
+    assert abs(d['verdict']['excess_over_floor']) < 0.3
