@@ -36,10 +36,11 @@ setup(
         'bag': ['rosbags>=0.11', 'mcap>=1.1'],
         'can': ['python-can>=4.2', 'cantools>=39'],
         'cluster': ['dask[distributed]>=2023.1'],
+        'diagnose': ['threadpoolctl>=3.1'],
         'test': [
             'pytest>=7', 'cyclonedds>=0.10.2', 'rosbags>=0.11', 'python-can>=4.2',
             'cantools>=39', 'mcap>=1.1', 'mcap-ros2-support>=0.5', 'dask[distributed]>=2023.1',
-            'tqdm>=4.60',
+            'tqdm>=4.60', 'threadpoolctl>=3.1',
         ],
     },
     zip_safe=True,

@@ -90,11 +90,22 @@ def _z(m: C.Model, f: Any, name: str) -> float:
     return max(f.z(k, 0.0) for k in C.EFFECT_PARAMS[name])
 
 
-def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: str = 'simplified',
-                    case: int | None = None, params: Any = None, rule: Any = None,
-                    sg_window_s: float = SG_WINDOW_S, figures: bool = True,
-                    effects: Sequence[str] | None = None,
-                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, **kw: Any) -> dict[str, Any]:
+    """Diagnose a damper bench record: see :func:`_diagnose_damper` for the arguments.
+
+    Runs with BLAS limited to one thread (:func:`panto_ros.diagnosis.engine.single_thread_blas`):
+    the fits factorise thin Jacobians thousands of times, where threads only contend.
+    """
+    from panto_ros.diagnosis.engine import single_thread_blas
+    with single_thread_blas():
+        return _diagnose_damper(rec, out_dir, **kw)
+
+
+def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: str = 'simplified',
+                     case: int | None = None, params: Any = None, rule: Any = None,
+                     sg_window_s: float = SG_WINDOW_S, figures: bool = True,
+                     effects: Sequence[str] | None = None,
+                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Diagnose a damper bench record (see the module docstring for the steps).
 
     Parameters
@@ -220,7 +231,12 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
         fams = ('form:constant', 'form:tanh', 'form:min')
         return name in fams and any(c in fams for c in chosen)
 
-    sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_ms, exclusive,
+    def floor_held(s: selection.Score) -> float:
+        if s is ref:
+            return floor_ms
+        return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held]))
+
+    sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
                             progress=lambda n: tick(f'fit {n}'))
     fin: selection.Score = sel['final']
     m_fin = fin.model
@@ -330,6 +346,9 @@ def diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: s
                        'held_drop_N2': c['held_drop_N2'],
                        'delta_bic_improvement': c['delta_bic_improvement']}
                       for i, c in enumerate(chosen)],
+        'rounds': [[{'name': r['name'], 'accepted': r['accepted'], 'reason': r['reason'],
+                     'held_drop_N2': r['held_drop_N2'], 'n_eff': r['n_eff']} for r in rows]
+                   for rows in sel['rounds']],
         'nrmse_nominal': nrmse_nominal,
         'gain_vs_nominal': gain(nrmse_nominal, nrmse_after),
         'base': base, 'case': case,

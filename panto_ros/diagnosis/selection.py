@@ -4,8 +4,9 @@ A candidate (a baseline form or an effect) is *accepted* over the current model 
 
 1. **Likelihood ratio / BIC on the effective sample size**: on the training samples,
    ``dBIC = n_eff ln(RSS_ref / RSS_cand) - dk ln(n_eff) >= MIN_DELTA_BIC`` (10: "very strong"
-   on the Kass-Raftery scale), ``n_eff`` the AR(1) effective size of the reference residual
-   (:func:`panto_ros.analysis.fitting.effective_n`);
+   on the Kass-Raftery scale), ``n_eff`` the AR(1) effective size of the candidate's residual
+   (:func:`panto_ros.analysis.fitting.effective_n`; the reference's would still hold the misfit
+   under test, and its correlation would make every test fail);
 2. **practical size against the explainable residual**: on the held-out samples the mean
    square drops by at least ``MIN_SHARE`` of the *explainable* residual of the reference
    (its mean square minus the noise floor of :mod:`.noise`) and by at least ``MIN_FLOOR`` of
@@ -106,12 +107,14 @@ def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, An
 
 
 def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], Score | None],
-            n_eff_of: Callable[[Score], float], floor_ms: float,
+            n_eff_of: Callable[[Score], float], floor_of: Callable[[Score], float],
             exclusive: Callable[[str, list[str]], bool],
             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Forward selection over ``candidates`` (names); ``fit_one(current, name)`` fits the
     current model plus ``name`` (None: not applicable); ``exclusive(name, chosen)`` says whether
-    ``name`` can no longer be added."""
+    ``name`` can no longer be added; ``floor_of(current)`` is the held-out noise floor [N^2] of
+    the current model (a sharp valve knee turns rate noise into force noise: the floor belongs
+    to the model)."""
     chosen: list[dict[str, Any]] = []
     rounds: list[list[dict[str, Any]]] = []
     ambiguous: list[dict[str, Any]] = []
@@ -120,6 +123,7 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
     promising = set(candidates)
     for _ in range(MAX_ROUNDS):
         n_eff = n_eff_of(current)
+        floor_ms = floor_of(current)
         rows = []
         for name in candidates:
             if name in [c['name'] for c in chosen] or exclusive(name, [c['name'] for c in chosen]) \
@@ -130,7 +134,10 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
             sc = fit_one(current, name)
             if sc is None:
                 continue
-            row = {'name': name, 'score': sc, **test(current, sc, n_eff, floor_ms)}
+            # effective sample size of the *candidate's* residual: the reference residual still
+            # holds the misfit under test, whose correlation would shrink n_eff to nothing
+            ne = sc.fit.n_eff if sc.fit is not None else n_eff
+            row = {'name': name, 'score': sc, 'n_eff': ne, **test(current, sc, ne, floor_ms)}
             rows.append(row)
         rounds.append(rows)
         # later rounds refit only what improved the BIC at all in this one (a candidate that a
