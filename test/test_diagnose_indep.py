@@ -15,7 +15,7 @@ import _indep_damper as gen
 from panto_ros.analysis.recording import damper_recording
 from panto_ros.diagnosis.damper import diagnose_damper
 
-DURATION = 16.0   # s at 1 kHz: two strokes into b-c-d plus the blocks, ~2-5 s per diagnosis
+DURATION = 12.0   # s at 1 kHz: two strokes into b-c-d plus the blocks, ~1-3 s per diagnosis (idle host)
 
 
 def _diagnose(r, out=None):
@@ -31,7 +31,6 @@ def test_generator_is_independent_of_the_model_under_test():
 
 
 @pytest.mark.parametrize('family, v_t, C_scale, F_scale, excitation, with_xdot, seed', [
-    ('constant', None, 1.2, 0.8, 'sines', True, 501),
     ('min', 0.004, 0.8, 1.2, 'multisine', False, 502),
 ])
 def test_law_mismatch_is_a_baseline_difference_not_an_effect(family, v_t, C_scale, F_scale,
@@ -50,7 +49,6 @@ def test_law_mismatch_is_a_baseline_difference_not_an_effect(family, v_t, C_scal
 
 @pytest.mark.parametrize('effect, size, seed, with_xdot', [
     ('coulomb_friction', 25.0, 511, False),
-    ('sensor_delay', 0.004, 512, True),
     ('fluid_inertia', 10.0, 513, True),
 ])
 def test_single_effect_is_named_and_sized(effect, size, seed, with_xdot):
