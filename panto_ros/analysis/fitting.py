@@ -1,5 +1,9 @@
 """Shared fitting and model-selection helpers of ``panto diagnose`` (damper and pantograph level).
 
+The damper level (:mod:`panto_ros.diagnosis`) uses the split, scores, effective sample size and
+:func:`fit_least_squares`, with its own noise-aware test (:mod:`panto_ros.diagnosis.selection`);
+:class:`SignificanceRule` is the pantograph level's rule.
+
 The API is deliberately small:
 
 * :func:`block_split` -- interleaved train / held-out masks over time (blocked cross-validation);
@@ -302,4 +306,4 @@ class SignificanceRule:
 
 
 DEFAULT_RULE = SignificanceRule()
-"""The rule used by ``panto diagnose`` (both levels) unless told otherwise."""
+"""The rule used by ``panto diagnose --level pantograph`` unless told otherwise."""
