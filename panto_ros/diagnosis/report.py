@@ -63,7 +63,8 @@ def damper_report(d: Mapping[str, Any]) -> str:
           f"floor {d['verdict']['floor_rms_N']:.3g} N (excess {100 * d['verdict']['excess_over_floor']:.0f} %).", '']
     L += ['## Baseline structure and refit', '',
           f"Form: {b['form']} (nominal: {b['form_nominal']}).", '',
-          '| form candidate | accepted | dBIC improvement | share of explainable | reason |',
+          '| form candidate | selected (any round) | first-round dBIC improvement | '
+          'first-round share of explainable | first-round reason |',
           '|---|---|---|---|---|']
     for r in b['form_candidates']:
         sh = r.get('share_of_explainable')
