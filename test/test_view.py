@@ -125,9 +125,20 @@ class Browser:
     """Headless Chromium with a fresh profile, one page driven over CDP."""
 
     def __init__(self, profile: Path) -> None:
+        # Its own process group, so that close() (also on a failed start) ends every chromium
+        # process (zygote, renderers, GPU): a leaked headless browser kept a core busy here.
         self.proc = subprocess.Popen([CHROMIUM, *CHROME_FLAGS, f'--user-data-dir={profile}',
                                       'about:blank'], stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL)
+                                     stderr=subprocess.DEVNULL, start_new_session=True)
+        self.ws = None
+        try:
+            self._connect(profile)
+        except BaseException:
+            self.close()
+            raise
+        self._id = 0
+
+    def _connect(self, profile: Path) -> None:
         port_file = profile / 'DevToolsActivePort'
         assert helpers.wait_until(   # written in two steps: wait for both lines (port, path)
             lambda: port_file.exists() and len(port_file.read_text().split()) >= 2, 30), \
@@ -142,7 +153,6 @@ class Browser:
         assert helpers.wait_until(page_target, 20, 0.2)
         self.ws = connect(pages[0]['webSocketDebuggerUrl'], max_size=None,
                           open_timeout=10).__enter__()
-        self._id = 0
 
     def call(self, method: str, **params):
         self._id += 1
@@ -160,13 +170,19 @@ class Browser:
 
     def close(self) -> None:
         try:
-            self.ws.close()
+            if self.ws is not None:
+                self.ws.close()
         finally:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
+            for sig, wait_s in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+                try:
+                    os.killpg(self.proc.pid, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    self.proc.wait(wait_s)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
 
 
 # -- the run ---------------------------------------------------------------------------------------
