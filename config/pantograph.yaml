@@ -77,7 +77,10 @@ damper:
   Cd1:   {value: 0.7, unit: "1", source: "D parameters.md §4 (discharge coefficient)"}
   k13_ratio: {value: 1.0, unit: "1", source: "calibrated to: full model's Eq. 39 equals F_const at |xdot| = v_ref"}
   v_ref: {value: 0.05, unit: m/s, source: "calibrated to: typical damper speed in operation and raising (|ds/dalpha| 0.2 m/rad x 0.25 rad/s)"}
-  compression_law: {value: tanh, unit: "-", source: "calibrated to: parameters.md §6; F_const saturating law F = -F_const tanh(C0 |xdot| / F_const) (Eq. 39 also vanishes at xdot = 0)"}
+  compression_law: {value: tanh, unit: "-", source: "calibrated to: parameters.md §6 (a law viscous at low speed that saturates at F_const; Eq. 39 also vanishes at xdot = 0): F = -F_const tanh(|xdot| / compression_v_t); 'tanh_c0' is the earlier F_const tanh(C0 |xdot| / F_const)"}
+  compression_v_t: {value: 0.05, unit: m/s, source: "calibrated to: Case 2's F_const / C0 = 0.0505 m/s, the knee of the earlier case-wise law, so that the nominal damper keeps its compression law within 1 %; one value for every case, so that F_const sets the low-speed compression damping F_const / v_t (the paper: 'quickly becomes constant after saturation', no number); sensitivity in panto reproduce"}
+  covering: {value: circular, unit: "-", source: "P Fig. 3b / Eq. 27: circular rod orifices d1 covered by the guide-seat edge; the open area falls by a circular segment over d1 of stroke, each orifice half covered at Eq. 42's bound ('step' = Eq. 42 as printed)"}
+  full_ab: {value: eq31, unit: "-", source: "P Eq. 31 with A_6 (all rod orifices open) in a-b; 'fit' = least-squares fit of C0 over 0..v_ref (earlier default)"}
   C_lin: {value: 9500.0, unit: N s/m, source: "D: single-parameter linear baseline, equal to Case 2 C0"}
   cases:
     1:

@@ -15,9 +15,11 @@ Definitions (chosen where the paper is not explicit, and used everywhere):
   counted from the first contact; ``max_contact_force``.
 * **Lowering** (Fig. 19): ``t1`` the time the damper spends in section a-b (from the start until
   its stroke enters the shielding zone b-c-d), ``t2`` the time from then until joint E first
-  touches the base stop, ``t_total = t1 + t2``; ``max_acceleration_g`` the largest |y_e_ddot|
-  before the impact, ``max_impact_acceleration_g`` the largest |y_e_ddot| from the impact on,
-  both in g; ``impact_speed`` |y_e_dot| at the first touch [m/s]; ``max_damper_force`` [N].
+  touches the base stop, ``t_total = t1 + t2`` (both instants located between samples);
+  ``max_acceleration_g`` the largest |y_e_ddot| before the impact, ``max_impact_acceleration_g``
+  the largest |y_e_ddot| from the impact on, both in g (peaks refined between samples, the
+  impact including the jump at the touch: :func:`lowering_metrics`); ``impact_speed`` |y_e_dot|
+  at the first touch [m/s]; ``max_damper_force`` [N].
 * **Pulse responses** (Figs. 9-10): ``settling_time_force`` / ``settling_time_height``: the
   last time after the pulse at which the signal leaves a band of +-2 % of F_u (force) or
   +-0.5 mm (height) around its final value.
@@ -155,10 +157,30 @@ def raising_metrics(t: np.ndarray, F: np.ndarray) -> dict[str, float]:
             'stabilisation_time': stabilisation_time(t, F), 'max_contact_force': _f(F.max())}
 
 
+def crossing_time(t: np.ndarray, sig: np.ndarray, level: float, rising: bool = True) -> tuple[float, int]:
+    """First time [s] at which ``sig`` reaches ``level`` (linear interpolation between samples)
+    and the index of the first sample at or beyond it; (NaN, -1) if it never does."""
+    hit = sig >= level if rising else sig <= level
+    idx = np.flatnonzero(hit)
+    if len(idx) == 0:
+        return math.nan, -1
+    i = int(idx[0])
+    if i == 0 or sig[i] == sig[i - 1]:
+        return _f(t[i]), i
+    frac = (level - sig[i - 1]) / (sig[i] - sig[i - 1])
+    return _f(t[i - 1] + frac * (t[i] - t[i - 1])), i
+
+
 def lowering_metrics(t: np.ndarray, x: np.ndarray, y_e: np.ndarray, a_e: np.ndarray,
                      zone_start: float, y_stop: float, v_e: np.ndarray | None = None,
                      F_d: np.ndarray | None = None) -> dict[str, float]:
     """Lowering indices of Fig. 19 (see the module docstring for the definitions).
+
+    Event times are located between samples (linear interpolation of x through ``zone_start``
+    and of y_e through ``y_stop``).  The impact acceleration is the larger of the largest sample
+    after the first touch and the value of
+    |a_e| extrapolated back to the touch instant from the first two samples after it (the stop's
+    damping makes |a_e| jump at the touch, so the first sample after it is up to one step late).
 
     Parameters
     ----------
@@ -176,21 +198,113 @@ def lowering_metrics(t: np.ndarray, x: np.ndarray, y_e: np.ndarray, a_e: np.ndar
         Velocity of E [m/s] and damper force [N], for ``impact_speed`` and
         ``max_damper_force`` (NaN without them).
     """
-    i_b = np.flatnonzero(x >= zone_start)
-    i_imp = np.flatnonzero(y_e <= y_stop)
-    t1 = _f(t[i_b[0]] - t[0]) if len(i_b) else math.nan
-    t_tot = _f(t[i_imp[0]] - t[0]) if len(i_imp) else math.nan
-    cut = i_imp[0] if len(i_imp) else len(t)
-    a_before = np.abs(a_e[:cut])
+    t_b, _ = crossing_time(t, x, zone_start, rising=True)
+    t_imp, i_imp = crossing_time(t, y_e, y_stop, rising=False)
+    t1 = _f(t_b - t[0])
+    t_tot = _f(t_imp - t[0])
+    cut = i_imp if i_imp >= 0 else len(t)
+    a_before = a_e[:cut]
     a_after = np.abs(a_e[cut:])
+    imp = float(a_after.max()) if len(a_after) else math.nan
+    if len(a_after) >= 2 and t[cut + 1] > t[cut]:
+        jump = a_after[0] + (a_after[0] - a_after[1]) * (t[cut] - t_imp) / (t[cut + 1] - t[cut])
+        imp = max(imp, float(jump))
     out = {'t1': t1, 't2': _f(t_tot - t1), 't_total': t_tot,
-           'max_acceleration_g': _f(a_before.max() / G) if len(a_before) else math.nan,
-           'max_impact_acceleration_g': _f(a_after.max() / G) if len(a_after) else math.nan,
+           'max_acceleration_g': _f(np.abs(a_before).max() / G) if len(a_before) else math.nan,
+           'max_impact_acceleration_g': _f(imp / G),
            'rest_height': _f(y_e[-1])}
-    out['impact_speed'] = (_f(abs(v_e[i_imp[0]])) if v_e is not None and len(i_imp)
-                           else math.nan)
+    if v_e is not None and i_imp >= 0:
+        # from the last sample before the touch, with its acceleration (smooth up to the touch)
+        j = max(i_imp - 1, 0)
+        out['impact_speed'] = _f(abs(v_e[j] + a_e[j] * (t_imp - t[j])))
+    else:
+        out['impact_speed'] = math.nan
     out['max_damper_force'] = _f(np.max(F_d)) if F_d is not None else math.nan
     return out
+
+
+DENSE_POINTS = 16
+"""Sub-points per step at which :func:`dense_extremes` re-evaluates the model."""
+
+
+def _quintic(y0: float, d0: float, dd0: float, y1: float, d1: float, dd1: float, h: float,
+             s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quintic Hermite interpolant (value, d/dt) on a step of length h at s in [0, 1] from the
+    value, first and second derivative at both ends (exact for quintics, O(h^6) in general)."""
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    H = (1 - 10 * s3 + 15 * s4 - 6 * s5, s - 6 * s3 + 8 * s4 - 3 * s5,
+         0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5, 10 * s3 - 15 * s4 + 6 * s5,
+         -4 * s3 + 7 * s4 - 3 * s5, 0.5 * s3 - s4 + 0.5 * s5)
+    dH = (-30 * s2 + 60 * s3 - 30 * s4, 1 - 18 * s2 + 32 * s3 - 15 * s4,
+          s - 4.5 * s2 + 6 * s3 - 2.5 * s4, 30 * s2 - 60 * s3 + 30 * s4,
+          -12 * s2 + 28 * s3 - 15 * s4, 1.5 * s2 - 4 * s3 + 2.5 * s4)
+    c = (y0, h * d0, h * h * dd0, y1, h * d1, h * h * dd1)
+    return sum(ci * Hi for ci, Hi in zip(c, H)), sum(ci * Hi for ci, Hi in zip(c, dH)) / h
+
+
+def dense_rows(result: Any, i: int, points: int = DENSE_POINTS) -> list[tuple]:
+    """Output rows (:data:`~panto_ros.sim.stepper.SAMPLE_FIELDS`) of a run at ``points`` instants
+    inside the step [t_i, t_(i+1)]: the state is interpolated (quintic Hermite in alpha and y_h
+    from the recorded values and first two derivatives) and the model, damper and catenary are
+    re-evaluated there -- so a peak or a jump of the acceleration between two samples is seen.
+    Valid for the ``internal`` coupling with a stateless damper (what the run integrated)."""
+    from panto_ros.sim.stepper import CoupledStepper
+    s = result.series
+    h = float(s['t'][i + 1] - s['t'][i])
+    u = (np.arange(points) + 0.5) / points
+    al, ald = _quintic(s['alpha'][i], s['alpha_dot'][i], s['alpha_ddot'][i], s['alpha'][i + 1],
+                       s['alpha_dot'][i + 1], s['alpha_ddot'][i + 1], h, u)
+    yh, yhd = _quintic(s['y_h'][i], s['y_h_dot'][i], s['y_h_ddot'][i], s['y_h'][i + 1],
+                       s['y_h_dot'][i + 1], s['y_h_ddot'][i + 1], h, u)
+    setup = result.setup
+    k_c = setup.catenary.k_c_function()
+    rows = []
+    for j in range(points):
+        st = CoupledStepper(setup.model, (al[j], ald[j], yh[j], yhd[j]), h=result.h,
+                            method=result.method, t0=float(s['t'][i] + u[j] * h))
+        rows.append(st.step_internal(result.damper, k_c, setup.temperature_c))
+    return rows
+
+
+def dense_extremes(result: Any, signal: str, steps: Any, keep: Any = None) -> float:
+    """Largest |signal| over the :func:`dense_rows` of the given steps (NaN if none); ``keep``
+    (row -> bool) selects the rows that count."""
+    from panto_ros.sim.stepper import SAMPLE_FIELDS
+    k = SAMPLE_FIELDS.index(signal)
+    n = len(result.series['t'])
+    best = math.nan
+    for i in steps:
+        if 0 <= i < n - 1:
+            for row in dense_rows(result, i):
+                if keep is None or keep(row):
+                    best = abs(row[k]) if not best >= abs(row[k]) else best
+    return best
+
+
+def _dense_lowering(result: Any, low: dict[str, float], y_stop: float) -> None:
+    """Refine the lowering peaks between samples (:func:`dense_rows`), in place."""
+    from panto_ros.sim.stepper import SAMPLE_FIELDS
+    s = result.series
+    a = np.abs(s['y_e_ddot'])
+    k_ye = SAMPLE_FIELDS.index('y_e')
+    i_imp = np.flatnonzero(s['y_e'] <= y_stop)
+    cut = int(i_imp[0]) if len(i_imp) else len(a)
+    if cut > 1:
+        i = int(np.argmax(a[:cut]))
+        pk = dense_extremes(result, 'y_e_ddot', (i - 1, i), keep=lambda r: r[k_ye] > y_stop)
+        if pk == pk:
+            low['max_acceleration_g'] = max(low['max_acceleration_g'], _f(pk / G))
+    if cut < len(a) - 1:
+        i = cut + int(np.argmax(a[cut:]))
+        pk = dense_extremes(result, 'y_e_ddot', sorted({cut - 1, i - 1, i}),
+                            keep=lambda r: r[k_ye] <= y_stop)
+        if pk == pk:
+            low['max_impact_acceleration_g'] = max(low['max_impact_acceleration_g'], _f(pk / G))
+    i = int(np.argmax(s['F_d']))
+    pk = dense_extremes(result, 'F_d', (i - 1, i), keep=lambda r: r[SAMPLE_FIELDS.index('F_d')] > 0.0)
+    if pk == pk:
+        low['max_damper_force'] = max(low['max_damper_force'], _f(pk))
 
 
 def settling_time(t: np.ndarray, sig: np.ndarray, t_from: float, band: float) -> float:
@@ -289,6 +403,8 @@ def run_metrics(result: Any, spectra: bool = True) -> dict[str, Any]:
         zone_start = p.damper.s_a / 2.0 - p.damper.s1
         out['lowering'] = lowering_metrics(t, s['x'], s['y_e'], s['y_e_ddot'], zone_start,
                                            p.base_stop.y_stop, v_e=s['y_e_dot'], F_d=s['F_d'])
+        if result.coupling == 'internal' and not result.damper.stateful:
+            _dense_lowering(result, out['lowering'], p.base_stop.y_stop)
     elif sc.metrics == 'pulse':
         t_p = float(sc.pulse['t_start']) if sc.pulse else 0.0
         out['pulse'] = {

@@ -265,18 +265,16 @@ def _inverse_law(model: Any) -> Callable[[float, float], float]:
     if isinstance(model, LinearDamper):
         C = model.C_lin
         return lambda x, F: F / C
-    if isinstance(model, SimplifiedDamper) and model.law != 'tanh':
+    if isinstance(model, SimplifiedDamper) and model.law not in ('tanh', 'tanh_c0'):
         raise ScenarioError(f'series_compliance synthesis needs an invertible compression law '
-                            f'(tanh), not {model.law!r}')
+                            f'(tanh, tanh_c0), not {model.law!r}')
     if not isinstance(model, (SimplifiedDamper, FullDamper)):
         raise ScenarioError(f'no inverse law for {type(model).__name__}')
     full = isinstance(model, FullDamper)
 
     def inv(x: float, F: float) -> float:
         if F >= 0.0:
-            if x < model.z0:
-                return math.sqrt(F / model.K_ab) if full else F / model.C0
-            return math.sqrt(F / model.K[model.open_orifices(x)])
+            return model.extension_speed(x, F)
         if full:
             return -(-F / model.k13) ** 1.5
         r = -F / model.F_const
@@ -326,19 +324,19 @@ def _base_forces(model: Any, x: np.ndarray, v: np.ndarray, C0_scale: np.ndarray 
             out[i] = model.force(a, b)
         model.C_lin = C
         return out
-    C0, K_ab = model.C0, getattr(model, 'K_ab', None)
+    C0, K_ab, v_sat = model.C0, getattr(model, 'K_ab', None), getattr(model, 'v_sat', None)
     for i, (a, b, s) in enumerate(zip(x.tolist(), v.tolist(), C0_scale.tolist())):
         model.C0 = C0 * s
         if isinstance(model, FullDamper):
             model.K_ab = K_ab * s
-        else:
-            model.v_sat = model.F_const / model.C0
+        else:                        # the viscous compression slope scales as C0 (BaseLaw)
+            model.v_sat = v_sat / s
         out[i] = model.force(a, b)
     model.C0 = C0
     if isinstance(model, FullDamper):
         model.K_ab = K_ab
     else:
-        model.v_sat = model.F_const / C0
+        model.v_sat = v_sat
     return out
 
 

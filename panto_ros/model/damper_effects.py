@@ -168,7 +168,7 @@ class BaseLaw:
     """
 
     def __init__(self, kind: str, p: Any = None) -> None:
-        from panto_ros.model.damper import k11_of, orifice_areas, stage_bounds
+        from panto_ros.model.damper import orifice_table, stage_bounds
         if kind not in ('linear', 'simplified', 'full'):
             raise ScenarioError(f'no vectorised law for damper {kind!r}; valid: linear, simplified, full')
         self.kind = kind
@@ -179,14 +179,9 @@ class BaseLaw:
         if p is None:
             raise ScenarioError(f'damper law {kind!r} needs the damper parameters')
         self.names = ('C0', 'F_const', 'bcd_level')
-        _, A_f, A_n = orifice_areas(p)
-        k11 = k11_of(p)
+        self.table = orifice_table(p)
         self.bounds = np.asarray(stage_bounds(p), dtype=float)
         self.z0 = float(self.bounds[0])
-        # K_unit[n] = k11 (1 + A_f^2 / A_n^2), n = open rod orifices (Eq. 42 with bcd_level 1)
-        self.K_unit = np.array([k11 * (1.0 + A_f ** 2 / a ** 2) for a in A_n])
-        self._K_list = [float(k) for k in self.K_unit]
-        self._b_list = [float(b) for b in self.bounds]
         self.law = p.compression_law
         self.v_ref = p.v_ref
         self.k13_ratio = p.k13_ratio
@@ -208,101 +203,58 @@ class BaseLaw:
             return cls(kind, model.p), (float(model.C0), float(model.F_const), float(model.bcd_level))
         raise ScenarioError(f'no vectorised law for damper model {type(model).__name__}')
 
-    # -- arrays ------------------------------------------------------------------------------
+    # -- arrays: the law functions of panto_ros.model.damper -----------------------------------
     def n_open(self, x: np.ndarray) -> np.ndarray:
         """Open rod orifices n(x) of Eq. 27 (6 before the shielding zone, 0 after the last stage)."""
         return 6 - np.searchsorted(self.bounds, x, side='right')
 
+    def _args(self, theta: tuple[float, ...], visc: Any) -> tuple[Any, ...]:
+        from panto_ros.model.damper import ab_coefficient
+        C0, F_const, bcd = theta
+        C = C0 * visc
+        if self.kind == 'simplified':
+            v_t = F_const / C if self.law == 'tanh_c0' else self.table.v_t / visc
+            return C, F_const, bcd, v_t
+        K_ab = ab_coefficient(self.table, C0, bcd) * visc
+        k13 = self.k13_ratio * F_const / self.v_ref ** (2.0 / 3.0)
+        return K_ab, k13, bcd
+
     def force(self, theta: tuple[float, ...], x: np.ndarray, v: np.ndarray,
               visc: float | np.ndarray = 1.0) -> np.ndarray:
-        """F [N] at strokes x [m] and speeds v [m/s] (arrays of one shape)."""
+        """F [N] at strokes x [m] and speeds v [m/s] (arrays of one shape).
+
+        ``visc`` scales the viscous parts: C0 (a-b and, for ``tanh_c0``, the compression knee),
+        the low-speed compression slope F_const / v_t (v_t / visc) and the full model's K_ab.
+        """
+        from panto_ros.model.damper import full_force, simplified_force
         x = np.asarray(x, dtype=float)
         v = np.asarray(v, dtype=float)
         if self.kind == 'linear':
             return theta[0] * visc * v
-        C0, F_const, bcd = theta
-        C = C0 * visc
-        ext = v >= 0.0
         if self.kind == 'simplified':
-            f_ab = C * v
-        else:
-            f_ab = (4.0 * C / (3.0 * self.v_ref)) * v * v
-        f_bcd = bcd * self.K_unit[self.n_open(x)] * v * v
-        f_ext = np.where(x < self.z0, f_ab, f_bcd)
-        if self.kind == 'full':
-            k13 = self.k13_ratio * F_const / self.v_ref ** (2.0 / 3.0)
-            f_cmp = -k13 * np.abs(np.minimum(v, 0.0)) ** (2.0 / 3.0)
-        elif self.law == 'tanh':
-            f_cmp = -F_const * np.tanh(-v * C / F_const)
-        elif self.law == 'min':
-            f_cmp = -np.minimum(F_const, -C * v)
-        else:
-            f_cmp = np.full_like(v, -F_const)
-        return np.where(ext, f_ext, f_cmp)
+            return simplified_force(x, v, self.table, *self._args(theta, visc))
+        return full_force(x, v, self.table, *self._args(theta, visc))
 
     def slope(self, theta: tuple[float, ...], x: np.ndarray, v: np.ndarray,
               visc: float | np.ndarray = 1.0) -> np.ndarray:
         """dF/dv [N s/m] (the local damping coefficient)."""
+        from panto_ros.model.damper import full_slope, simplified_slope
         x = np.asarray(x, dtype=float)
         v = np.asarray(v, dtype=float)
         if self.kind == 'linear':
             return np.broadcast_to(theta[0] * visc, v.shape).astype(float)
-        C0, F_const, bcd = theta
-        C = C0 * visc
-        ext = v >= 0.0
         if self.kind == 'simplified':
-            s_ab = np.broadcast_to(C, v.shape)
-        else:
-            s_ab = (8.0 * C / (3.0 * self.v_ref)) * v
-        s_bcd = 2.0 * bcd * self.K_unit[self.n_open(x)] * v
-        s_ext = np.where(x < self.z0, s_ab, s_bcd)
-        if self.kind == 'full':
-            k13 = self.k13_ratio * F_const / self.v_ref ** (2.0 / 3.0)
-            s_cmp = (2.0 / 3.0) * k13 * np.maximum(np.abs(v), 1e-9) ** (-1.0 / 3.0)
-        elif self.law == 'tanh':
-            s_cmp = C / np.cosh(v * C / F_const) ** 2
-        elif self.law == 'min':
-            s_cmp = np.where(-C * v < F_const, C, 0.0)
-        else:
-            s_cmp = np.zeros_like(v)
-        return np.where(ext, s_ext, s_cmp)
+            return simplified_slope(x, v, self.table, *self._args(theta, visc))
+        return full_slope(x, v, self.table, *self._args(theta, visc))
 
     # -- scalars (the 1 kHz path of the stateful effects) ----------------------------------
     def scalar(self, theta: tuple[float, ...], x: float, v: float,
                visc: float = 1.0) -> tuple[float, float]:
-        """(F [N], dF/dv [N s/m]) at one point, pure Python (no numpy overhead)."""
+        """(F [N], dF/dv [N s/m]) at one point."""
         if self.kind == 'linear':
             c = theta[0] * visc
             return c * v, c
-        C0, F_const, bcd = theta
-        C = C0 * visc
-        if v >= 0.0:
-            if x < self.z0:
-                if self.kind == 'simplified':
-                    return C * v, C
-                K_ab = 4.0 * C / (3.0 * self.v_ref)
-                return K_ab * v * v, 2.0 * K_ab * v
-            b = self._b_list
-            n = 0
-            for i in range(1, 6):
-                if x < b[i]:
-                    n = 6 - i
-                    break
-            K = bcd * self._K_list[n]
-            return K * v * v, 2.0 * K * v
-        if self.kind == 'full':
-            k13 = self.k13_ratio * F_const / self.v_ref ** (2.0 / 3.0)
-            av = max(-v, 1e-9)
-            return -k13 * (-v) ** (2.0 / 3.0), (2.0 / 3.0) * k13 * av ** (-1.0 / 3.0)
-        if self.law == 'tanh':
-            u = -v * C / F_const
-            th = math.tanh(u)
-            return -F_const * th, C * (1.0 - th * th)
-        if self.law == 'min':
-            if -C * v < F_const:
-                return C * v, C
-            return -F_const, 0.0
-        return -F_const, 0.0
+        return float(self.force(theta, x, v, visc)), float(self.slope(theta, x, v, visc))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -152,6 +152,9 @@ class DamperParams:
     k13_ratio: float
     v_ref: float
     compression_law: str
+    compression_v_t: float
+    covering: str
+    full_ab: str
     C_lin: float
     cases: Mapping[int, DamperCase]
 
@@ -198,7 +201,7 @@ _POSITIVE = {
     'base_stop': {'k_stop'},
     'mounting': {'l'},
     'damper': {'s0', 's_a', 's1', 'ds1', 'ds2', 'D', 'd', 'd0', 'd1', 'd2', 'd3', 'd4', 'rho',
-               'Cd1', 'k13_ratio', 'v_ref', 'C_lin'},
+               'Cd1', 'k13_ratio', 'v_ref', 'C_lin', 'compression_v_t'},
     'case': {'C0', 'F_const', 'bcd_level'},
 }
 _NON_NEGATIVE = {
@@ -209,14 +212,20 @@ _NON_NEGATIVE = {
 }
 _ANGLES = {('geometry', 'beta'), ('geometry', 'alpha_min'), ('geometry', 'alpha_max'),
            ('mounting', 'gamma')}
-_STRINGS = {('damper', 'model'), ('damper', 'compression_law')}
+_STRINGS = {('damper', 'model'), ('damper', 'compression_law'), ('damper', 'covering'),
+            ('damper', 'full_ab')}
 _INTS = {('damper', 'case')}
 _GROUPS = {
     'geometry': Geometry, 'masses': Masses, 'head': Head, 'catenary': CatenaryParams,
     'actuator': Actuator, 'base_stop': BaseStop, 'mounting': Mounting,
 }
-COMPRESSION_LAWS = ('tanh', 'min', 'constant')
-"""Compression laws of the simplified model: smooth saturation, hard saturation, as printed."""
+COMPRESSION_LAWS = ('tanh', 'min', 'tanh_c0', 'constant')
+"""Compression laws of the simplified model: smooth / hard saturation at the transition velocity
+damper.compression_v_t, smooth saturation at F_const/C0 (the earlier law), as printed."""
+COVERINGS = ('circular', 'step')
+"""Rod-orifice covering of Eq. 42: circular-segment area over d1 of stroke, or steps as printed."""
+FULL_AB = ('eq31', 'fit')
+"""a-b law of the full model: Eq. 31 with A_6, or the least-squares fit of C0 over 0..v_ref."""
 
 
 def _leaf(key: str, node: Any) -> tuple[Any, str]:
@@ -327,6 +336,10 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
     if vals['compression_law'] not in COMPRESSION_LAWS:
         raise ParameterError('damper.compression_law', vals['compression_law'],
                              f'valid laws: {", ".join(COMPRESSION_LAWS)}')
+    if vals['covering'] not in COVERINGS:
+        raise ParameterError('damper.covering', vals['covering'], f'valid: {", ".join(COVERINGS)}')
+    if vals['full_ab'] not in FULL_AB:
+        raise ParameterError('damper.full_ab', vals['full_ab'], f'valid: {", ".join(FULL_AB)}')
     if vals['d'] >= vals['D']:
         raise ParameterError('damper.d', vals['d'], f'rod must be thinner than the bore D = {vals["D"]}')
     if vals['s1'] >= vals['s_a']:

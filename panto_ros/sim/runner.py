@@ -34,8 +34,34 @@ class RunResult:
         return self.series[key]
 
 
+COUPLINGS = ('auto', 'sampled', 'internal')
+"""Coupling of the damper and catenary to the stepper (:func:`run`)."""
+INTERNAL_SCENARIOS = ('raising', 'lowering')
+"""Metric sets that ``coupling='auto'`` runs with the ``internal`` coupling: the damper is stiff
+in the shielding zone and E strikes the base stop; measured in the README ("Accurate steps")."""
+EVENT_SUBSTEPS = 8
+"""Sub-steps of a step in which E may touch or leave the base stop (internal coupling): the
+stop's damping force jumps there, which makes a fixed step first-order accurate."""
+
+
+def resolve_coupling(coupling: str | None, setup: Setup, model: DamperModel) -> str:
+    """The coupling a run uses: ``auto`` (or None) is ``internal`` for raising and lowering with a
+    stateless damper, else ``sampled`` (the 1 kHz zero-order hold of sim_node and a bench)."""
+    c = 'auto' if coupling is None else coupling
+    if c not in COUPLINGS:
+        raise ValueError(f'coupling {coupling!r}; valid: {", ".join(COUPLINGS)}')
+    if c == 'auto':
+        return ('internal' if setup.scenario.metrics in INTERNAL_SCENARIOS and not model.stateful
+                else 'sampled')
+    if c == 'internal' and model.stateful:
+        raise ValueError(f'coupling internal needs a stateless damper; {model.name!r} has state '
+                         '(use sampled)')
+    return c
+
+
 def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-3,
-        method: str = 'ode3', coupling: str = 'sampled', case: int | None = None) -> RunResult:
+        method: str = 'ode3', coupling: str | None = 'auto', case: int | None = None,
+        substeps: int = EVENT_SUBSTEPS) -> RunResult:
     """Run a scenario set-up to its duration.
 
     Parameters
@@ -49,12 +75,17 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
     method : str
         Integrator ('ode3', 'rk4', 'euler').
     coupling : str
-        'sampled' (inputs held per step: the co-simulation, equal to the node graph in lockstep)
-        or 'internal' (damper and k_c evaluated at every stage; the monolithic model).
+        'sampled' (inputs held per step: the co-simulation, equal to the node graph in lockstep),
+        'internal' (damper and k_c evaluated at every stage; the monolithic model) or 'auto'
+        (default: :func:`resolve_coupling`).
+    substeps : int
+        With 'internal': sub-steps of a step in which E may touch or leave the base stop
+        (1 = none).
     """
-    if coupling not in ('sampled', 'internal'):
-        raise ValueError(f'coupling {coupling!r}; valid: sampled, internal')
     model = make_damper(damper, setup.params, case=case) if not isinstance(damper, DamperModel) else damper
+    coupling = resolve_coupling(coupling, setup, model)
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ValueError(f'substeps {substeps!r} must be an integer >= 1')
     model.reset()
     stepper = CoupledStepper(setup.model, setup.y0, h=h, method=method)
     n_steps = int(round(setup.duration / h))
@@ -82,8 +113,17 @@ def run(setup: Setup, damper: DamperModel | str | None = None, *, h: float = 1e-
                 append(step(force(x, x_dot, temp), k_c(t)))
     else:
         k_c_fn = cat.k_c_function()
+        y_stop = setup.params.base_stop.y_stop
+        i_ye, i_ve = SAMPLE_FIELDS.index('y_e'), SAMPLE_FIELDS.index('y_e_dot')
+        row = None
         for _ in range(n_steps):
-            append(stepper.step_internal(model, k_c_fn, temp))
+            # E within 0.1 mm plus three steps of travel of the stop (from the last row)
+            if (substeps > 1 and row is not None
+                    and abs(row[i_ye] - y_stop) < 1e-4 + 3.0 * h * abs(row[i_ve])):
+                row = stepper.step_substeps(model, k_c_fn, substeps, temp)
+            else:
+                row = stepper.step_internal(model, k_c_fn, temp)
+            append(row)
     wall = time.perf_counter() - t_wall
     arr = np.array(rows, dtype=float)
     series = {name: arr[:, i] for i, name in enumerate(SAMPLE_FIELDS)}

@@ -148,6 +148,23 @@ class CoupledStepper:
         """Outputs at the start of the last step taken (None before the first)."""
         return Sample(*self._row) if self._row is not None else None
 
+    def step_substeps(self, damper: Any, k_c_of_t: Callable[[float], float], m: int,
+                      temperature_c: float | None = None) -> tuple:
+        """Advance one step h as ``m`` internal-coupling sub-steps of h/m (an event inside the
+        step, e.g. E touching the base stop, whose force jumps); return the row at its start.
+
+        The step count and the time grid are those of ``m = 1``: the outputs stay at t0 + n h.
+        """
+        fine = CoupledStepper(self.model, self.y, h=self.h / m, method=self.method, t0=self.t)
+        row = fine.step_internal(damper, k_c_of_t, temperature_c)
+        for _ in range(m - 1):
+            fine.step_internal(damper, k_c_of_t, temperature_c)
+        self._row = row
+        self.y = fine.y
+        self._pr = fine._pr
+        self.n += 1
+        return row
+
     def step_internal(self, damper: Any, k_c_of_t: Callable[[float], float],
                       temperature_c: float | None = None) -> tuple:
         """Advance one step evaluating the (stateless) damper and k_c at every stage."""
