@@ -146,7 +146,9 @@ def test_temperature_scales_only_the_viscous_laws(params):
     assert model.force(0.0, 0.03, None) == pytest.approx(C0 * 0.03)        # unknown T: T_ref
     x_bcd = 0.5 * sum(stage_bounds(dp)[:2])
     assert model.force(x_bcd, 0.03, -20.0) == pytest.approx(base.force(x_bcd, 0.03))
-    assert model.force(0.0, -0.01, -20.0) == pytest.approx(-F_const * math.tanh(f * C0 * 0.01 / F_const))
+    # the viscous compression slope F_const / v_t scales, the relief level F_const does not
+    v_t = dp.compression_v_t
+    assert model.force(0.0, -0.01, -20.0) == pytest.approx(-F_const * math.tanh(f * 0.01 / v_t))
     assert model.force(0.0, -1.0, -20.0) == pytest.approx(-F_const, rel=1e-6)   # relief level kept
 
 

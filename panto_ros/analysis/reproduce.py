@@ -14,8 +14,9 @@ simplified model, :mod:`panto_ros.analysis.damper_test`).  It writes ``DIR/fig05
 ``DIR/fig19_*.png``, ``DIR/report.md`` (each number the paper states beside ours, with a
 status: reproduced, partly, or not reproduced with the reason) and ``DIR/results.json``.
 
-``--quick`` shortens the operating runs to the spans 5-7 window (3.5 s at 200 km/h instead of
-20 s; the operating scenario starts at span 5, so the statistics and spectra are the same) and
+``--quick`` shortens the operating runs to spans 4-7 (4.7 s at 200 km/h instead of 20 s; the
+operating scenario starts at span 4, discarded as start transient, and the statistics use spans
+5-7, so the statistics and spectra are the same) and
 the lowering runs to 3.5 s (E is at rest on the stop by then); everything else is as in the
 full run.
 
@@ -74,8 +75,8 @@ FREQ_TOLERANCE = 0.10
 
 
 # -- plan and run ----------------------------------------------------------------------------
-def _window_duration(params: Any, speed_kmh: float, spans: int = 3) -> float:
-    """Duration [s] covering ``spans`` spans at a speed (the operating window)."""
+def _window_duration(params: Any, speed_kmh: float, spans: int = 4) -> float:
+    """Duration [s] covering ``spans`` spans at a speed (the discarded span 4 and the window 5-7)."""
     return spans * params.catenary.L_c / (speed_kmh / 3.6) + 0.002
 
 
