@@ -86,12 +86,12 @@ damper:
     1:
       C0:      {value: 15570.0, unit: N s/m, source: "P: Case 1, Sect. 3.1"}
       F_const: {value: 927.7,  unit: N, source: "P: Case 1"}
-      bcd_level: {value: 3.2, unit: "1", source: "calibrated to (issue 3, lowering): 'maximum damping in b-c-d' (P, not numeric); factor on k11 (outflow area 1/sqrt(3.2) of Case 2's)"}
+      bcd_level: {value: 3.2, unit: "1", source: "calibrated to (issue 3, lowering; re-checked on the circular covering, issue 15): 'maximum damping in b-c-d' (P, not numeric); factor on the whole orifice law k11 (1 + A_f^2/A_n^2) of b-c-d, i.e. every orifice area (A_f and A_n) scaled by 1/sqrt(3.2) = 0.56 against Case 2"}
     2:
       C0:      {value: 9500.0, unit: N s/m, source: "P: Case 2"}
       F_const: {value: 480.0,  unit: N, source: "P: Case 2"}
-      bcd_level: {value: 1.0, unit: "1", source: "calibrated to: 'medium damping in b-c-d' (P, not numeric); the reference level"}
+      bcd_level: {value: 1.0, unit: "1", source: "calibrated to: 'medium damping in b-c-d' (P, not numeric); the reference level (the orifice law of the dimensions d0-d4)"}
     3:
       C0:      {value: 4000.0, unit: N s/m, source: "P: Case 3"}
       F_const: {value: 31.0,   unit: N, source: "P: Case 3"}
-      bcd_level: {value: 0.32, unit: "1", source: "calibrated to (issue 3, lowering): 'minimum damping in b-c-d' (P, not numeric); factor on k11 (outflow area 1.77x Case 2's)"}
+      bcd_level: {value: 0.32, unit: "1", source: "calibrated to (issue 3, lowering; re-checked on the circular covering, issue 15): 'minimum damping in b-c-d' (P, not numeric); factor on the whole orifice law of b-c-d, i.e. every orifice area (A_f and A_n) scaled by 1/sqrt(0.32) = 1.77 against Case 2"}

@@ -20,8 +20,9 @@ Three test series (:func:`characterise`):
     The same inside the shielding zone (around its middle).
 
 Outputs: ``loops_<model>.png``, ``force_velocity.png``, ``force_velocity.csv`` (one row per
-model, case, series and excitation: peak velocity, peak forces, dissipated energy per cycle)
-and ``loops.csv`` (the loops, 200 points per cycle).
+model, case, series and excitation: peak velocity, peak forces, dissipated energy per cycle),
+``loops.csv`` (the loops, 200 points per cycle) and ``agreement.csv``: how far ``full`` departs
+from ``simplified`` in each regime of the pantograph (:data:`REGIMES`, :func:`agreement`).
 """
 from __future__ import annotations
 
@@ -50,6 +51,49 @@ LOOP_VELOCITIES = (0.05, 0.1, 0.2)
 NOMINAL_VELOCITY = 0.1
 """Peak velocity [m/s] of the Fig. 5a loops (the pantograph's lowering speed at the damper is
 0.1-0.25 m/s in a-b)."""
+
+
+REGIMES = {
+    'operating': ('operating', -0.015, 0.015),
+    'raising': ('operating', -0.35, 0.0),
+    'lowering a-b': ('ab_mid', 0.0, 0.25),
+    'lowering b-c-d': ('zone', 0.0, 0.25),
+}
+"""Regimes of the pantograph: (stroke position, xdot range [m/s]) that the scenarios reach --
+measured in the runs of the three cases: operating at 200 km/h |xdot| <= 0.0165 m/s, raising
+down to -0.34 m/s, lowering up to 0.234 m/s at the zone entry (README, "The model")."""
+
+
+def agreement(params: Any, cases: Sequence[int] = (1, 2, 3), points: int = 401) -> list[dict[str, Any]]:
+    """``full`` against ``simplified`` per regime and case: RMS of F_full - F_simplified over the
+    regime's velocity range relative to the RMS of F_simplified, and the force ratio at the
+    range's largest |xdot|.  In b-c-d the stroke sweeps the zone beyond the first orifice."""
+    from panto_ros.model.damper import make_damper
+    pos = stroke_positions(params)
+    d = params.damper
+    rows = []
+    for case in cases:
+        s, f = make_damper('simplified', params, case=case), make_damper('full', params, case=case)
+        for name, (where, lo, hi) in REGIMES.items():
+            v = np.linspace(lo, hi, points)
+            if where == 'zone':
+                x = np.linspace(pos['zone_start'] + d.d1, pos['folded'], points)
+                vv, xx = np.meshgrid(v, x)
+                v, x = vv.ravel(), xx.ravel()
+            elif where == 'ab_mid':
+                x = np.full_like(v, 0.5 * (pos['operating'] + pos['zone_start']))
+            else:
+                x = np.full_like(v, pos['operating'])
+            Fs, Ff = s.forces(x, v), f.forces(x, v)
+            rms = float(np.sqrt(np.mean(Fs ** 2)))
+            top = np.argmax(np.abs(v))
+            rows.append({'case': case, 'regime': name, 'v_min': lo, 'v_max': hi,
+                         'rms_diff_rel': float(np.sqrt(np.mean((Ff - Fs) ** 2))) / rms if rms > 0 else 0.0,
+                         'ratio_at_vmax': float(Ff[top] / Fs[top]) if Fs[top] != 0 else math.nan})
+    return rows
+
+
+AGREEMENT_COLUMNS = ('case', 'regime', 'v_min', 'v_max', 'rms_diff_rel', 'ratio_at_vmax')
 
 
 def stroke_positions(params: Any) -> dict[str, float]:
@@ -238,6 +282,14 @@ def write_outputs(res: Mapping[str, Any], out: str) -> list[str]:
                                'F_comp': [r['F_comp_peak'] for r in rr],
                                'colour': figures.colour(case, 0) if case else 'k',
                                'ls': model_ls.get(name, ':')})
+    if res.get('agreement'):
+        ap = os.path.join(out, 'agreement.csv')
+        with open(ap, 'w', encoding='utf-8', newline='') as fh:
+            w = csv.writer(fh)
+            w.writerow(AGREEMENT_COLUMNS)
+            for r in res['agreement']:
+                w.writerow([r[c] if isinstance(r[c], str) else f'{r[c]:.6g}' for c in AGREEMENT_COLUMNS])
+        paths.append(ap)
     paths.append(figures.force_velocity(series, os.path.join(out, 'force_velocity.png'),
                                         title='Force-velocity characteristic, peak force against '
                                               'peak velocity (solid: simplified, dashed: full)'))
@@ -270,7 +322,26 @@ def main(args: argparse.Namespace) -> int:
         if c not in params.damper.cases:
             raise ScenarioError(f'unknown damper case {c}; valid: {", ".join(map(str, sorted(params.damper.cases)))}')
     res = characterise(params, models, cases)
+    if 'simplified' in models and 'full' in models:
+        res['agreement'] = agreement(params, cases)
     paths = write_outputs(res, args.out)
     for path in paths:
         print(f'wrote {path}')
+    for line in agreement_table(res.get('agreement') or []):
+        print(line)
     return 0
+
+
+def agreement_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Text table of :func:`agreement` (one line per regime, the cases side by side)."""
+    if not rows:
+        return []
+    cases = sorted({r['case'] for r in rows})
+    out = ['full vs simplified, RMS difference / RMS force (force ratio at the largest |xdot|):',
+           f'  {"regime":<16} {"xdot [m/s]":<15} ' + ' '.join(f'{"Case " + str(c):<18}' for c in cases)]
+    for name in REGIMES:
+        rr = {r['case']: r for r in rows if r['regime'] == name}
+        r0 = next(iter(rr.values()))
+        out.append(f'  {name:<16} {r0["v_min"]:+.3f}..{r0["v_max"]:+.3f}  ' + ' '.join(
+            f'{100 * rr[c]["rms_diff_rel"]:6.1f} % (x{rr[c]["ratio_at_vmax"]:.2f})   ' for c in cases))
+    return out

@@ -49,6 +49,10 @@ SENS_CRANK = 0.18
 """Damper crank l [m] of the mounting sensitivity (parameters.md §6: 0.18 m orders the cases)."""
 LOWERING_C0 = (4000.0, 9500.0, 15570.0)
 """C0 values [N s/m] of the lowering sensitivity (b-c-d level and F_const of Case 2)."""
+SENS_VT = (0.01, 0.025, 0.05, 0.1, 0.2)
+"""Compression transition velocities v_t [m/s] of the compression-law sensitivity (Case 2)."""
+SENS_FCONST = (120.0, 240.0, 480.0, 960.0, 1920.0)
+"""F_const values [N] of the compression-law sensitivity (Case 2, C0 and b-c-d of Case 2)."""
 KEEP = ('t', 'alpha', 'alpha_dot', 'y_e', 'y_e_dot', 'y_e_ddot', 'y_h', 'F_c', 'F_d', 'x', 'x_dot',
         'momentum')
 """Series sent back from the workers (the rest is not plotted)."""
@@ -109,6 +113,20 @@ def plan(quick: bool = False, params_file: str | None = None) -> list[dict[str, 
     for c0 in SENS_C0:
         add(f'sens_C0/{c0:g}', 'sens_C0', f'C0 = {c0:g} N s/m', 'operating', 2, speed_kmh=200.0,
             duration=op(200.0), overrides={'damper.cases.2.C0': c0})
+    low_d = 3.5 if quick else None
+    for law in ('tanh', 'tanh_c0'):
+        for fc in SENS_FCONST:
+            ov = {'damper.cases.2.F_const': fc, 'damper.compression_law': law}
+            add(f'sens_F/{law}/{fc:g}', 'sens_F', f'{law}, F_const = {fc:g} N', 'operating', 2,
+                speed_kmh=200.0, duration=op(200.0), overrides=ov)
+            add(f'sens_F_low/{law}/{fc:g}', 'sens_F_low', f'{law}, F_const = {fc:g} N', 'lowering', 2,
+                duration=low_d, overrides=ov)
+    for vt in SENS_VT:
+        ov = {'damper.compression_v_t': vt}
+        add(f'sens_vt/{vt:g}', 'sens_vt', f'v_t = {vt:g} m/s', 'operating', 2, speed_kmh=200.0,
+            duration=op(200.0), overrides=ov)
+        add(f'sens_vt_low/{vt:g}', 'sens_vt_low', f'v_t = {vt:g} m/s', 'lowering', 2,
+            duration=low_d, overrides=ov)
     for c0 in LOWERING_C0:
         add(f'lowering_C0/{c0:g}', 'lowering_C0', f'C0 = {c0:g} N s/m', 'lowering', 2,
             duration=3.5 if quick else None, overrides={'damper.cases.2.C0': c0})
@@ -339,12 +357,20 @@ def assess(results: Mapping[str, Any], params: Any) -> list[Finding]:
                      'first contact ' + _fmt_cases({c: r[c]['first_contact_time'] for c in CASES}, ' s')
                      + ': Case 3 rises fastest, as the paper says'))
     # pulses
+    from panto_ros.model.catenary import Catenary
+    k_sup = Catenary(params.catenary, v=0.0, x0=0.0).k_c(0.0)
+    stiff_note = (f'At standstill the collector stands at a support (x = 0 of Eq. 23): k_c = {k_sup:.0f} N/m, '
+                  f'{k_sup / params.catenary.k0:.2f} x k0 = {params.catenary.k0:g} N/m; the framework mode '
+                  'on the wire is therefore higher than on k0 (our largest force-pulse peak: '
+                  + ', '.join(f'Case {c} {peaks_of(results, f"force_pulse/{c}", "F_c")[0][0]:.2f} Hz'
+                              for c in CASES) + ')')
     for key, sig, what in (('force_pulse', 'settling_time_force', 'contact force (Fig. 9)'),
                            ('displacement_pulse', 'settling_time_height', 'collector height (Fig. 10)')):
         st = {c: _m(results, f'{key}/{c}')['pulse'][sig] for c in CASES}
         ok = all(_inf(st[1]) < _inf(st[c]) for c in (2, 3))
         F.append(Finding('3.3.1 Pulse responses', f'Case 1 settles fastest in {what}',
-                         'Case 1 fastest', _fmt_cases(st, ' s'), 'reproduced' if ok else 'not reproduced'))
+                         'Case 1 fastest', _fmt_cases(st, ' s'), 'reproduced' if ok else 'not reproduced',
+                         stiff_note))
     F.append(_freq_finding(results, '3.3.1 Pulse responses', 'the contact force after a force pulse (Fig. 9b)',
                            'force_pulse', 'F_c', PAPER_FREQS['force_pulse.F_c'],
                            'At standstill our second mode is the head on its suspension and the wire '
@@ -448,16 +474,27 @@ def assess(results: Mapping[str, Any], params: Any) -> list[Finding]:
     outside = [v for v in SPEEDS if v not in inside]
     best = max(SPEEDS, key=lambda v: sp[v]['share_normal'])
     best_in = max(sp[v]['share_normal'] for v in inside)
-    ok = best in inside and all(sp[v]['share_normal'] < best_in for v in outside)
+    worst_in = min(sp[v]['share_normal'] for v in inside)
+    best_out = max(sp[v]['share_normal'] for v in outside)
+    best_ok = best in inside and all(sp[v]['share_normal'] < best_in for v in outside)
+    below = [v for v in inside if sp[v]['share_normal'] < best_out]
+    status = ('reproduced' if best_ok and not below else 'partly' if best_ok else 'not reproduced')
+    held = (f'held: the best speed ({best:g} km/h) is inside 120-180 km/h and 200/250 km/h score below it'
+            if best_ok else f'not held: our best speed is {best:g} km/h')
+    if below:
+        held += ('; not held: ' + ', '.join(f'{v:g} km/h ({sp[v]["share_normal"]:.1f} %)' for v in below)
+                 + f' inside the range score(s) below the best speed outside it '
+                 f'({max(outside, key=lambda v: sp[v]["share_normal"]):g} km/h, {best_out:.1f} %)')
     F.append(Finding('3.3.2 Speeds', 'Case 2 gives its best contact quality inside 120-180 km/h '
                      'and worse beyond (Figs. 14-15)', 'best at 160 km/h, worse beyond 180',
                      ', '.join(f'{v:g}: {sp[v]["share_normal"]:.1f} %' for v in SPEEDS) + ' normal',
-                     'reproduced' if ok else 'not reproduced',
-                     f'our best speed is {best:g} km/h' + ('' if best == 160.0 else
-                     f' (160 km/h: {sp[160.0]["share_normal"]:.1f} %)') + '; the "abnormal" share of '
+                     status,
+                     held + ('' if best == 160.0 else f' (160 km/h: {sp[160.0]["share_normal"]:.1f} %)')
+                     + '; the "abnormal" share of '
                      'Fig. 15 is the complement of the normal one, so its minimum is at the same speed; '
                      'extreme shares (< 50 or > 90 N): '
-                     + ', '.join(f'{v:g}: {sp[v]["share_extreme"]:.1f} %' for v in SPEEDS)))
+                     + ', '.join(f'{v:g}: {sp[v]["share_extreme"]:.1f} %' for v in SPEEDS),
+                     {'worst_inside': worst_in, 'best_outside': best_out, 'below': below}))
     # lowering
     lo = {c: _m(results, f'lowering/{c}')['lowering'] for c in CASES}
     t1 = {c: lo[c]['t1'] for c in CASES}
@@ -676,6 +713,65 @@ def write_figures(results: Mapping[str, Any], params: Any, out: str) -> list[str
     return P
 
 
+# -- sensitivity of the compression law -------------------------------------------------------
+def compression_sensitivity(results: Mapping[str, Any]) -> dict[str, list[dict[str, Any]]]:
+    """Rows of the compression-law sensitivity (Case 2): operating shares and lowering indices
+    against the transition velocity v_t and against F_const (``tanh`` and ``tanh_c0`` laws)."""
+    def row(op_key: str, low_key: str, **lab: Any) -> dict[str, Any] | None:
+        if op_key not in results or low_key not in results:
+            return None
+        cf = results[op_key]['metrics']['contact_force']
+        lo = results[low_key]['metrics']['lowering']
+        return {**lab, 'share_normal': cf['share_normal'], 'share_extreme': cf['share_extreme'],
+                'std': cf['std'], 't1': lo['t1'], 't_total': lo['t_total'],
+                'max_acceleration_g': lo['max_acceleration_g'],
+                'max_impact_acceleration_g': lo['max_impact_acceleration_g']}
+    vt = [row(f'sens_vt/{v:g}', f'sens_vt_low/{v:g}', v_t=v) for v in SENS_VT]
+    fc = [row(f'sens_F/{law}/{f:g}', f'sens_F_low/{law}/{f:g}', law=law, F_const=f)
+          for law in ('tanh', 'tanh_c0') for f in SENS_FCONST]
+    return {'v_t': [r for r in vt if r], 'F_const': [r for r in fc if r]}
+
+
+def _sensitivity_lines(sens: Mapping[str, list[dict[str, Any]]], params: Any) -> list[str]:
+    if not sens['v_t'] and not sens['F_const']:
+        return []
+    cols = ('share_normal', 'share_extreme', 'std', 't_total', 'max_acceleration_g',
+            'max_impact_acceleration_g')
+    head = '| normal [%] | extreme [%] | sigma [N] | lowering t1+t2 [s] | max acc. [g] | impact [g] |'
+
+    def cells(r: Mapping[str, Any]) -> str:
+        return ' | '.join(f'{r[c]:.1f}' if c.startswith('share') else f'{r[c]:.2f}' for c in cols)
+
+    def spread(rows: Sequence[Mapping[str, Any]], key: str) -> float:
+        v = [r[key] for r in rows]
+        return max(v) - min(v) if v else math.nan
+
+    d = params.damper
+    lines = ['', '## Sensitivity: the compression law (Case 2, operating at 200 km/h and lowering)', '',
+             f'Default law `{d.compression_law}`, F = -F_const tanh(|xdot| / v_t) with v_t = '
+             f'{d.compression_v_t:g} m/s for every case: in operation (|xdot| < 0.01 m/s) the compression '
+             'damping is F_const / v_t, so F_const and v_t act there; when lowering the damper extends, '
+             'so the lowering indices should not move (the rebounds on the stop compress it a little). '
+             '`tanh_c0` is the earlier law, F = -F_const tanh(C0 |xdot| / F_const): viscous with C0 below '
+             'F_const / C0 (50 mm/s for Case 2), so F_const has no effect in operation.', '',
+             '| v_t [m/s] ' + head, '|---|---|---|---|---|---|---|']
+    for r in sens['v_t']:
+        lines.append(f'| {r["v_t"]:g} | {cells(r)} |')
+    lines += ['', '| law, F_const [N] ' + head, '|---|---|---|---|---|---|---|']
+    for r in sens['F_const']:
+        lines.append(f'| {r["law"]}, {r["F_const"]:g} | {cells(r)} |')
+    by_law = {law: [r for r in sens['F_const'] if r['law'] == law] for law in ('tanh', 'tanh_c0')}
+    lines += ['', 'Spread (max - min) over the rows: normal share '
+              f'{spread(sens["v_t"], "share_normal"):.1f} pp over v_t, '
+              f'{spread(by_law["tanh"], "share_normal"):.1f} pp over F_const with `tanh`, '
+              f'{spread(by_law["tanh_c0"], "share_normal"):.1f} pp with `tanh_c0`; lowering t1+t2 '
+              f'{spread(sens["v_t"], "t_total"):.3f} s over v_t and '
+              f'{spread(by_law["tanh"], "t_total"):.3f} s over F_const. The operating findings (shares, '
+              'sigma, their order across the cases) therefore depend on the compression law and its '
+              'transition velocity (neither is given by the paper); the lowering findings do not.']
+    return lines
+
+
 # -- report ----------------------------------------------------------------------------------
 STATUS_MARK = {'reproduced': 'reproduced', 'partly': 'partly reproduced', 'not reproduced': 'NOT reproduced'}
 
@@ -688,7 +784,10 @@ def write_report(findings: Sequence[Finding], results: Mapping[str, Any], params
              f'{meta.get("workers")} worker(s) in {meta.get("wall_time", 0):.1f} s '
              f'(simulations {meta.get("wall_time_runs", 0):.1f} s) '
              f'({meta.get("sim_time", 0):.0f} simulated s). Parameters: {meta.get("params")}, '
-             f'digest {meta.get("digest")}. ODE3 at 1 ms, damper and catenary sampled per step.', '',
+             f'digest {meta.get("digest")}. ODE3 at 1 ms; operating and pulse runs: damper and catenary '
+             'sampled per step (zero-order hold, as sim_node and a bench); raising and lowering: damper '
+             'and catenary at every integrator stage (internal coupling), the steps in which E touches or '
+             'leaves the base stop in 8 sub-steps, lowering peaks located between samples.', '',
              'Status: **reproduced** -- the statement holds in our runs; **partly** -- close (shares within '
              f'{SHARE_TOLERANCE:g} percentage points) or some of the frequencies; **NOT reproduced** -- '
              'with the reason. Frequencies: a stated frequency is reproduced if one of our five largest '
@@ -707,6 +806,7 @@ def write_report(findings: Sequence[Finding], results: Mapping[str, Any], params
     for f in findings:
         if f.note:
             lines.append(f'- **{f.section} -- {f.claim}** ({STATUS_MARK[f.status]}): {f.note}')
+    lines += _sensitivity_lines(compression_sensitivity(results), params)
     lines += ['', '## Calibration used', '',
               'Damper zone and stop values are "calibrated to" labels in config/pantograph.yaml. The '
               'lowering orderings (total time, maximum and impact acceleration) were the targets of that '
@@ -717,12 +817,14 @@ def write_report(findings: Sequence[Finding], results: Mapping[str, Any], params
               'not calibration targets.',
               '', '| parameter | value | source |', '|---|---|---|']
     d = params.damper
-    for key, val in (('damper.d0', d.d0), ('damper.d1', d.d1), ('damper.d2', d.d2), ('damper.s1', d.s1),
+    for key, val in (('damper.d0', d.d0), ('damper.d1', d.d1), ('damper.d2', d.d2), ('damper.d3', d.d3),
+                     ('damper.d4', d.d4), ('damper.covering', d.covering), ('damper.s1', d.s1),
                      ('damper.ds1', d.ds1), ('damper.ds2', d.ds2),
                      ('damper.cases.1.bcd_level', d.cases[1].bcd_level),
                      ('damper.cases.2.bcd_level', d.cases[2].bcd_level),
                      ('damper.cases.3.bcd_level', d.cases[3].bcd_level),
                      ('damper.compression_law', d.compression_law),
+                     ('damper.compression_v_t', d.compression_v_t), ('damper.full_ab', d.full_ab),
                      ('base_stop.k_stop', params.base_stop.k_stop), ('base_stop.c_stop', params.base_stop.c_stop),
                      ('base_stop.y_stop', params.base_stop.y_stop)):
         lines.append(f'| {key} | {val} | {params.sources.get(key, "")} |')
