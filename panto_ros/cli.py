@@ -45,8 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='pantograph model file from panto diagnose --level pantograph (parameter overrides)')
     p.add_argument('--method', default='ode3', help='integrator: ode3 | rk4 | euler')
     p.add_argument('--step', type=float, default=1e-3, help='step [s] (default 0.001)')
-    p.add_argument('--coupling', default='sampled', choices=('sampled', 'internal'),
-                   help='damper/catenary sampled once per step (as the node graph) or at every stage')
+    p.add_argument('--coupling', default='auto', choices=('auto', 'sampled', 'internal'),
+                   help='damper/catenary sampled once per step (as sim_node and a bench: 1 kHz '
+                        'zero-order hold) or at every integrator stage; auto (default): internal '
+                        'for raising and lowering, sampled otherwise')
 
 
 def _check_choice(value: Any, valid: Sequence[Any], what: str) -> None:

@@ -130,6 +130,26 @@ def test_operating_spectra_show_the_span_dropper_and_mode_frequencies(studies, p
     assert found == set(expected)
 
 
+def _spread(rows, key):
+    v = [r[key] for r in rows]
+    return max(v) - min(v)
+
+
+def test_operating_shares_depend_on_F_const_where_the_readme_says(studies):
+    """README ("What F_const controls"): in operation the default law is viscous with slope
+    F_const / v_t, so the shares move with F_const and with v_t; with the earlier tanh_c0 law
+    (slope C0 below F_const / C0) they do not; lowering (extension) barely sees either."""
+    sens = reproduce.compression_sensitivity(studies)
+    tanh = [r for r in sens['F_const'] if r['law'] == 'tanh']
+    old = [r for r in sens['F_const'] if r['law'] == 'tanh_c0']
+    assert len(tanh) == len(old) == len(reproduce.SENS_FCONST)
+    assert _spread(tanh, 'share_normal') > 2.0 and _spread(tanh, 'std') > 0.5
+    assert _spread(sens['v_t'], 'share_normal') > 2.0
+    assert _spread(old, 'share_normal') < 0.5 and _spread(old, 'std') < 0.1
+    t = [r['t_total'] for r in tanh]
+    assert _spread(tanh, 't_total') < 0.01 * min(t)
+
+
 # -- speeds --------------------------------------------------------------------------------------
 def test_case2_contact_quality_is_best_inside_120_180_kmh_and_worse_beyond(studies):
     share = {v: studies[f'speed/{v:g}']['metrics']['contact_force']['share_normal'] for v in SPEEDS}
@@ -206,8 +226,9 @@ def test_fig5_loops_have_the_a_b_c_d_e_shape(params):
     z0 = res['positions']['zone_start']
     ext = np.gradient(x) > 0
     c0, fc = params.damper.cases[2].C0, params.damper.cases[2].F_const
-    assert np.max(F[ext & (x < z0)]) <= c0 * 0.1 + 1e-6            # a-b bounded by C0 v_peak
-    assert np.max(F[ext & (x >= z0)]) > 5 * np.max(F[ext & (x < z0)])   # b-c much stiffer
+    ab = ext & (x < z0 - 0.5 * params.damper.d1)                    # before the first orifice closes
+    assert np.max(F[ab]) <= c0 * 0.1 + 1e-6                         # a-b bounded by C0 v_peak
+    assert np.max(F[ext & (x >= z0)]) > 5 * np.max(F[ab])           # b-c much stiffer
     assert F[np.argmax(x)] == pytest.approx(0.0, abs=1.0)          # c-d: zero at standstill
     fast = np.abs(np.gradient(x)) > 0.75 * np.max(np.abs(np.gradient(x)))  # beyond the knee
     comp = F[~ext & fast]
