@@ -14,9 +14,9 @@ simplified model, :mod:`panto_ros.analysis.damper_test`).  It writes ``DIR/fig05
 ``DIR/fig19_*.png``, ``DIR/report.md`` (each number the paper states beside ours, with a
 status: reproduced, partly, or not reproduced with the reason) and ``DIR/results.json``.
 
-``--quick`` shortens the operating runs to spans 4-7 (4.7 s at 200 km/h instead of 20 s; the
-operating scenario starts at span 4, discarded as start transient, and the statistics use spans
-5-7, so the statistics and spectra are the same) and
+``--quick`` shortens the operating runs to the end of the statistics window (spans 1-7, 8.2 s at
+200 km/h instead of 20 s; spans 1-4 are discarded as start transient and the statistics use
+spans 5-7, so the statistics and spectra are the same) and
 the lowering runs to 3.5 s (E is at rest on the stop by then); everything else is as in the
 full run.
 
@@ -79,8 +79,12 @@ FREQ_TOLERANCE = 0.10
 
 
 # -- plan and run ----------------------------------------------------------------------------
-def _window_duration(params: Any, speed_kmh: float, spans: int = 4) -> float:
-    """Duration [s] covering ``spans`` spans at a speed (the discarded span 4 and the window 5-7)."""
+def _window_duration(params: Any, speed_kmh: float) -> float:
+    """Duration [s] of the operating scenario up to the end of its statistics window (the
+    discarded start spans and spans 5-7)."""
+    from panto_ros.sim.scenarios import load_scenario
+    sc = load_scenario('operating')
+    spans = sc.window_spans[1] - sc.start_span + 1 if sc.window_spans else 3
     return spans * params.catenary.L_c / (speed_kmh / 3.6) + 0.002
 
 
@@ -749,7 +753,7 @@ def _sensitivity_lines(sens: Mapping[str, list[dict[str, Any]]], params: Any) ->
     d = params.damper
     lines = ['', '## Sensitivity: the compression law (Case 2, operating at 200 km/h and lowering)', '',
              f'Default law `{d.compression_law}`, F = -F_const tanh(|xdot| / v_t) with v_t = '
-             f'{d.compression_v_t:g} m/s for every case: in operation (|xdot| < 0.01 m/s) the compression '
+             f'{d.compression_v_t:g} m/s for every case: in operation (|xdot| <= 0.017 m/s) the compression '
              'damping is F_const / v_t, so F_const and v_t act there; when lowering the damper extends, '
              'so the lowering indices should not move (the rebounds on the stop compress it a little). '
              '`tanh_c0` is the earlier law, F = -F_const tanh(C0 |xdot| / F_const): viscous with C0 below '
@@ -855,7 +859,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``panto reproduce``."""
     p.add_argument('--out', required=True, help='output folder (figures, report.md, results.json)')
     p.add_argument('--quick', action='store_true',
-                   help='operating runs over spans 5-7 only and 3.5 s lowering (about 4x faster)')
+                   help='operating runs to the end of spans 5-7 only and 3.5 s lowering (about 2x faster)')
     p.add_argument('--workers', type=int, default=None, help='local processes (default: all cores)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS', help='run on a Dask scheduler')
     p.add_argument('--params', default=None, help='parameter file (default config/pantograph.yaml)')
