@@ -135,17 +135,22 @@ def _spread(rows, key):
     return max(v) - min(v)
 
 
-def test_operating_shares_depend_on_F_const_where_the_readme_says(studies):
+def test_operating_shares_depend_on_F_const_where_the_readme_says(studies, params):
     """README ("What F_const controls"): in operation the default law is viscous with slope
     F_const / v_t, so the shares move with F_const and with v_t; with the earlier tanh_c0 law
-    (slope C0 below F_const / C0) they do not; lowering (extension) barely sees either."""
+    (slope C0 below the knee F_const / C0) they do not while the knee lies above the operating
+    speeds (|xdot| <= 0.017 m/s); lowering (extension) barely sees either."""
     sens = reproduce.compression_sensitivity(studies)
     tanh = [r for r in sens['F_const'] if r['law'] == 'tanh']
     old = [r for r in sens['F_const'] if r['law'] == 'tanh_c0']
     assert len(tanh) == len(old) == len(reproduce.SENS_FCONST)
     assert _spread(tanh, 'share_normal') > 2.0 and _spread(tanh, 'std') > 0.5
+    stds = [r['std'] for r in tanh]                        # sigma falls as F_const grows
+    assert all(a > b for a, b in zip(stds, stds[1:]))
     assert _spread(sens['v_t'], 'share_normal') > 2.0
-    assert _spread(old, 'share_normal') < 0.5 and _spread(old, 'std') < 0.1
+    above = [r for r in old if r['F_const'] / params.damper.cases[2].C0 >= 0.025]
+    assert len(above) >= 3
+    assert _spread(above, 'share_normal') < 0.5 and _spread(above, 'std') < 0.1
     t = [r['t_total'] for r in tanh]
     assert _spread(tanh, 't_total') < 0.01 * min(t)
 

@@ -61,10 +61,7 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 
 from panto_ros.errors import ParameterError, ScenarioError
-from panto_ros.model.params import DamperCase, DamperParams, PantographParams
-
-COVERINGS = ('circular', 'step')
-"""Orifice covering laws: circular-segment area (continuous), or Eq. 42's steps as printed."""
+from panto_ros.model.params import COVERINGS, DamperCase, DamperParams, PantographParams  # noqa: F401
 
 
 def orifice_areas(p: DamperParams) -> tuple[float, float, list[float]]:
