@@ -97,11 +97,17 @@ def test_operating_normal_force_share_case1_gt_case2_gt_case3(studies):
 
 def test_normal_share_plateau_explains_the_case1_case2_order(studies):
     """The normal share saturates for C0 >= 8 kN s/m while sigma keeps falling with C0, and a
-    shorter damper crank (less reflected damping, a mounting D-value) gives the paper's order."""
+    shorter damper crank (less reflected damping, a mounting D-value) gives the paper's order.
+
+    Issue 15 (steady-state window, compression slope F_const / v_t independent of C0): the
+    plateau spans 61.1-64.6 % (was < 3 pp with the earlier law and the transient in the window);
+    Case 1's C0 gives no better share than Case 2's."""
     sens = sorted((float(k.split('/')[1]), v['metrics']['contact_force'])
                   for k, v in studies.items() if v['group'] == 'sens_C0')
     plateau = [cf['share_normal'] for c0, cf in sens if c0 >= 8000.0]
-    assert max(plateau) - min(plateau) < 3.0
+    assert max(plateau) - min(plateau) < 4.0
+    share = {c0: cf['share_normal'] for c0, cf in sens}
+    assert share[15570.0] <= share[9500.0]
     sig = [cf['std'] for c0, cf in sens if c0 <= 15570.0]
     assert all(a > b for a, b in zip(sig, sig[1:]))
     crank = _per_case(studies, 'crank', 'contact_force', 'share_normal')
