@@ -16,6 +16,7 @@ from scipy.integrate import quad
 from panto_ros.analysis.metrics import run_metrics
 from panto_ros.model.damper import (FullDamper, SimplifiedDamper, covered_fraction, inflow_area,
                                     orifice_table, stage_bounds)
+from panto_ros.model.damper_effects import BaseLaw
 from panto_ros.model.params import load_params
 from panto_ros.sim.runner import resolve_coupling, run
 from panto_ros.sim.scenarios import build
@@ -105,6 +106,12 @@ def test_array_and_scalar_paths_agree(params):
                     ref = m.forces(x, v)
                     sc = np.array([m.force(a, c) for a, c in zip(x.tolist(), v.tolist())])
                     np.testing.assert_allclose(sc, ref, rtol=1e-12, atol=1e-9)
+                bl, theta = BaseLaw.of_model(SimplifiedDamper(p, p.cases[2]))
+                for kind in ('simplified', 'full'):
+                    bl = BaseLaw(kind, p)
+                    slope = bl.slope(theta, x, v)
+                    sc = np.array([bl.scalar(theta, a, c)[1] for a, c in zip(x.tolist(), v.tolist())])
+                    np.testing.assert_allclose(sc, slope, rtol=1e-9, atol=1e-6)
 
 
 def test_extension_speed_inverts_the_extension_law(params):

@@ -97,7 +97,7 @@ class OrificeTable(NamedTuple):
     A_0: float          # constant orifice d0 [m^2]
     a_1: float          # one rod orifice d1 [m^2]
     k11: float          # [N s^2/m^2] (Eq. 30)
-    bounds: np.ndarray  # stage bounds b0..b5 [m] (Eq. 42)
+    bounds: tuple       # stage bounds b0..b5 [m] (Eq. 42), floats
     d1: float           # rod orifice diameter [m]
     covering: str       # 'circular' | 'step'
     law: str            # compression law name
@@ -111,7 +111,7 @@ def orifice_table(p: DamperParams) -> OrificeTable:
     """The constants the law functions need, computed once per parameter set."""
     _, A_f, A_n = orifice_areas(p)
     return OrificeTable(A_f, A_n[0], math.pi / 4.0 * p.d1 ** 2, k11_of(p),
-                        np.asarray(stage_bounds(p), dtype=float), p.d1, p.covering,
+                        tuple(float(b) for b in stage_bounds(p)), p.d1, p.covering,
                         p.compression_law, p.compression_v_t, p.v_ref, p.k13_ratio, p.full_ab)
 
 
@@ -131,9 +131,10 @@ def covered_fraction(u: Any, d: float) -> np.ndarray:
 def covered_orifices(x: Any, t: OrificeTable) -> np.ndarray:
     """Covered share of each of the six rod orifices at stroke x [m]: shape ``x.shape + (6,)``."""
     xx = np.asarray(x, dtype=float)[..., None]
+    b = np.asarray(t.bounds, dtype=float)
     if t.covering == 'step':
-        return (xx >= t.bounds).astype(float)
-    return covered_fraction(xx - (t.bounds - 0.5 * t.d1), t.d1)
+        return (xx >= b).astype(float)
+    return covered_fraction(xx - (b - 0.5 * t.d1), t.d1)
 
 
 def inflow_area(x: Any, t: OrificeTable) -> np.ndarray:
@@ -246,6 +247,68 @@ def full_slope(x: Any, xdot: Any, t: OrificeTable, K_ab: Any, k13: Any, bcd_leve
                     (2.0 / 3.0) * k13 * np.maximum(np.abs(v), 1e-9) ** (-1.0 / 3.0))
 
 
+# -- scalar laws (pure Python: the 1 kHz path; test_damper_geometry checks them against the arrays)
+def zone_scalar(x: float, t: OrificeTable) -> tuple[float, float]:
+    """(w(x), k11 (1 + A_f^2 / A(x)^2)) of :func:`_zone` for one float x."""
+    d1 = t.d1
+    covered = 0.0
+    w = 0.0
+    circular = t.covering == 'circular'
+    for i, b in enumerate(t.bounds):
+        if circular:
+            u = x - b + 0.5 * d1
+            if u <= 0.0:
+                break
+            if u >= d1:
+                f = 1.0
+            else:
+                c = 1.0 - 2.0 * u / d1
+                f = (math.acos(c) - c * math.sqrt(max(1.0 - c * c, 0.0))) / math.pi
+        else:
+            if x < b:
+                break
+            f = 1.0
+        covered += f
+        if i == 0:
+            w = f
+    A = t.A_0 + t.a_1 * (6.0 - covered)
+    return w, t.k11 * (1.0 + t.A_f * t.A_f / (A * A))
+
+
+def simplified_scalar(x: float, xdot: float, t: OrificeTable, C0: float, F_const: float,
+                      bcd_level: float, v_t: float) -> tuple[float, float]:
+    """(F [N], dF/dxdot [N s/m]) of :func:`simplified_force` for floats (v_t: the knee; for
+    ``tanh_c0`` pass F_const / C0)."""
+    if xdot >= 0.0:
+        if x < t.bounds[0] - (0.5 * t.d1 if t.covering == 'circular' else 0.0):
+            return C0 * xdot, C0                            # Eq. 41, first line (a-b)
+        w, Ku = zone_scalar(x, t)                           # Eq. 42 with the covering
+        K = w * bcd_level * Ku
+        return (1.0 - w) * C0 * xdot + K * xdot * xdot, (1.0 - w) * C0 + 2.0 * K * xdot
+    law = t.law
+    u = -xdot
+    if law == 'tanh' or law == 'tanh_c0':
+        th = math.tanh(u / v_t)
+        return -F_const * th, F_const / v_t * (1.0 - th * th)
+    if law == 'min':
+        return (-F_const * u / v_t, F_const / v_t) if u < v_t else (-F_const, 0.0)
+    return -F_const, 0.0                                    # as printed
+
+
+def full_scalar(x: float, xdot: float, t: OrificeTable, K_ab: float, k13: float,
+                bcd_level: float) -> tuple[float, float]:
+    """(F [N], dF/dxdot [N s/m]) of :func:`full_force` for floats."""
+    if xdot >= 0.0:
+        if x < t.bounds[0] - (0.5 * t.d1 if t.covering == 'circular' else 0.0):
+            a = K_ab                                        # Eq. 31 with A_6
+        else:
+            w, Ku = zone_scalar(x, t)
+            a = (1.0 - w) * K_ab + w * bcd_level * Ku
+        return a * xdot * xdot, 2.0 * a * xdot
+    u = -xdot                                               # Eq. 39
+    return -k13 * u ** (2.0 / 3.0), (2.0 / 3.0) * k13 * max(u, 1e-9) ** (-1.0 / 3.0)
+
+
 class DamperModel:
     """Base class of the damper models.
 
@@ -312,35 +375,6 @@ class _OrificeDamper(DamperModel):
         self.z0 = self.bounds[0]
         # below x_ab no orifice is touched (the a-b law alone)
         self.x_ab = self.z0 - (0.5 * p.d1 if p.covering == 'circular' else 0.0)
-        self._b = [float(b) for b in self.bounds]
-        self._circular = p.covering == 'circular'
-
-    def _zone_scalar(self, x: float) -> tuple[float, float]:
-        """(w(x), k11 (1 + A_f^2 / A(x)^2)) for one float x: the scalar path of :func:`_zone`
-        (pure Python, a few microseconds; ``test_damper_geometry`` checks it against the arrays)."""
-        t = self.table
-        d1 = t.d1
-        covered = 0.0
-        w = 0.0
-        for i, b in enumerate(self._b):
-            if self._circular:
-                u = x - b + 0.5 * d1
-                if u <= 0.0:
-                    break
-                if u >= d1:
-                    f = 1.0
-                else:
-                    c = 1.0 - 2.0 * u / d1
-                    f = (math.acos(c) - c * math.sqrt(max(1.0 - c * c, 0.0))) / math.pi
-            else:
-                if x < b:
-                    break
-                f = 1.0
-            covered += f
-            if i == 0:
-                w = f
-        A = t.A_0 + t.a_1 * (6.0 - covered)
-        return w, t.k11 * (1.0 + t.A_f * t.A_f / (A * A))
 
     def open_orifices(self, x: float) -> int:
         """n of Eq. 27: rod orifices less than half covered at stroke x (6 before the zone)."""
@@ -379,18 +413,11 @@ class SimplifiedDamper(_OrificeDamper):
         self.v_sat = self.F_const / self.C0 if self.law == 'tanh_c0' else p.compression_v_t
 
     def force(self, x: float, xdot: float, temperature_c: float | None = None) -> float:
-        """:func:`simplified_force` for floats (pure Python)."""
-        if xdot >= 0.0:
-            if x < self.x_ab:
-                return self.C0 * xdot                       # Eq. 41, first line (a-b)
-            w, Ku = self._zone_scalar(x)                    # Eq. 42 with the covering
-            return (1.0 - w) * self.C0 * xdot + w * self.bcd_level * Ku * xdot * xdot
-        law = self.law                                      # compression (d-e-a)
-        if law == 'tanh' or law == 'tanh_c0':
-            return -self.F_const * math.tanh(-xdot / self.v_sat)
-        if law == 'min':
-            return -self.F_const * min(1.0, -xdot / self.v_sat)
-        return -self.F_const                                # as printed
+        """:func:`simplified_force` for floats (pure Python, :func:`simplified_scalar`)."""
+        if xdot >= 0.0 and x < self.x_ab:
+            return self.C0 * xdot                           # Eq. 41, first line (a-b)
+        return simplified_scalar(x, xdot, self.table, self.C0, self.F_const, self.bcd_level,
+                                 self.v_sat)[0]
 
     def forces(self, x: Any, xdot: Any) -> np.ndarray:
         """:meth:`force` on arrays."""
@@ -398,7 +425,7 @@ class SimplifiedDamper(_OrificeDamper):
 
     def extension_speed(self, x: float, F: float) -> float:
         """Inverse of the extension law: xdot >= 0 [m/s] giving force F >= 0 [N] at stroke x."""
-        w, Ku = self._zone_scalar(x)
+        w, Ku = zone_scalar(x, self.table)
         a = w * self.bcd_level * Ku
         b = (1.0 - w) * self.C0
         return 2.0 * F / (b + math.sqrt(b * b + 4.0 * a * F)) if F > 0.0 else 0.0
@@ -423,13 +450,10 @@ class FullDamper(_OrificeDamper):
         self.k13 = p.k13_ratio * self.F_const / p.v_ref ** (2.0 / 3.0)
 
     def force(self, x: float, xdot: float, temperature_c: float | None = None) -> float:
-        """:func:`full_force` for floats (pure Python)."""
-        if xdot >= 0.0:
-            if x < self.x_ab:
-                return self.K_ab * xdot * xdot              # Eq. 31 with A_6
-            w, Ku = self._zone_scalar(x)
-            return ((1.0 - w) * self.K_ab + w * self.bcd_level * Ku) * xdot * xdot
-        return -self.k13 * (-xdot) ** (2.0 / 3.0)           # Eq. 39
+        """:func:`full_force` for floats (pure Python, :func:`full_scalar`)."""
+        if xdot >= 0.0 and x < self.x_ab:
+            return self.K_ab * xdot * xdot                  # Eq. 31 with A_6
+        return full_scalar(x, xdot, self.table, self.K_ab, self.k13, self.bcd_level)[0]
 
     def forces(self, x: Any, xdot: Any) -> np.ndarray:
         """:meth:`force` on arrays."""
@@ -437,7 +461,7 @@ class FullDamper(_OrificeDamper):
 
     def extension_speed(self, x: float, F: float) -> float:
         """Inverse of the extension law: xdot >= 0 [m/s] giving force F >= 0 [N] at stroke x."""
-        w, Ku = self._zone_scalar(x)
+        w, Ku = zone_scalar(x, self.table)
         a = (1.0 - w) * self.K_ab + w * self.bcd_level * Ku
         return math.sqrt(F / a) if F > 0.0 else 0.0
 

@@ -250,11 +250,15 @@ class BaseLaw:
     # -- scalars (the 1 kHz path of the stateful effects) ----------------------------------
     def scalar(self, theta: tuple[float, ...], x: float, v: float,
                visc: float = 1.0) -> tuple[float, float]:
-        """(F [N], dF/dv [N s/m]) at one point."""
+        """(F [N], dF/dv [N s/m]) at one point, pure Python (the scalar laws of damper.py)."""
+        from panto_ros.model.damper import full_scalar, simplified_scalar
         if self.kind == 'linear':
             c = theta[0] * visc
             return c * v, c
-        return float(self.force(theta, x, v, visc)), float(self.slope(theta, x, v, visc))
+        args = self._args(theta, visc)
+        if self.kind == 'simplified':
+            return simplified_scalar(x, v, self.table, *args)
+        return full_scalar(x, v, self.table, *(float(a) for a in args))
 
 
 # ---------------------------------------------------------------------------------------------
