@@ -14,8 +14,10 @@ Contract of a host (driver) at every step n, t_n = t0 + n h:
    delivers one force per cycle.  :attr:`CoupledStepper.sample` then holds the outputs at t_n.
 
 ``coupling='internal'`` instead evaluates an in-process damper and catenary at every stage of
-the integrator (the monolithic model of the paper's Simulink diagram); it exists to measure the
-sampling error against the reference solver and for order-of-convergence checks.
+the integrator (the monolithic model of the paper's Simulink diagram): the embedded runner's
+default for raising and lowering, where the damper is stiff (:mod:`panto_ros.sim.runner`), and
+the measure of the sampling error against the reference solver.  :meth:`CoupledStepper.step_substeps`
+splits one step into sub-steps (E touching the base stop).
 """
 from __future__ import annotations
 
