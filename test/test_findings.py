@@ -97,11 +97,17 @@ def test_operating_normal_force_share_case1_gt_case2_gt_case3(studies):
 
 def test_normal_share_plateau_explains_the_case1_case2_order(studies):
     """The normal share saturates for C0 >= 8 kN s/m while sigma keeps falling with C0, and a
-    shorter damper crank (less reflected damping, a mounting D-value) gives the paper's order."""
+    shorter damper crank (less reflected damping, a mounting D-value) gives the paper's order.
+
+    Issue 15 (steady-state window, compression slope F_const / v_t independent of C0): the
+    plateau spans 61.1-64.6 % (was < 3 pp with the earlier law and the transient in the window);
+    Case 1's C0 gives no better share than Case 2's."""
     sens = sorted((float(k.split('/')[1]), v['metrics']['contact_force'])
                   for k, v in studies.items() if v['group'] == 'sens_C0')
     plateau = [cf['share_normal'] for c0, cf in sens if c0 >= 8000.0]
-    assert max(plateau) - min(plateau) < 3.0
+    assert max(plateau) - min(plateau) < 4.0
+    share = {c0: cf['share_normal'] for c0, cf in sens}
+    assert share[15570.0] <= share[9500.0]
     sig = [cf['std'] for c0, cf in sens if c0 <= 15570.0]
     assert all(a > b for a, b in zip(sig, sig[1:]))
     crank = _per_case(studies, 'crank', 'contact_force', 'share_normal')
@@ -128,6 +134,31 @@ def test_operating_spectra_show_the_span_dropper_and_mode_frequencies(studies, p
                 if any(abs(p - f0) <= max(0.1 * f0, res) for p in peaks):
                     found.add(f0)
     assert found == set(expected)
+
+
+def _spread(rows, key):
+    v = [r[key] for r in rows]
+    return max(v) - min(v)
+
+
+def test_operating_shares_depend_on_F_const_where_the_readme_says(studies, params):
+    """README ("What F_const controls"): in operation the default law is viscous with slope
+    F_const / v_t, so the shares move with F_const and with v_t; with the earlier tanh_c0 law
+    (slope C0 below the knee F_const / C0) they do not while the knee lies above the operating
+    speeds (|xdot| <= 0.017 m/s); lowering (extension) barely sees either."""
+    sens = reproduce.compression_sensitivity(studies)
+    tanh = [r for r in sens['F_const'] if r['law'] == 'tanh']
+    old = [r for r in sens['F_const'] if r['law'] == 'tanh_c0']
+    assert len(tanh) == len(old) == len(reproduce.SENS_FCONST)
+    assert _spread(tanh, 'share_normal') > 2.0 and _spread(tanh, 'std') > 0.5
+    stds = [r['std'] for r in tanh]                        # sigma falls as F_const grows
+    assert all(a > b for a, b in zip(stds, stds[1:]))
+    assert _spread(sens['v_t'], 'share_normal') > 2.0
+    above = [r for r in old if r['F_const'] / params.damper.cases[2].C0 >= 0.025]
+    assert len(above) >= 3
+    assert _spread(above, 'share_normal') < 0.5 and _spread(above, 'std') < 0.1
+    t = [r['t_total'] for r in tanh]
+    assert _spread(tanh, 't_total') < 0.01 * min(t)
 
 
 # -- speeds --------------------------------------------------------------------------------------
@@ -206,8 +237,9 @@ def test_fig5_loops_have_the_a_b_c_d_e_shape(params):
     z0 = res['positions']['zone_start']
     ext = np.gradient(x) > 0
     c0, fc = params.damper.cases[2].C0, params.damper.cases[2].F_const
-    assert np.max(F[ext & (x < z0)]) <= c0 * 0.1 + 1e-6            # a-b bounded by C0 v_peak
-    assert np.max(F[ext & (x >= z0)]) > 5 * np.max(F[ext & (x < z0)])   # b-c much stiffer
+    ab = ext & (x < z0 - 0.5 * params.damper.d1)                    # before the first orifice closes
+    assert np.max(F[ab]) <= c0 * 0.1 + 1e-6                         # a-b bounded by C0 v_peak
+    assert np.max(F[ext & (x >= z0)]) > 5 * np.max(F[ab])           # b-c much stiffer
     assert F[np.argmax(x)] == pytest.approx(0.0, abs=1.0)          # c-d: zero at standstill
     fast = np.abs(np.gradient(x)) > 0.75 * np.max(np.abs(np.gradient(x)))  # beyond the knee
     comp = F[~ext & fast]

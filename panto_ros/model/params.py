@@ -154,6 +154,9 @@ class DamperParams:
     k13_ratio: float
     v_ref: float
     compression_law: str
+    compression_v_t: float
+    covering: str
+    full_ab: str
     C_lin: float
     cases: Mapping[int, DamperCase]
 
@@ -200,7 +203,7 @@ _POSITIVE = {
     'base_stop': {'k_stop'},
     'mounting': {'l'},
     'damper': {'s0', 's_a', 's1', 'ds1', 'ds2', 'D', 'd', 'd0', 'd1', 'd2', 'd3', 'd4', 'rho',
-               'Cd1', 'k13_ratio', 'v_ref', 'C_lin'},
+               'Cd1', 'k13_ratio', 'v_ref', 'C_lin', 'compression_v_t'},
     'case': {'C0', 'F_const', 'bcd_level'},
 }
 _NON_NEGATIVE = {
@@ -211,7 +214,8 @@ _NON_NEGATIVE = {
 }
 _ANGLES = {('geometry', 'beta'), ('geometry', 'alpha_min'), ('geometry', 'alpha_max'),
            ('mounting', 'gamma')}
-_STRINGS = {('damper', 'model'), ('damper', 'compression_law')}
+_STRINGS = {('damper', 'model'), ('damper', 'compression_law'), ('damper', 'covering'),
+            ('damper', 'full_ab')}
 _INTS = {('damper', 'case')}
 _GROUPS = {
     'geometry': Geometry, 'masses': Masses, 'head': Head, 'catenary': CatenaryParams,
@@ -230,7 +234,8 @@ UNITS: dict[str, dict[str, str]] = {
     'mounting': dict(l=_M, gamma=_DEG, x_d=_M, y_d=_M),
     'damper': dict(model=_ONE, case=_ONE, s0=_M, s_a=_M, s1=_M, ds1=_M, ds2=_M, D=_M, d=_M, d0=_M,
                    d1=_M, d2=_M, d3=_M, d4=_M, rho='kg/m^3', Cd1=_ONE, k13_ratio=_ONE, v_ref='m/s',
-                   compression_law=_ONE, C_lin=_NSM),
+                   compression_law=_ONE, C_lin=_NSM, compression_v_t='m/s',
+                   covering=_ONE, full_ab=_ONE),
     'case': dict(C0=_NSM, F_const='N', bcd_level=_ONE),
 }
 """The unit the model expects for each key's ``unit`` field, per group ('case': each
@@ -259,8 +264,13 @@ def _check_unit(key: str, group: str, name: str, node: Mapping[str, Any]) -> Non
                              f'expects {expected!r} (convert the value, or correct the unit)')
 
 
-COMPRESSION_LAWS = ('tanh', 'min', 'constant')
-"""Compression laws of the simplified model: smooth saturation, hard saturation, as printed."""
+COMPRESSION_LAWS = ('tanh', 'min', 'tanh_c0', 'constant')
+"""Compression laws of the simplified model: smooth / hard saturation at the transition velocity
+damper.compression_v_t, smooth saturation at F_const/C0 (the earlier law), as printed."""
+COVERINGS = ('circular', 'step')
+"""Rod-orifice covering of Eq. 42: circular-segment area over d1 of stroke, or steps as printed."""
+FULL_AB = ('eq31', 'fit')
+"""a-b law of the full model: Eq. 31 with A_6, or the least-squares fit of C0 over 0..v_ref."""
 
 
 def _leaf(key: str, node: Any) -> tuple[Any, str]:
@@ -374,6 +384,10 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
     if vals['compression_law'] not in COMPRESSION_LAWS:
         raise ParameterError('damper.compression_law', vals['compression_law'],
                              f'valid laws: {", ".join(COMPRESSION_LAWS)}')
+    if vals['covering'] not in COVERINGS:
+        raise ParameterError('damper.covering', vals['covering'], f'valid: {", ".join(COVERINGS)}')
+    if vals['full_ab'] not in FULL_AB:
+        raise ParameterError('damper.full_ab', vals['full_ab'], f'valid: {", ".join(FULL_AB)}')
     if vals['d'] >= vals['D']:
         raise ParameterError('damper.d', vals['d'], f'rod must be thinner than the bore D = {vals["D"]}')
     if vals['s1'] >= vals['s_a']:

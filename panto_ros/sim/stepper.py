@@ -14,8 +14,10 @@ Contract of a host (driver) at every step n, t_n = t0 + n h:
    delivers one force per cycle.  :attr:`CoupledStepper.sample` then holds the outputs at t_n.
 
 ``coupling='internal'`` instead evaluates an in-process damper and catenary at every stage of
-the integrator (the monolithic model of the paper's Simulink diagram); it exists to measure the
-sampling error against the reference solver and for order-of-convergence checks.
+the integrator (the monolithic model of the paper's Simulink diagram): the embedded runner's
+default for raising and lowering, where the damper is stiff (:mod:`panto_ros.sim.runner`), and
+the measure of the sampling error against the reference solver.  :meth:`CoupledStepper.step_substeps`
+splits one step into sub-steps (E touching the base stop).
 """
 from __future__ import annotations
 
@@ -147,6 +149,23 @@ class CoupledStepper:
     def sample(self) -> Sample | None:
         """Outputs at the start of the last step taken (None before the first)."""
         return Sample(*self._row) if self._row is not None else None
+
+    def step_substeps(self, damper: Any, k_c_of_t: Callable[[float], float], m: int,
+                      temperature_c: float | None = None) -> tuple:
+        """Advance one step h as ``m`` internal-coupling sub-steps of h/m (an event inside the
+        step, e.g. E touching the base stop, whose force jumps); return the row at its start.
+
+        The step count and the time grid are those of ``m = 1``: the outputs stay at t0 + n h.
+        """
+        fine = CoupledStepper(self.model, self.y, h=self.h / m, method=self.method, t0=self.t)
+        row = fine.step_internal(damper, k_c_of_t, temperature_c)
+        for _ in range(m - 1):
+            fine.step_internal(damper, k_c_of_t, temperature_c)
+        self._row = row
+        self.y = fine.y
+        self._pr = fine._pr
+        self.n += 1
+        return row
 
     def step_internal(self, damper: Any, k_c_of_t: Callable[[float], float],
                       temperature_c: float | None = None) -> tuple:
