@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     'launch': ('panto_ros.launcher', 'start the node graph as processes over DDS (sim | hil)'),
     'diagnose': ('panto_ros.analysis.diagnose', 'find what the simulation gets wrong in measured data'),
     'synth': ('panto_ros.analysis.synth', 'generate measured-like data with a hidden effect'),
+    'bag': ('panto_ros.analysis.bagtools', 'check a rosbag2 MCAP bag, or recover one after a crash'),
 }
 
 

@@ -109,6 +109,7 @@ def test_topic_table_has_the_specified_names_and_types() -> None:
         '/panto/bench/fault': 'std_msgs/msg/String',
         '/panto/bench/delay': 'std_msgs/msg/Float64',
         '/panto/estop': 'std_msgs/msg/Bool',
+        '/panto/recorder/status': 'diagnostic_msgs/msg/DiagnosticArray',
         '/clock': 'rosgraph_msgs/msg/Clock',
     }
     assert {spec.name: spec.type for spec in topics.TOPICS} == expected

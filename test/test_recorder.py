@@ -102,6 +102,7 @@ def _check_with_rosbags(bag: Path, expected: dict[str, int]) -> None:
     store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections if c.msgcount}
+        assert counts.pop(topics.RECORDER_STATUS.name, 0) >= 1  # its own 10 Hz status
         assert counts == expected
         assert {c.topic for c in reader.connections} == {s.name for s in topics.TOPICS}
         last_log = 0
@@ -115,7 +116,9 @@ def _check_with_rosbags(bag: Path, expected: dict[str, int]) -> None:
             if connection.topic == topics.DAMPER_FORCE.name:
                 assert msg.wrench.force.z == stamp.nanosec // 1_000_000 + stamp.sec * 1000
     for topic, values in stamps.items():
-        assert values == sorted(values) and len(set(values)) == len(values), topic
+        assert values == sorted(values), topic
+        # the recorder's status repeats its stamp (sim time written up to) while nothing arrives
+        assert topic == topics.RECORDER_STATUS.name or len(set(values)) == len(values), topic
 
 
 def _check_with_mcap(bag: Path, expected: dict[str, int]) -> None:
@@ -125,15 +128,22 @@ def _check_with_mcap(bag: Path, expected: dict[str, int]) -> None:
     with files[0].open('rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        assert summary is not None and summary.statistics.message_count == sum(expected.values())
+        assert summary is not None
+        last_status = None
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == topics.RECORDER_STATUS.name:
+                last_status = {kv.key: kv.value for kv in decoded.status[0].values}
             assert schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
             if channel.topic == topics.DAMPER_KINEMATICS.name:
                 assert list(decoded.name) == ['s', 'x'] and len(decoded.position) == 2
             if channel.topic == topics.SIM_STATUS.name:
                 assert decoded.status[0].message.startswith('step ')
+    n_status = counts.pop(topics.RECORDER_STATUS.name)
+    assert summary.statistics.message_count == sum(expected.values()) + n_status
     assert counts == expected
+    # the recorder's own account: nothing lost, everything up to the last 1 ms step written
+    assert last_status is not None and last_status['lost_steps'] == '0'
 
 
 def test_sigterm_closes_the_bag_with_every_message_readable(tmp_path: Path) -> None:

@@ -113,6 +113,10 @@ BENCH_DELAY = TopicSpec(
 ESTOP = TopicSpec(
     '/panto/estop', 'std_msgs/msg/Bool', 'reliable', _STATUS_RATE, 'any (operator, bridge)',
     'software e-stop request: data true = stop (the hardware e-stop is independent)')
+RECORDER_STATUS = TopicSpec(
+    '/panto/recorder/status', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', _STATUS_RATE,
+    'recorder_node', 'recording: messages written, sim time written up to (written_until_ns), '
+    'steps lost per 1 kHz topic (WARN when any)')
 CLOCK = TopicSpec(
     '/clock', 'rosgraph_msgs/msg/Clock', 'reliable', _SIM_RATE, 'sim_node (sim time)',
     'simulation time, one message per step, for use_sim_time')
@@ -121,7 +125,7 @@ CLOCK = TopicSpec(
 TOPICS: tuple[TopicSpec, ...] = (
     CATENARY_STIFFNESS, FRAMEWORK_STATE, HEAD_STATE, CONTACT_FORCE, DAMPER_KINEMATICS,
     DAMPER_FORCE, SIM_STATUS, SIM_TIMING, BENCH_STATUS, BENCH_TEMPERATURE, BENCH_FAULT,
-    BENCH_DELAY, ESTOP, CLOCK,
+    BENCH_DELAY, ESTOP, RECORDER_STATUS, CLOCK,
 )
 
 _BY_NAME = {spec.name: spec for spec in TOPICS}

@@ -8,6 +8,22 @@ format) in arrival order, with the receive time as log time.  SIGINT and SIGTERM
 recording cleanly: the bag is closed (MCAP summary and ``metadata.yaml`` written) before the
 process exits, so nothing received is lost.
 
+Crash safety: the open MCAP chunk is closed and the file flushed every
+``flush_interval_s`` (0.25 s, :data:`panto_ros.analysis.bagtools.FLUSH_INTERVAL_S`) of wall
+time, so after a SIGKILL every message older than that is in complete chunks on disk;
+``panto bag recover`` rebuilds the index and ``metadata.yaml``
+(:mod:`panto_ros.analysis.bagtools`).
+
+Losses and back-pressure: the recorder counts the steps missing from each 1 kHz topic (gaps of
+its sim-time stamps, :class:`~panto_ros.analysis.bagtools.StepGaps`) and publishes, at 10 Hz on
+``/panto/recorder/status`` (DiagnosticArray, WARN once anything is lost): ``written`` (messages),
+``written_until_ns`` (sim time up to which every step topic is written), ``lost_steps`` and
+``lost:<topic>``.  sim_node in lockstep does not run more than a bounded number of steps ahead of
+``written_until_ns`` (back-pressure, :mod:`panto_ros.nodes.recorder_link`); in realtime it
+reports ``recorder_lost_steps`` on ``/panto/sim/status``.  At the end the counts go into the
+bag's ``metadata.yaml`` (``custom_data``: ``panto_ros.lost_steps``, ``panto_ros.lost:<topic>``)
+and into the last log line.
+
 Parameters
 ----------
 topics : string_array
@@ -20,6 +36,9 @@ ready_file : string
     If set, this file is created (touched) once every subscription exists.
 queue_depth : integer
     Reader history depth per topic (KEEP_LAST); 1000 = 1 s at 1 kHz of slack for the writer.
+flush_interval_s : double
+    Close the open chunk and flush the file after this much wall time [s] (what a SIGKILL
+    loses at most, besides the reader queue); 0 = only when a chunk reaches 1 MiB.
 
 Readiness
 ---------
@@ -45,10 +64,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from panto_ros.analysis.bagtools import FLUSH_INTERVAL_S, HEADER_FIRST_TYPES, StepGaps, cdr_stamp_ns
 from panto_ros.errors import ParameterError, RecordingError
 from panto_ros.middleware import topics as topic_table
 from panto_ros.middleware.base import QOS_PROFILES as _PROFILE_QOS
-from panto_ros.middleware.base import MessageInfo, QosProfile, create_node, run_main
+from panto_ros.middleware.base import MessageInfo, QosProfile, _console_logger, create_node, run_main
+from panto_ros.nodes.common import diagnostic
 
 __all__ = ['main', 'BagRecorder', 'RecordedTopic', 'parse_topic_list', 'DEFAULT_PARAMETERS',
            'READY_MESSAGE']
@@ -62,7 +83,10 @@ DEFAULT_PARAMETERS: dict[str, Any] = {
     'bag_path': '',
     'ready_file': '',
     'queue_depth': 1000,
+    'flush_interval_s': FLUSH_INTERVAL_S,
 }
+#: Period of /panto/recorder/status [s].
+STATUS_PERIOD_S = 0.1
 
 # rosbag2's representation of an infinite duration (RMW_DURATION_INFINITE), as Jazzy writes it
 # for the offered QoS of discovered publishers.
@@ -141,6 +165,9 @@ class BagRecorder:
         Bag directory; must not exist.
     recorded : sequence of RecordedTopic
         Topics; a connection is added for each at :meth:`open`.
+    flush_interval_s : float
+        Close the open chunk and flush the file once it holds messages older than this [s]
+        (wall time; 0 = never by time).
 
     Raises
     ------
@@ -148,7 +175,8 @@ class BagRecorder:
         ``path`` exists already (never overwritten).
     """
 
-    def __init__(self, path: str | Path, recorded: Sequence[RecordedTopic]) -> None:
+    def __init__(self, path: str | Path, recorded: Sequence[RecordedTopic],
+                 flush_interval_s: float = FLUSH_INTERVAL_S) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise ParameterError('bag_path', str(self.path),
@@ -160,6 +188,12 @@ class BagRecorder:
         self._connections: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._closed = False
+        self.flush_interval_s = float(flush_interval_s)
+        self._dirty_since: float | None = None   # monotonic time of the oldest unflushed write
+        step = {s.name for s in topic_table.TOPICS if s.rate == '1 kHz'}
+        #: Gap counters of the stamped 1 kHz topics (one message per simulation step).
+        self.gaps: dict[str, StepGaps] = {t.name: StepGaps() for t in self.recorded
+                                          if t.name in step and t.type in HEADER_FIRST_TYPES}
 
     def open(self) -> None:
         """Create the bag and one connection per topic.
@@ -213,6 +247,45 @@ class BagRecorder:
                 return
             self._writer.write(self._connections[topic], log_time_ns, data)
             self.counts[topic] += 1
+            gaps = self.gaps.get(topic)
+            if gaps is not None:
+                stamp = cdr_stamp_ns(data)
+                if stamp is not None:
+                    gaps.add(stamp)
+            now = time.monotonic()
+            if self._dirty_since is None:
+                self._dirty_since = now
+            elif self.flush_interval_s > 0 and now - self._dirty_since >= self.flush_interval_s:
+                self._flush_locked()
+
+    def flush(self, force: bool = False) -> None:
+        """Close the open chunk and flush the file if it holds messages older than
+        ``flush_interval_s`` (or any, with ``force``): they survive a SIGKILL then."""
+        with self._lock:
+            if self._closed or self._dirty_since is None:
+                return
+            if force or (self.flush_interval_s > 0
+                         and time.monotonic() - self._dirty_since >= self.flush_interval_s):
+                self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        storage = getattr(self._writer, 'storage', None)
+        # rosbags' MCAP storage: close_chunk() writes the chunk and its message indexes; the
+        # BufferedWriter is then flushed to the kernel (which survives the process).
+        if storage is not None and hasattr(storage, 'close_chunk') and storage.chunk.bio.tell():
+            storage.close_chunk()
+            storage.bio.flush()
+        self._dirty_since = None
+
+    @property
+    def lost(self) -> dict[str, int]:
+        """Steps missing so far per 1 kHz topic (gaps of the stamps)."""
+        return {name: g.missing for name, g in self.gaps.items()}
+
+    def written_until_ns(self) -> int:
+        """Sim time [ns] up to which every step topic that has messages is written (-1: none)."""
+        lasts = [g.last for g in self.gaps.values() if g.last is not None]
+        return min(lasts) if lasts else -1
 
     def close(self) -> None:
         """Flush and close the bag (idempotent).
@@ -228,6 +301,11 @@ class BagRecorder:
                 return
             self._closed = True
             try:
+                lost = {name: g.missing for name, g in self.gaps.items()}
+                self._writer.set_custom_data('panto_ros.lost_steps', str(sum(lost.values())))
+                for name, n in lost.items():
+                    if n:
+                        self._writer.set_custom_data(f'panto_ros.lost:{name}', str(n))
                 self._writer.close()
             except Exception as err:
                 raise RecordingError(f'closing bag {self.path} failed: {err}') from err
@@ -279,10 +357,30 @@ def _run(args: Sequence[str] | None) -> int:
         depth = int(node.get_parameter('queue_depth'))
         if depth < 1:
             raise ParameterError('queue_depth', depth, 'must be >= 1')
+        flush_s = float(node.get_parameter('flush_interval_s'))
+        if not 0.0 <= flush_s <= 60.0:
+            raise ParameterError('flush_interval_s', flush_s, 'must be within 0..60 s')
         bag_path = str(node.get_parameter('bag_path')) or \
             time.strftime('panto_bag_%Y%m%d-%H%M%S')
-        recorder = BagRecorder(bag_path, recorded)
+        recorder = BagRecorder(bag_path, recorded, flush_interval_s=flush_s)
         recorder.open()
+        status_pub = node.create_publisher(topic_table.RECORDER_STATUS.type,
+                                           topic_table.RECORDER_STATUS.name,
+                                           qos=topic_table.RECORDER_STATUS.qos)
+
+        def on_timer() -> None:
+            recorder.flush()
+            lost = recorder.lost
+            n_lost = sum(lost.values())
+            values: dict[str, Any] = {'written': recorder.total,
+                                      'written_until_ns': recorder.written_until_ns(),
+                                      'lost_steps': n_lost}
+            values.update({f'lost:{k}': v for k, v in lost.items() if v})
+            status_pub.publish(diagnostic(
+                node, max(recorder.written_until_ns(), 0), 'panto/recorder', 1 if n_lost else 0,
+                f'lost {n_lost} step(s)' if n_lost else 'recording', values))
+
+        node.create_timer(STATUS_PERIOD_S, on_timer)
         for topic in recorded:
             def on_message(data: bytes, info: MessageInfo, _name: str = topic.name) -> None:
                 recorder.write(_name, info.received_timestamp_ns, data)
@@ -300,9 +398,18 @@ def _run(args: Sequence[str] | None) -> int:
         if recorder is not None:
             with _signals_deferred():
                 recorder.close()
-            node.logger.info(f'recorded {recorder.total} messages on '
-                             f'{sum(1 for n in recorder.counts.values() if n)} topics to '
-                             f'{recorder.path}')
+            lost = {k: v for k, v in recorder.lost.items() if v}
+            summary = (f'recorded {recorder.total} messages on '
+                       f'{sum(1 for n in recorder.counts.values() if n)} topics to '
+                       f'{recorder.path}; lost {sum(lost.values())} step(s)'
+                       + (f' ({", ".join(f"{k}: {v}" for k, v in lost.items())})' if lost else ''))
+            # After SIGINT/SIGTERM rclpy's context may be shut down already: its logger would
+            # fail to publish to /rosout ("Failed to publish log message to rosout"), so the
+            # last line goes to the console once shutdown was requested.
+            if node.ok():
+                node.logger.info(summary)
+            else:
+                _console_logger().info(f'[INFO] [{NODE_NAME}]: {summary}')
         node.shutdown()
     return 0
 
