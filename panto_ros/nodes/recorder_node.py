@@ -17,8 +17,9 @@ time, so after a SIGKILL every message older than that is in complete chunks on 
 Losses and back-pressure: the recorder counts the steps missing from each 1 kHz topic (gaps of
 its sim-time stamps, :class:`~panto_ros.analysis.bagtools.StepGaps`) and publishes, at 10 Hz on
 ``/panto/recorder/status`` (DiagnosticArray, WARN once anything is lost): ``written`` (messages),
-``written_until_ns`` (sim time up to which every step topic is written), ``lost_steps`` and
-``lost:<topic>``.  sim_node in lockstep does not run more than a bounded number of steps ahead of
+``written_until_ns`` (sim time up to which every step topic is written), ``lost_steps``,
+``lost:<topic>``, ``queue_depth`` and ``matched`` (the recorded topics with a matched
+publisher).  sim_node in lockstep does not run more than a bounded number of steps ahead of
 ``written_until_ns`` (back-pressure, :mod:`panto_ros.nodes.recorder_link`); in realtime it
 reports ``recorder_lost_steps`` on ``/panto/sim/status``.  At the end the counts go into the
 bag's ``metadata.yaml`` (``custom_data``: ``panto_ros.lost_steps``, ``panto_ros.lost:<topic>``)
@@ -39,6 +40,9 @@ queue_depth : integer
 flush_interval_s : double
     Close the open chunk and flush the file after this much wall time [s] (what a SIGKILL
     loses at most, besides the reader queue); 0 = only when a chunk reaches 1 MiB.
+fault_slow_disk_s : double
+    Fault injection: block this long [s] at every flush, as a stalling disk does (0 = off);
+    the DDS threads keep receiving and acknowledging meanwhile, so the reader queues fill.
 
 Readiness
 ---------
@@ -56,6 +60,7 @@ Usage
 from __future__ import annotations
 
 import signal
+import struct
 import sys
 import threading
 import time
@@ -84,6 +89,7 @@ DEFAULT_PARAMETERS: dict[str, Any] = {
     'ready_file': '',
     'queue_depth': 1000,
     'flush_interval_s': FLUSH_INTERVAL_S,
+    'fault_slow_disk_s': 0.0,
 }
 #: Period of /panto/recorder/status [s].
 STATUS_PERIOD_S = 0.1
@@ -189,7 +195,9 @@ class BagRecorder:
         self._lock = threading.Lock()
         self._closed = False
         self.flush_interval_s = float(flush_interval_s)
+        self.slow_disk_s = 0.0
         self._dirty_since: float | None = None   # monotonic time of the oldest unflushed write
+        self._append: Any = None                  # fast path into rosbags' MCAP chunk, if known
         step = {s.name for s in topic_table.TOPICS if s.rate == '1 kHz'}
         #: Gap counters of the stamped 1 kHz topics (one message per simulation step).
         self.gaps: dict[str, StepGaps] = {t.name: StepGaps() for t in self.recorded
@@ -229,6 +237,7 @@ class BagRecorder:
         except Exception as err:  # rosbags raises WriterError, KeyError (unknown type), OSError
             self._abort()
             raise RecordingError(f'cannot create bag {self.path}: {err}') from err
+        self._append = _fast_append(self._writer)
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message.
@@ -245,7 +254,10 @@ class BagRecorder:
         with self._lock:
             if self._closed:
                 return
-            self._writer.write(self._connections[topic], log_time_ns, data)
+            if self._append is not None:
+                self._append(self._connections[topic], log_time_ns, data)
+            else:
+                self._writer.write(self._connections[topic], log_time_ns, data)
             self.counts[topic] += 1
             gaps = self.gaps.get(topic)
             if gaps is not None:
@@ -269,6 +281,8 @@ class BagRecorder:
                 self._flush_locked()
 
     def _flush_locked(self) -> None:
+        if self.slow_disk_s > 0:
+            time.sleep(self.slow_disk_s)     # injected fault (parameter fault_slow_disk_s)
         storage = getattr(self._writer, 'storage', None)
         # rosbags' MCAP storage: close_chunk() writes the chunk and its message indexes; the
         # BufferedWriter is then flushed to the kernel (which survives the process).
@@ -325,6 +339,57 @@ class BagRecorder:
         return sum(self.counts.values())
 
 
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # MCAP Message record: opcode, length, channel, seq, 2 times
+
+
+def _fast_append(writer: Any) -> Any:
+    """A faster ``writer.write`` for rosbags' MCAP storage (None if its layout is not the known
+    one, e.g. another rosbags version: then the public ``Writer.write`` is used).
+
+    ``Writer.write`` checks ``connection in self.connections`` (dataclass comparisons, O(topics))
+    and writes each record field by field: 60 us per message on this loaded host.  This writes the
+    same Message record (MCAP spec: opcode 0x05, length, channel_id u16, sequence u32, log_time
+    u64, publish_time u64, data) with one ``struct`` call into the same pending chunk, and keeps
+    the same statistics and chunk index that ``close_chunk``/``close`` write out; test_recorder
+    reads the result with mcap's indexed reader and rosbags' Reader.
+    """
+    storage = getattr(writer, 'storage', None)
+    chunk = getattr(storage, 'chunk', None)
+    needed = ('message_start_time', 'message_end_time', 'channel_stats', 'close_chunk')
+    if (chunk is None or not all(hasattr(storage, a) for a in needed)
+            or not all(hasattr(chunk, a) for a in ('bio', 'msgs', 'message_start_time'))
+            or not hasattr(writer, 'counts') or getattr(writer, 'compression_mode', None) is None
+            or writer.compression_mode.name != 'NONE'):
+        return None
+    head = _MESSAGE_HEAD
+
+    def append(connection: Any, timestamp: int, data: bytes | memoryview) -> None:
+        st = storage
+        if timestamp < st.message_start_time:
+            st.message_start_time = timestamp
+        if timestamp > st.message_end_time:
+            st.message_end_time = timestamp
+        st.channel_stats[connection.id] += 1
+        ch = st.chunk
+        if timestamp < ch.message_start_time:
+            ch.message_start_time = timestamp
+        if timestamp > ch.message_end_time:
+            ch.message_end_time = timestamp
+        bio = ch.bio
+        ch.msgs[connection.id].append((timestamp, bio.tell()))
+        bio.write(head.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
+        bio.write(data)
+        writer.counts[connection.id] += 1
+        if timestamp < writer.min_timestamp:
+            writer.min_timestamp = timestamp
+        if timestamp > writer.max_timestamp:
+            writer.max_timestamp = timestamp
+        if bio.tell() > 2**20:
+            st.close_chunk()
+
+    return append
+
+
 @contextmanager
 def _signals_deferred() -> Iterator[None]:
     """Ignore SIGINT/SIGTERM while the bag is finalised (main thread only)."""
@@ -363,6 +428,9 @@ def _run(args: Sequence[str] | None) -> int:
         bag_path = str(node.get_parameter('bag_path')) or \
             time.strftime('panto_bag_%Y%m%d-%H%M%S')
         recorder = BagRecorder(bag_path, recorded, flush_interval_s=flush_s)
+        recorder.slow_disk_s = float(node.get_parameter('fault_slow_disk_s'))
+        if not 0.0 <= recorder.slow_disk_s <= 10.0:
+            raise ParameterError('fault_slow_disk_s', recorder.slow_disk_s, 'must be within 0..10 s')
         recorder.open()
         status_pub = node.create_publisher(topic_table.RECORDER_STATUS.type,
                                            topic_table.RECORDER_STATUS.name,
@@ -372,20 +440,23 @@ def _run(args: Sequence[str] | None) -> int:
             recorder.flush()
             lost = recorder.lost
             n_lost = sum(lost.values())
-            values: dict[str, Any] = {'written': recorder.total,
+            values: dict[str, Any] = {'written': recorder.total, 'queue_depth': depth,
                                       'written_until_ns': recorder.written_until_ns(),
                                       'lost_steps': n_lost}
+            values['matched'] = ','.join(name for name, sub in subs.items()
+                                         if sub.matched_count() > 0)
             values.update({f'lost:{k}': v for k, v in lost.items() if v})
             status_pub.publish(diagnostic(
                 node, max(recorder.written_until_ns(), 0), 'panto/recorder', 1 if n_lost else 0,
                 f'lost {n_lost} step(s)' if n_lost else 'recording', values))
 
         node.create_timer(STATUS_PERIOD_S, on_timer)
+        subs: dict[str, Any] = {}
         for topic in recorded:
             def on_message(data: bytes, info: MessageInfo, _name: str = topic.name) -> None:
                 recorder.write(_name, info.received_timestamp_ns, data)
 
-            node.create_subscription(topic.type, topic.name, on_message,
+            subs[topic.name] = node.create_subscription(topic.type, topic.name, on_message,
                                      qos=_subscription_qos(topic.qos, depth), raw=True,
                                      with_info=True)
         ready_file = str(node.get_parameter('ready_file'))

@@ -40,6 +40,7 @@ from panto_ros.errors import ModelError, ParameterError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
 from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, joint_state, model_params,
                                     speed_or_none, stamp_ns, wrench_z)
+from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
 from panto_ros.sim.scenarios import build
 from panto_ros.sim.stepper import CoupledStepper
@@ -59,7 +60,7 @@ PARAMETERS.update({
                                    # measured worse: more halts of the vCPU, more steal)
     'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
     'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
-    'wait_for_subscribers': 0,     # also wait until the contact-force topic has N readers (recorder)
+    'wait_for_subscribers': 0,     # N recorders: matched on every topic first (nodes/recorder_link.py)
     'publish_clock': True,         # sim_node owns sim time
     'timing_log': '',              # realtime: write timing samples as JSON here at exit
     'exit_when_done': True,        # leave after `duration`
@@ -207,7 +208,7 @@ def _run(node: Any) -> int:
             node, stamp_ns(stepper.t), 'panto/sim', level, msg,
             {'state': status['state'], 'mode': mode, 'scenario': setup.scenario.name,
              'case': params.damper.case, 'step': stepper.n, 't': stepper.t,
-             'fault_t': status['fault_t']}))
+             'fault_t': status['fault_t'], **recorder.status_values()}))
 
     def enter_safe_state(reason: str) -> None:
         if status['state'] == SimState.SAFE:
@@ -218,12 +219,13 @@ def _run(node: Any) -> int:
         publish_status()
 
     # -- start-up: wait for the damper, the catenary and (optionally) the recorder -----------
-    n_readers = int(node.get_parameter('wait_for_subscribers'))
+    # the recorder (wait_for_subscribers = N): matched on every topic; back-pressure, losses
+    recorder = RecorderLink(node, int(node.get_parameter('wait_for_subscribers')))
 
     def peers_ready() -> bool:
         return (pubs[topics.DAMPER_KINEMATICS.name].matched_count() >= 1
                 and (not publish_clock or pubs[topics.CLOCK.name].matched_count() >= 1)
-                and pubs[topics.CONTACT_FORCE.name].matched_count() >= n_readers)
+                and recorder.ready(pubs, publish_clock))
 
     if not node.wait_for(peers_ready, float(node.get_parameter('start_timeout_s'))):
         raise ModelError('start-up: no damper/catenary (or recorder) matched within start_timeout_s')
@@ -235,7 +237,7 @@ def _run(node: Any) -> int:
     if mode == 'lockstep':
         status_timer = node.create_timer(STATUS_PERIOD_S, publish_status)
         _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
-                  publish_outputs, enter_safe_state, status)
+                  publish_outputs, enter_safe_state, status, recorder, h)
     else:
         # the loop thread publishes status itself while it runs: no Python work in the main
         # thread competes with it for the GIL (see _realtime)
@@ -254,9 +256,13 @@ def _run(node: Any) -> int:
         hold.cancel()
         status_timer.cancel()
         return 3
+    if mode == 'lockstep':       # the recorder has every step before sim_node leaves
+        recorder.wait_caught_up(node, latest['request_ns'], h, lead_steps=0)
     status['state'] = SimState.DONE
     publish_status()
-    node.logger.info(f'sim_node done: {stepper.n} steps, t = {stepper.t:.3f} s')
+    lost = recorder.status_values().get('recorder_lost_steps')
+    node.logger.info(f'sim_node done: {stepper.n} steps, t = {stepper.t:.3f} s'
+                     + (f'; recorder lost {lost} step(s)' if lost is not None else ''))
     # let reliable writers deliver the last samples before the process leaves
     for pub in pubs.values():
         pub.wait_for_acked(2.0)
@@ -267,7 +273,7 @@ def _run(node: Any) -> int:
 
 
 def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_request,
-              publish_outputs, enter_safe_state, status) -> None:
+              publish_outputs, enter_safe_state, status, recorder, h) -> None:
     timeout = float(node.get_parameter('lockstep_timeout_s'))
     resend = float(node.get_parameter('resend_s'))
     n = 0
@@ -306,6 +312,10 @@ def _lockstep(node, stepper, n_steps, forces, stiffness, latest, lock, publish_r
                 for key in [k for k in d if k <= t_ns]:
                     del d[key]
         t_ns = stamp_ns(stepper.t)
+        stalled = recorder.wait_caught_up(node, t_ns, h)    # back-pressure of the recorder
+        if stalled:
+            enter_safe_state(stalled)
+            return
         if n < n_steps:
             publish_request(stepper.t)
         t_req = t_last = time.perf_counter()
