@@ -202,3 +202,134 @@ def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path)
     assert report.custom_data.get('panto_ros.lost_steps') == '0'
     assert 'recorder lost 0 step(s)' in _read(tmp_path / 'sim.log')
     assert 'lost 0 step(s)' in _read(tmp_path / 'rec.log')
+
+
+@pytest.mark.slow
+def test_realtime_losses_are_counted_and_reported(tmp_path: Path) -> None:
+    """Realtime does not wait for the recorder: with the same stalling recorder steps are lost,
+    and the count the recorder reports (log, metadata.yaml) equals the steps missing from the
+    bag as read by rosbags; sim_node's status and last log line carry it too."""
+    bag, ready = tmp_path / 'bag', tmp_path / 'ready'
+    procs: list[subprocess.Popen] = []
+    try:
+        rec = _start_node('panto_ros.nodes.recorder_node', f'bag_path:={bag}',
+                          f'ready_file:={ready}', 'fault_slow_disk_s:=0.5', 'queue_depth:=50',
+                          log=tmp_path / 'rec.log')
+        procs.append(rec)
+        assert helpers.wait_until(ready.exists, 60.0), _read(tmp_path / 'rec.log')
+        procs.append(_start_node('panto_ros.nodes.catenary_node', log=tmp_path / 'cat.log'))
+        procs.append(_start_node('panto_ros.nodes.damper_node', log=tmp_path / 'damper.log'))
+        sim = _start_node('panto_ros.nodes.sim_node', 'duration:=1.5', 'mode:=realtime',
+                          'realtime_timeout_s:=0.5', 'wait_for_subscribers:=1',
+                          log=tmp_path / 'sim.log')
+        assert sim.wait(240) == 0, _read(tmp_path / 'sim.log')
+        time.sleep(1.0)
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert rec.returncode == 0, _read(tmp_path / 'rec.log')
+    got = _stamps_by_topic(bag)
+    stamps = sorted({s for s, _ in got[topics.CONTACT_FORCE.name]})
+    truth = (stamps[-1] - stamps[0]) // 1_000_000 + 1 - len(stamps)   # holes inside the span
+    assert truth > 0, 'the stalling recorder should have lost steps'
+    report = bagtools.check_bag(bag)
+    assert report.topics[topics.CONTACT_FORCE.name]['missing_steps'] == truth
+    assert report.custom_data[f'panto_ros.lost:{topics.CONTACT_FORCE.name}'] == str(truth)
+    assert f'{topics.CONTACT_FORCE.name}: {truth}' in _read(tmp_path / 'rec.log')
+    statuses = [m for _, m in got[topics.SIM_STATUS.name]]
+    reported = [int(kv.value) for m in statuses for kv in m.status[0].values
+                if kv.key == 'recorder_lost_steps']
+    assert reported and max(reported) > 0
+    assert 'recorder lost' in _read(tmp_path / 'sim.log')
+
+
+# -- bags that start late, have gaps or lack topics: read with their true sim-time stamps ------
+def _panto_bag(path: Path, head_steps, force_steps, h: float = 1e-3) -> Path:
+    """A bag of /panto/head/state and /panto/contact/force at the given step indices (sim time
+    k * h); y_h(t) = 1.7 + 0.01 sin(2 pi t), F_c(t) = 70 + 10 cos(2 pi t)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    JS, WS = STORE.types['sensor_msgs/msg/JointState'], STORE.types['geometry_msgs/msg/WrenchStamped']
+    H, Time = STORE.types['std_msgs/msg/Header'], STORE.types['builtin_interfaces/msg/Time']
+    W, V3 = STORE.types['geometry_msgs/msg/Wrench'], STORE.types['geometry_msgs/msg/Vector3']
+
+    def hdr(k):
+        ns = int(round(k * h * 1e9))
+        return H(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='')
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ch = w.add_connection(topics.HEAD_STATE.name, JS.__msgtype__, typestore=STORE)
+        cf = w.add_connection(topics.CONTACT_FORCE.name, WS.__msgtype__, typestore=STORE)
+        for k in sorted(set(head_steps) | set(force_steps)):
+            t = k * h
+            if k in head_steps:
+                m = JS(header=hdr(k), name=['y_h'], position=np.array([1.7 + 0.01 * math.sin(2 * math.pi * t)]),
+                       velocity=np.array([0.0]), effort=np.array([0.0]))
+                w.write(ch, 10**9 + k, STORE.serialize_cdr(m, JS.__msgtype__))
+            if k in force_steps:
+                f = WS(header=hdr(k), wrench=W(force=V3(x=0.0, y=0.0, z=70.0 + 10.0 * math.cos(2 * math.pi * t)),
+                                                torque=V3(x=0.0, y=0.0, z=0.0)))
+                w.write(cf, 10**9 + k, STORE.serialize_cdr(f, WS.__msgtype__))
+    return path
+
+
+def test_late_bag_keeps_its_sim_time_and_says_what_is_missing(tmp_path: Path, caplog) -> None:
+    from panto_ros.analysis.recording import read_pantograph_runs
+    steps = set(range(0, 3000))
+    late_force = set(range(40, 3000))                     # a recorder that joined 40 ms late
+    bag = _panto_bag(tmp_path / 'late', steps, late_force)
+    with caplog.at_level('WARNING'):
+        run = read_pantograph_runs(bag, scenario='operating', speed_kmh=200.0)[0]
+    # true sim time: the first sample is t = 0.040 s, not 0; values aligned to their stamps
+    assert run['t'][0] == pytest.approx(0.040, abs=1e-12) and run['t'].size == 2960
+    np.testing.assert_allclose(run['contact_force'], 70.0 + 10.0 * np.cos(2 * np.pi * run['t']),
+                               atol=1e-9)
+    np.testing.assert_allclose(run['collector_height'],
+                               1.7 + 0.01 * np.sin(2 * np.pi * run['t']), atol=1e-12)
+    assert any('contact force starts at t = 0.04 s' in n for n in run['notes']), run['notes']
+    assert any('common 0.04-2.999 s' in n for n in run['notes']), run['notes']
+    assert 'contact force starts at t = 0.04 s' in caplog.text      # what panto diagnose prints
+    report = bagtools.check_bag(bag)
+    assert report.late_topics == {topics.CONTACT_FORCE.name: pytest.approx(0.040, abs=1e-9)}
+    # a bag that starts late as a whole is not shifted to t = 0 either
+    whole = _panto_bag(tmp_path / 'whole', set(range(250, 3000)), set(range(250, 3000)))
+    run = read_pantograph_runs(whole, scenario='operating', speed_kmh=200.0)[0]
+    assert run['t'][0] == pytest.approx(0.250, abs=1e-12)
+    assert any('starts at t = 0.25 s' in n for n in run['notes'])
+
+
+def test_gaps_and_missing_topics_are_named(tmp_path: Path, caplog) -> None:
+    from panto_ros.analysis.diagnose_pantograph import validate_runs
+    from panto_ros.analysis.recording import read_pantograph_runs
+    holes = set(range(1000, 1030))                         # 30 steps lost inside the run
+    steps = set(range(0, 3000)) - holes
+    run = read_pantograph_runs(_panto_bag(tmp_path / 'gaps', steps, steps), scenario='raising')[0]
+    assert any('collector height has 1 gap(s), 30 sample(s) missing' in n for n in run['notes']), \
+        run['notes']
+    report = bagtools.check_bag(tmp_path / 'gaps')
+    assert report.topics[topics.HEAD_STATE.name]['missing_steps'] == 30
+    assert report.topics[topics.HEAD_STATE.name]['largest_gap_s'] == pytest.approx(0.031)
+    with pytest.raises(DataError, match=r'sampling gap of 0\.031 s at t = 0\.999'):
+        validate_runs([run])                               # panto diagnose refuses, naming it
+    with caplog.at_level('WARNING'):
+        only_head = read_pantograph_runs(_panto_bag(tmp_path / 'nohead', set(range(3000)), set()),
+                                         scenario='raising')[0]
+    assert only_head['contact_force'] is None
+    assert f'topic {topics.CONTACT_FORCE.name} has no message' in caplog.text
+    report = bagtools.check_bag(tmp_path / 'nohead', expected=[topics.CONTACT_FORCE.name])
+    assert report.missing_topics == [topics.CONTACT_FORCE.name] and not report.complete
+
+
+def test_folder_without_runs_yaml_says_what_is_missing(tmp_path: Path) -> None:
+    from panto_ros.analysis.recording import read_pantograph_runs
+    (tmp_path / 'a.csv').write_text('t,contact_force\n0,70\n')
+    with pytest.raises(DataError, match=r'no runs\.yaml in this folder .*found a\.csv.*'
+                                         r'kind: panto_ros/pantograph_runs'):
+        read_pantograph_runs(tmp_path)
+    with pytest.raises(DataError, match='needs its scenario: --scenario'):
+        read_pantograph_runs(tmp_path / 'a.csv')

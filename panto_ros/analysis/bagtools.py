@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 
 from panto_ros.errors import DataError, RecordingError
 
-__all__ = ['FLUSH_INTERVAL_S', 'HEADER_FIRST_TYPES', 'StepGaps', 'cdr_stamp_ns', 'check_bag',
+__all__ = ['FLUSH_INTERVAL_S', 'HEADER_FIRST_TYPES', 'StepGaps', 'cdr_stamp_ns', 'check_bag', 'bag_custom_data',
            'recover_bag', 'BagReport', 'step_topics', 'add_arguments', 'main']
 
 FLUSH_INTERVAL_S = 0.25
@@ -290,7 +290,8 @@ class BagReport:
                 'read_error': self.read_error, 'warnings': self.warnings()}
 
 
-def _custom_data(bag: Path) -> dict[str, str]:
+def bag_custom_data(bag: Path) -> dict[str, str]:
+    """``custom_data`` of a bag's metadata.yaml ({} without one)."""
     meta = bag / 'metadata.yaml' if bag.is_dir() else None
     if meta is None or not meta.is_file():
         return {}
@@ -370,7 +371,7 @@ def check_bag(path: str | os.PathLike[str], expected: Sequence[str] | None = Non
         late = {t: (v - t0) * 1e-9 for t, v in sorted(step_firsts.items())
                 if (v - t0) * 1e-9 > late_tolerance_s}
     missing = [t for t in (expected or ()) if counts[t] == 0]
-    return BagReport(str(bag), not problem, problem, topics, missing, late, _custom_data(bag),
+    return BagReport(str(bag), not problem, problem, topics, missing, late, bag_custom_data(bag),
                      '; '.join(errors))
 
 

@@ -15,7 +15,13 @@ Two formats, two levels:
   ``/panto/damper/force`` (WrenchStamped, ``wrench.force.z`` [N]), ``/panto/bench/temperature``
   (Temperature [degC]), ``/panto/contact/force`` (WrenchStamped) and ``/panto/head/state``
   (JointState ['y_h']).  Time is ``header.stamp``; the force and temperature are aligned to the
-  kinematics samples (exactly when the stamps agree, else by linear interpolation).
+  kinematics samples (exactly when the stamps agree, else by linear interpolation).  Pantograph
+  runs keep their true sim-time stamps (t = 0 is the scenario's command), so a bag that starts
+  late stays aligned with the simulation; a bag whose stamps are wall-clock times (> 10^6 s)
+  is counted from its first sample, with a note.  What a bag lacks -- a topic without messages,
+  a late start, gaps inside a topic, the two topics covering different spans (only the common
+  span is used, never extrapolated), steps the recorder reported lost -- goes into the run's
+  ``notes`` and is logged as a warning (``panto diagnose`` prints it).
 
 Validation (:func:`validate_damper`) refuses, with a :class:`~panto_ros.errors.DataError` that
 names the column and the problem: a missing column, NaN/inf values, non-increasing time, a
@@ -36,15 +42,21 @@ Usage
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import os
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from panto_ros.errors import DataError, RecordingError
+
+_log = logging.getLogger(__name__)
+SIM_TIME_LIMIT = 1e6
+"""Stamps below this [s] are sim time (from the scenario's start); above, wall-clock time."""
 
 __all__ = ['DamperRecording', 'read_damper_recording', 'damper_recording', 'validate_damper',
            'read_csv_columns', 'write_damper_csv', 'read_bag_messages', 'read_pantograph_runs',
@@ -616,28 +628,86 @@ def _pantograph_csv(path: str) -> dict[str, Any]:
     return run
 
 
+def _unique_sorted(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Samples in stamp order, one per stamp (a re-sent sample repeats its stamp)."""
+    order = np.argsort(t, kind='stable')
+    t, y = t[order], y[order]
+    keep = np.concatenate(([True], np.diff(t) > 0.0)) if t.size else np.zeros(0, bool)
+    return t[keep], y[keep]
+
+
+def _time_notes(what: str, t: np.ndarray, notes: list[str]) -> None:
+    """Notes on a late start (sim time) and on gaps of one topic's stamps."""
+    if t.size < 3:
+        return
+    dt = np.diff(t)
+    h = float(np.median(dt))
+    if t[0] < SIM_TIME_LIMIT and t[0] > 1.5 * h:
+        notes.append(f'{what} starts at t = {t[0]:.4g} s sim time: the bag holds no sample of '
+                     f'the first {t[0]:.4g} s (about {int(round(t[0] / h))} samples; the recorder '
+                     'started late?)')
+    gaps = dt > 1.5 * h
+    if gaps.any():
+        k = int(np.argmax(dt))
+        notes.append(f'{what} has {int(gaps.sum())} gap(s), {int(round(float(np.sum(dt[gaps])) / h)) - int(gaps.sum())} '
+                     f'sample(s) missing in all; the largest {dt[k]:.4g} s at t = {t[k]:.6g} s')
+
+
 def _pantograph_bag(path: str, allow_partial: bool) -> dict[str, Any]:
+    from panto_ros.analysis.bagtools import bag_custom_data
     from panto_ros.middleware import topics as tp
     names = [tp.CONTACT_FORCE.name, tp.HEAD_STATE.name]
     msgs, notes = read_bag_messages(path, names, allow_partial=allow_partial)
     cf, hs = msgs[names[0]], msgs[names[1]]
     if not cf and not hs:
-        raise DataError(f'bag {path!r}: missing topics {names[0]} and {names[1]}')
+        raise DataError(f'bag {path!r}: missing topics {names[0]} and {names[1]} (neither the '
+                        'contact force nor the collector height was recorded)')
+    where = f'bag {path!r}'
     run: dict[str, Any] = {'source': path, 'notes': notes, 'contact_force': None,
                            'collector_height': None}
-    if hs:
-        t = np.array([_stamp(m) for m in hs])
-        iy = list(hs[0].name).index('y_h') if 'y_h' in list(hs[0].name) else 0
-        y = np.array([float(m.position[iy]) for m in hs])
-        run['collector_height'] = y
-        if cf:
-            run['contact_force'] = _align(t, np.array([_stamp(m) for m in cf]),
-                                          np.array([float(m.wrench.force.z) for m in cf]),
-                                          'contact force', f'bag {path!r}', notes)
+    series = {}
+    if cf:
+        series['contact force'] = _unique_sorted(np.array([_stamp(m) for m in cf]),
+                                                 np.array([float(m.wrench.force.z) for m in cf]))
     else:
-        t = np.array([_stamp(m) for m in cf])
-        run['contact_force'] = np.array([float(m.wrench.force.z) for m in cf])
-    run['t'] = t - t[0]
+        notes.append(f'topic {names[0]} has no message: no contact force (collector height only)')
+    if hs:
+        iy = list(hs[0].name).index('y_h') if 'y_h' in list(hs[0].name) else 0
+        series['collector height'] = _unique_sorted(np.array([_stamp(m) for m in hs]),
+                                                    np.array([float(m.position[iy]) for m in hs]))
+    else:
+        notes.append(f'topic {names[1]} has no message: no collector height (contact force only)')
+    for what, (ts, _) in series.items():
+        _time_notes(what, ts, notes)
+    # the time base: the head's stamps (else the force's), cut to the span every topic covers
+    t, y = series.get('collector height', series.get('contact force'))
+    lo = max(ts[0] for ts, _ in series.values())
+    hi = min(ts[-1] for ts, _ in series.values())
+    if hi <= lo:
+        raise DataError(f'{where}: the contact force and the collector height cover disjoint '
+                        'time spans')
+    keep = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+    if not keep.all():
+        notes.append(f'topics cover different spans: only the common {lo:.4g}-{hi:.4g} s is used '
+                     f'({int((~keep).sum())} sample(s) outside it dropped)')
+    t = t[keep]
+    if 'collector height' in series:
+        run['collector_height'] = y[keep]
+        if 'contact force' in series:
+            run['contact_force'] = _align(t, *series['contact force'], 'contact force', where,
+                                          notes)
+    else:
+        run['contact_force'] = y[keep]
+    if t[0] >= SIM_TIME_LIMIT:
+        notes.append(f'stamps are wall-clock times ({t[0]:.6g} s), not sim time: t is counted '
+                     'from the first sample, which need not be the scenario command')
+        t = t - t[0]
+    run['t'] = t
+    lost = bag_custom_data(Path(path)).get('panto_ros.lost_steps', '0')
+    if lost not in ('0', ''):
+        notes.append(f'the recorder reported {lost} step(s) lost while recording')
+    for note in notes:
+        _log.warning(f'{where}: {note}')
     return run
 
 
@@ -696,8 +766,17 @@ def read_pantograph_runs(path: str | os.PathLike[str], scenario: str | None = No
                 run['speed_kmh'] = float(e['speed_kmh'])
             out.append(run)
         return out
+    if os.path.isdir(path) and not is_bag(path):
+        found = sorted(os.listdir(path))
+        listing = ', '.join(found[:6]) + (', ...' if len(found) > 6 else '') or 'nothing'
+        raise DataError(f'{path!r}: no runs.yaml in this folder (and it is not a rosbag2 bag: no '
+                        f'metadata.yaml or .mcap/.db3 file); found {listing}.  Pantograph runs '
+                        f'need a runs.yaml index (kind: {RUNS_FILE_KIND}, runs: [{{file, '
+                        'scenario, speed_kmh}]}, as panto synth --level pantograph writes), or '
+                        'give one CSV or bag with --scenario')
     if scenario is None:
-        raise DataError(f'{path!r}: a single run needs its scenario (raising, operating, lowering)')
+        raise DataError(f'{path!r}: a single run (one CSV or bag, no runs.yaml) needs its '
+                        'scenario: --scenario raising | operating | lowering')
     run = _pantograph_bag(path, allow_partial) if is_bag(path) else _pantograph_csv(path)
     run['scenario'] = scenario
     if speed_kmh is not None:
