@@ -194,3 +194,21 @@ def test_topic_list_refuses_an_unknown_topic_without_type() -> None:
 def test_bag_recorder_refuses_an_existing_path(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match='bag_path'):
         recorder_node.BagRecorder(tmp_path, recorder_node.parse_topic_list(['/clock']))
+
+
+def test_step_gaps_count_missing_steps_duplicates_and_backwards_stamps() -> None:
+    from panto_ros.analysis.bagtools import StepGaps, cdr_stamp_ns
+    h = 1_000_000
+    steps = [k for k in range(1, 1001) if not (100 <= k < 130 or k == 500)]
+    gaps = StepGaps()
+    for k in steps[:5] + [steps[4]] + steps[5:] + [3]:   # one re-sent stamp, one going back
+        gaps.add(k * h)
+    assert gaps.missing == 31 and gaps.duplicates == 1 and gaps.backwards == 1
+    assert gaps.step_ns == h and gaps.largest_gap_s == pytest.approx(0.031)
+    assert gaps.first == h and gaps.last == 1000 * h
+    # the stamp parser against rosbags' serializer (both byte orders it may meet: LE here)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    Clock, Time = store.types['rosgraph_msgs/msg/Clock'], store.types['builtin_interfaces/msg/Time']
+    raw = store.serialize_cdr(Clock(clock=Time(sec=7, nanosec=123456789)), 'rosgraph_msgs/msg/Clock')
+    assert cdr_stamp_ns(raw) == 7_123_456_789
+    assert cdr_stamp_ns(b'\x00\x01\x00\x00') is None
