@@ -286,9 +286,12 @@ class BagRecorder:
         storage = getattr(self._writer, 'storage', None)
         # rosbags' MCAP storage: close_chunk() writes the chunk and its message indexes; the
         # BufferedWriter is then flushed to the kernel (which survives the process).
-        if storage is not None and hasattr(storage, 'close_chunk') and storage.chunk.bio.tell():
+        # (another rosbags layout: no time-based flush, chunks close at 1 MiB as rosbags does)
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is not None and hasattr(storage, 'close_chunk') and chunk.bio.tell():
             storage.close_chunk()
-            storage.bio.flush()
+            if hasattr(storage, 'bio'):
+                storage.bio.flush()
         self._dirty_since = None
 
     @property
