@@ -3,14 +3,15 @@ losses reported in realtime.
 
 recorder_node publishes ``/panto/recorder/status`` at 10 Hz (:mod:`panto_ros.nodes.recorder_node`):
 ``written_until_ns`` (sim time up to which every 1 kHz topic is written to the bag),
-``lost_steps`` (steps missing from its 1 kHz topics) and ``matched`` (its topics with a matched
-publisher).  With it:
+``lost_steps`` (steps missing from its 1 kHz topics) and ``unmatched`` (the topics it records
+that have no matched publisher yet).  With it:
 
 * **readiness** -- sim_node starts stepping only when each of its own publishers has the
   recorder matched (``wait_for_subscribers`` readers beyond the graph's own: damper on the
   kinematics, catenary on ``/clock``) and, if the recorder publishes a status, when the
-  recorder reports the topics sim_node subscribes to (damper force, catenary stiffness) as
-  matched.  A recorder without a status (``ros2 bag record``) is waited for through sim_node's
+  recorder reports every sim_node topic and the topics sim_node subscribes to (damper force,
+  catenary stiffness) as matched on its side too (a writer sees a reader before the reader has
+  matched the writer, and samples written in between are lost to it).  A recorder without a status (``ros2 bag record``) is waited for through sim_node's
   own publishers only, plus :data:`STATUS_WAIT_S`.
 * **back-pressure (lockstep)** -- a step is not requested while it is more than
   :data:`MAX_LEAD_STEPS` (at most half the recorder's ``queue_depth``, which it reports) ahead
@@ -35,7 +36,7 @@ MAX_LEAD_STEPS = 500
 default reader depth of 1000."""
 STALL_TIMEOUT_S = 5.0
 """Wall time [s] without recorder progress, while sim_node waits for it, before the safe state."""
-STATUS_WAIT_S = 1.0
+STATUS_WAIT_S = 3.0
 """Wall time [s] to wait for a first recorder status once sim_node's publishers have the
 recorder matched (a recorder without one, e.g. ``ros2 bag record``, then goes without
 back-pressure)."""
@@ -61,7 +62,7 @@ class RecorderLink:
         self.seen = False
         self.written_until_ns = -1
         self.lost_steps = 0
-        self.matched: set[str] = set()
+        self.unmatched: set[str] = set()
         self.queue_depth = 2 * MAX_LEAD_STEPS
         self._progress_wall = time.monotonic()
         self._pubs_ok_since: float | None = None
@@ -77,7 +78,7 @@ class RecorderLink:
             self.queue_depth = int(values.get('queue_depth', 2 * MAX_LEAD_STEPS))
         except ValueError:
             return
-        self.matched = set(filter(None, values.get('matched', '').split(',')))
+        self.unmatched = set(filter(None, values.get('unmatched', '').split(',')))
         if until != self.written_until_ns:
             self.written_until_ns = until
             self._progress_wall = time.monotonic()
@@ -95,8 +96,9 @@ class RecorderLink:
             return False
         if self._pubs_ok_since is None:
             self._pubs_ok_since = time.monotonic()
-        if self.seen:
-            return all(t in self.matched for t in _INPUTS)
+        if self.seen:   # the recorder's own (reader-side) view: discovery is asymmetric
+            wanted = {*_INPUTS, *(n for n in pubs if n != topics.CLOCK.name or publish_clock)}
+            return not wanted & self.unmatched
         return time.monotonic() - self._pubs_ok_since > STATUS_WAIT_S
 
     def wait_caught_up(self, node: Any, t_ns: int, h: float, lead_steps: int = MAX_LEAD_STEPS) -> str:

@@ -18,8 +18,8 @@ Losses and back-pressure: the recorder counts the steps missing from each 1 kHz 
 its sim-time stamps, :class:`~panto_ros.analysis.bagtools.StepGaps`) and publishes, at 10 Hz on
 ``/panto/recorder/status`` (DiagnosticArray, WARN once anything is lost): ``written`` (messages),
 ``written_until_ns`` (sim time up to which every step topic is written), ``lost_steps``,
-``lost:<topic>``, ``queue_depth`` and ``matched`` (the recorded topics with a matched
-publisher).  sim_node in lockstep does not run more than a bounded number of steps ahead of
+``lost:<topic>``, ``queue_depth`` and ``unmatched`` (the recorded topics without a matched
+publisher yet).  sim_node in lockstep does not run more than a bounded number of steps ahead of
 ``written_until_ns`` (back-pressure, :mod:`panto_ros.nodes.recorder_link`); in realtime it
 reports ``recorder_lost_steps`` on ``/panto/sim/status``.  At the end the counts go into the
 bag's ``metadata.yaml`` (``custom_data``: ``panto_ros.lost_steps``, ``panto_ros.lost:<topic>``)
@@ -446,8 +446,8 @@ def _run(args: Sequence[str] | None) -> int:
             values: dict[str, Any] = {'written': recorder.total, 'queue_depth': depth,
                                       'written_until_ns': recorder.written_until_ns(),
                                       'lost_steps': n_lost}
-            values['matched'] = ','.join(name for name, sub in subs.items()
-                                         if sub.matched_count() > 0)
+            values['unmatched'] = ','.join(name for name, sub in subs.items()
+                                           if sub.matched_count() == 0)
             values.update({f'lost:{k}': v for k, v in lost.items() if v})
             status_pub.publish(diagnostic(
                 node, max(recorder.written_until_ns(), 0), 'panto/recorder', 1 if n_lost else 0,
