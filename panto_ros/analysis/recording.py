@@ -492,7 +492,9 @@ def read_bag_messages(path: str | os.PathLike[str], topics: Sequence[str],
     what = (f'could read {sum(len(v) for v in out.values())} message(s){span} ({counts})'
             if stamps else 'no message could be read')
     msg = (f'bag {storage!r} is truncated or corrupt ({type(first_error).__name__}: {first_error}'
-           + (f'; stopped at: {recovered_error}' if recovered_error else '') + f'); {what}')
+           + (f'; stopped at: {recovered_error}' if recovered_error else '') + f'); {what}'
+           + ('; panto bag recover rebuilds an indexed bag from it' if storage.endswith('.mcap')
+              else ''))
     if allow_partial and stamps:
         notes.append(msg)
         return out, notes
