@@ -7,7 +7,6 @@ indexed reader and rosbags' ``Reader`` (independent of the recorder's writer and
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
@@ -160,15 +159,17 @@ def _read(path: Path) -> str:
 def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path) -> None:
     """Both cores busy, the recorder's reader queues 50 deep and its writing thread blocked
     0.5 s at every flush (a stalling disk; its DDS threads keep acknowledging, so the queues
-    fill at the graph's pace: 100-500 steps per stall).  Lockstep waits for the recorder, so the bag holds every step and the
-    recorder and sim_node report nothing lost.  (Without the back-pressure this run loses
-    steps: checked by hand with RecorderLink.wait_caught_up disabled.)"""
+    fill at the graph's pace: 100-500 steps per stall).  Lockstep waits for the recorder, so
+    the bag holds every step and the recorder and sim_node report nothing lost.  (Without the
+    back-pressure this run kept 361 of 500 steps: checked by hand with
+    RecorderLink.wait_caught_up disabled.)"""
     bag, ready = tmp_path / 'bag', tmp_path / 'ready'
     busy: list[subprocess.Popen] = []
     procs: list[subprocess.Popen] = []
     try:
         rec = _start_node('panto_ros.nodes.recorder_node', f'bag_path:={bag}',
-                          f'ready_file:={ready}', 'fault_slow_disk_s:=0.5', 'queue_depth:=50', log=tmp_path / 'rec.log')
+                          f'ready_file:={ready}', 'fault_slow_disk_s:=0.5', 'queue_depth:=50',
+                          log=tmp_path / 'rec.log')
         procs.append(rec)
         assert helpers.wait_until(ready.exists, 60.0), _read(tmp_path / 'rec.log')
         procs.append(_start_node('panto_ros.nodes.catenary_node', log=tmp_path / 'cat.log'))
@@ -268,11 +269,13 @@ def _panto_bag(path: Path, head_steps, force_steps, h: float = 1e-3) -> Path:
         for k in sorted(set(head_steps) | set(force_steps)):
             t = k * h
             if k in head_steps:
-                m = JS(header=hdr(k), name=['y_h'], position=np.array([1.7 + 0.01 * math.sin(2 * math.pi * t)]),
+                y = 1.7 + 0.01 * math.sin(2 * math.pi * t)
+                m = JS(header=hdr(k), name=['y_h'], position=np.array([y]),
                        velocity=np.array([0.0]), effort=np.array([0.0]))
                 w.write(ch, 10**9 + k, STORE.serialize_cdr(m, JS.__msgtype__))
             if k in force_steps:
-                f = WS(header=hdr(k), wrench=W(force=V3(x=0.0, y=0.0, z=70.0 + 10.0 * math.cos(2 * math.pi * t)),
+                F = 70.0 + 10.0 * math.cos(2 * math.pi * t)
+                f = WS(header=hdr(k), wrench=W(force=V3(x=0.0, y=0.0, z=F),
                                                 torque=V3(x=0.0, y=0.0, z=0.0)))
                 w.write(cf, 10**9 + k, STORE.serialize_cdr(f, WS.__msgtype__))
     return path

@@ -651,8 +651,9 @@ def _time_notes(what: str, t: np.ndarray, notes: list[str]) -> None:
     gaps = dt > 1.5 * h
     if gaps.any():
         k = int(np.argmax(dt))
-        notes.append(f'{what} has {int(gaps.sum())} gap(s), {int(round(float(np.sum(dt[gaps])) / h)) - int(gaps.sum())} '
-                     f'sample(s) missing in all; the largest {dt[k]:.4g} s at t = {t[k]:.6g} s')
+        missing = int(round(float(np.sum(dt[gaps])) / h)) - int(gaps.sum())
+        notes.append(f'{what} has {int(gaps.sum())} gap(s), {missing} sample(s) missing in all; '
+                     f'the largest {dt[k]:.4g} s at t = {t[k]:.6g} s')
 
 
 def _pantograph_bag(path: str, allow_partial: bool) -> dict[str, Any]:

@@ -11,14 +11,15 @@ that have no matched publisher yet).  With it:
   kinematics, catenary on ``/clock``) and, if the recorder publishes a status, when the
   recorder reports every sim_node topic and the topics sim_node subscribes to (damper force,
   catenary stiffness) as matched on its side too (a writer sees a reader before the reader has
-  matched the writer, and samples written in between are lost to it).  A recorder without a status (``ros2 bag record``) is waited for through sim_node's
-  own publishers only, plus :data:`STATUS_WAIT_S`.
+  matched the writer, and samples written in between are lost to it).  A recorder without a
+  status (``ros2 bag record``) is waited for through sim_node's own publishers only, plus
+  :data:`STATUS_WAIT_S`.
 * **back-pressure (lockstep)** -- a step is not requested while it is more than
   :data:`MAX_LEAD_STEPS` (at most half the recorder's ``queue_depth``, which it reports) ahead
   of ``written_until_ns``: the recorder's KEEP_LAST reader queues never hold more than half their
-  depth, so nothing is overwritten however slow the host or the disk makes the recorder, and a SIGKILL of the recorder loses at most that lead plus
-  its flush interval.  No progress for :data:`STALL_TIMEOUT_S` while waiting is a fault (the
-  safe state, naming the recorder).
+  depth, so nothing is overwritten however slow the host or the disk makes the recorder, and a
+  SIGKILL of the recorder loses at most that lead plus its flush interval.  No progress for
+  :data:`STALL_TIMEOUT_S` while waiting is a fault (the safe state, naming the recorder).
 * **losses (realtime)** -- the loop does not wait; ``recorder_lost_steps`` goes into
   ``/panto/sim/status`` and into sim_node's last log line.
 """
