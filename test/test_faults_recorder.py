@@ -155,14 +155,10 @@ def _read(path: Path) -> str:
         return ''
 
 
-@pytest.mark.slow
-def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path) -> None:
-    """Both cores busy, the recorder's reader queues 50 deep and its writing thread blocked
-    0.5 s at every flush (a stalling disk; its DDS threads keep acknowledging, so the queues
-    fill at the graph's pace: 100-500 steps per stall).  Lockstep waits for the recorder, so
-    the bag holds every step and the recorder and sim_node report nothing lost.  (Without the
-    back-pressure this run kept 361 of 500 steps: checked by hand with
-    RecorderLink.wait_caught_up disabled.)"""
+def _graph_with_stalling_recorder(tmp_path: Path, *sim_params: str, busy_loops: int = 0) -> int:
+    """recorder (reader depth 50, writing blocked 0.5 s at every flush), catenary, damper and
+    sim_node as processes, with ``busy_loops`` busy-looping processes during the run; returns the
+    recorder's exit code after SIGINT.  Logs in tmp_path/{rec,cat,damper,sim}.log."""
     bag, ready = tmp_path / 'bag', tmp_path / 'ready'
     busy: list[subprocess.Popen] = []
     procs: list[subprocess.Popen] = []
@@ -175,10 +171,11 @@ def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path)
         procs.append(_start_node('panto_ros.nodes.catenary_node', log=tmp_path / 'cat.log'))
         procs.append(_start_node('panto_ros.nodes.damper_node', log=tmp_path / 'damper.log'))
         busy += [subprocess.Popen([os.sys.executable, '-c', 'while True: pass'])
-                 for _ in range(2)]
-        sim = _start_node('panto_ros.nodes.sim_node', 'duration:=0.5', 'wait_for_subscribers:=1',
+                 for _ in range(busy_loops)]
+        sim = _start_node('panto_ros.nodes.sim_node', 'wait_for_subscribers:=1', *sim_params,
                           log=tmp_path / 'sim.log')
         assert sim.wait(240) == 0, _read(tmp_path / 'sim.log')
+        time.sleep(0.5)
     finally:
         for b in busy:
             b.kill()
@@ -191,7 +188,20 @@ def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path)
                 p.wait(30)
             except subprocess.TimeoutExpired:
                 p.kill()
-    assert rec.returncode == 0, _read(tmp_path / 'rec.log')
+    return rec.returncode
+
+
+@pytest.mark.slow
+def test_loaded_host_and_stalling_recorder_lose_no_lockstep_step(tmp_path: Path) -> None:
+    """Both cores busy, the recorder's reader queues 50 deep and its writing thread blocked
+    0.5 s at every flush (a stalling disk; its DDS threads keep acknowledging, so the queues
+    fill at the graph's pace: 100-500 steps per stall).  Lockstep waits for the recorder, so
+    the bag holds every step and the recorder and sim_node report nothing lost.  (Without the
+    back-pressure this run kept 361 of 500 steps: checked by hand with
+    RecorderLink.wait_caught_up disabled.)"""
+    bag = tmp_path / 'bag'
+    assert _graph_with_stalling_recorder(tmp_path, 'duration:=0.5', busy_loops=2) == 0, \
+        _read(tmp_path / 'rec.log')
     got = _stamps_by_topic(bag)
     n = 500
     for spec in (topics.CONTACT_FORCE, topics.HEAD_STATE, topics.DAMPER_FORCE,
@@ -210,31 +220,10 @@ def test_realtime_losses_are_counted_and_reported(tmp_path: Path) -> None:
     """Realtime does not wait for the recorder: with the same stalling recorder steps are lost,
     and the count the recorder reports (log, metadata.yaml) equals the steps missing from the
     bag as read by rosbags; sim_node's status and last log line carry it too."""
-    bag, ready = tmp_path / 'bag', tmp_path / 'ready'
-    procs: list[subprocess.Popen] = []
-    try:
-        rec = _start_node('panto_ros.nodes.recorder_node', f'bag_path:={bag}',
-                          f'ready_file:={ready}', 'fault_slow_disk_s:=0.5', 'queue_depth:=50',
-                          log=tmp_path / 'rec.log')
-        procs.append(rec)
-        assert helpers.wait_until(ready.exists, 60.0), _read(tmp_path / 'rec.log')
-        procs.append(_start_node('panto_ros.nodes.catenary_node', log=tmp_path / 'cat.log'))
-        procs.append(_start_node('panto_ros.nodes.damper_node', log=tmp_path / 'damper.log'))
-        sim = _start_node('panto_ros.nodes.sim_node', 'duration:=1.5', 'mode:=realtime',
-                          'realtime_timeout_s:=0.5', 'wait_for_subscribers:=1',
-                          log=tmp_path / 'sim.log')
-        assert sim.wait(240) == 0, _read(tmp_path / 'sim.log')
-        time.sleep(1.0)
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    assert rec.returncode == 0, _read(tmp_path / 'rec.log')
+    bag = tmp_path / 'bag'
+    assert _graph_with_stalling_recorder(tmp_path, 'duration:=1.5', 'mode:=realtime',
+                                         'realtime_timeout_s:=0.5') == 0, \
+        _read(tmp_path / 'rec.log')
     got = _stamps_by_topic(bag)
     stamps = sorted({s for s, _ in got[topics.CONTACT_FORCE.name]})
     truth = (stamps[-1] - stamps[0]) // 1_000_000 + 1 - len(stamps)   # holes inside the span
