@@ -28,6 +28,7 @@ SUBCOMMANDS = {
     'diagnose': ('panto_ros.analysis.diagnose', 'find what the simulation gets wrong in measured data'),
     'synth': ('panto_ros.analysis.synth', 'generate measured-like data with a hidden effect'),
     'view': ('panto_ros.view.server', 'live view of the topics: Foxglove WebSocket + web page (read-only)'),
+    'bag': ('panto_ros.analysis.bagtools', 'check a rosbag2 MCAP bag, or recover one after a crash'),
 }
 
 
