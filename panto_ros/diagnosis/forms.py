@@ -7,7 +7,9 @@ mm/s, or saturate sharply, and an extension valve may not be linear; no paramete
 nominal law absorbs that, and a candidate effect would soak up the misfit.  The forms here
 are fitted as baseline candidates before (and in competition with) the effects:
 
-``nominal``   the parameter file's law, v_t = F_const / C0 (what the model file can hold)
+``nominal``   the parameter file's law (``damper.compression_law`` with its ``compression_v_t``,
+              or F_const / C0 for ``tanh_c0``; the covering of ``damper.covering``): what the
+              model file can hold
 ``constant``  F = -F_const for every xdot < 0 (Eq. 41 as printed)
 ``tanh``      F = -F_const tanh(|xdot| / v_t), v_t free
 ``min``       F = -min(F_const, F_const |xdot| / v_t), v_t free
@@ -59,10 +61,13 @@ class Law:
             self.A0, self.A1 = A_n[0], A_n[1] - A_n[0]
 
     def K_bcd(self, x: np.ndarray, w: float) -> np.ndarray:
-        """Orifice-law factor k11 (1 + A_f^2 / A_n(x)^2) [N s^2/m^2] (bcd_level 1); w > 0: the
-        gradual covering of the ``covering`` form."""
+        """Orifice-law factor k11 (1 + A_f^2 / A_n(x)^2) [N s^2/m^2] (bcd_level 1): w <= 0 the
+        project's own covering (``damper.covering``: circular segments or Eq. 42's steps,
+        :func:`panto_ros.model.damper.orifice_coefficient`); w > 0 the linear covering over a
+        free width w of the ``covering`` form."""
         if w <= 0.0:
-            return self.bl.K_unit[self.bl.n_open(x)]
+            from panto_ros.model.damper import orifice_coefficient
+            return orifice_coefficient(x, self.bl.table)
         A = np.full_like(x, self.A0)
         for b in self.bl.bounds:
             A = A + np.clip((b + 0.5 * w - x) / w, 0.0, 1.0) * self.A1
@@ -70,42 +75,55 @@ class Law:
 
     def force(self, family: str, vals: dict[str, float], x: np.ndarray, v: np.ndarray,
               visc: float | np.ndarray = 1.0) -> np.ndarray:
-        """F [N] of the base law of ``family`` (see the module docstring)."""
+        """F [N] of the base law of ``family`` (see the module docstring).
+
+        Where a form leaves a part of the law at its nominal shape (compression of the
+        ``nominal`` family; extension with n_e = 1 and no free covering width) that part is the
+        project's own law (:meth:`BaseLaw.force`, i.e. :func:`panto_ros.model.damper.simplified_force`),
+        so the nominal form is exactly what the model file and the simulator run.
+        """
         if not self.has_forms:
             theta = tuple(vals[n] for n in self.names)
             return self.bl.force(theta, x, v, visc)
         C0, F_c, bcd = vals['C0'], vals['F_const'], vals['bcd_level']
         n_e = vals.get('n_e', 1.0)
+        w_cov = vals.get('w_cov', 0.0)
+        f_proj = self.bl.force((C0, F_c, bcd), x, v, visc)
         C = C0 * visc
-        ve = np.maximum(v, 0.0)
-        if n_e == 1.0:
-            f_ab = C * ve
+        if n_e == 1.0 and w_cov <= 0.0:
+            f_ext = f_proj
         else:
-            f_ab = C * self.v_r * (ve / self.v_r) ** n_e
-        f_bcd = bcd * self.K_bcd(x, vals.get('w_cov', 0.0)) * ve * ve
-        f_ext = np.where(x < self.z0, f_ab, f_bcd)
-        u = np.maximum(-v, 0.0)
-        fam = self.nominal_family if family == 'nominal' else family
+            ve = np.maximum(v, 0.0)
+            f_ab = C * ve if n_e == 1.0 else C * self.v_r * (ve / self.v_r) ** n_e
+            f_bcd = bcd * self.K_bcd(x, w_cov) * ve * ve
+            f_ext = np.where(x < self.z0, f_ab, f_bcd)
         if family == 'nominal':
-            v_t = F_c / C            # the project's law: knee tied to F_const / C0
+            f_c = f_proj
         else:
-            v_t = vals['v_t'] / visc if fam != 'constant' else 1.0
-        if fam == 'tanh':
-            f_c = -F_c * np.tanh(u / v_t)
-        elif fam == 'min':
-            f_c = -np.minimum(F_c, F_c * u / v_t)
-        else:
-            f_c = np.where(v < 0.0, -F_c, 0.0)
+            u = np.maximum(-v, 0.0)
+            v_t = vals['v_t'] / visc if family != 'constant' else 1.0
+            if family == 'tanh':
+                f_c = -F_c * np.tanh(u / v_t)
+            elif family == 'min':
+                f_c = -np.minimum(F_c, F_c * u / v_t)
+            else:
+                f_c = np.where(v < 0.0, -F_c, 0.0)
         return np.where(v >= 0.0, f_ext, f_c)
+
+    def nominal_v_t(self, vals: dict[str, float]) -> float:
+        """Transition velocity [m/s] of the project's compression law at these values."""
+        if self.nominal_family == 'tanh_c0':
+            return vals['F_const'] / vals['C0']
+        return float(self.bl.table.v_t)
 
     def describe(self, family: str, vals: dict[str, float]) -> dict[str, Any]:
         """The form in words and numbers (JSON-friendly)."""
         fam = self.nominal_family if family == 'nominal' else family
         d: dict[str, Any] = {'compression_family': fam,
-                             'tied_to_F_const_over_C0': family == 'nominal'}
+                             'tied_to_F_const_over_C0': family == 'nominal' and fam == 'tanh_c0'}
         if self.has_forms:
             if fam != 'constant':
-                d['v_t_m_s'] = (vals['F_const'] / vals['C0']) if family == 'nominal' else vals['v_t']
+                d['v_t_m_s'] = self.nominal_v_t(vals) if family == 'nominal' else vals['v_t']
             d['extension_exponent'] = vals.get('n_e', 1.0)
             d['covering_width_m'] = vals.get('w_cov', 0.0)
         return d
