@@ -1,5 +1,10 @@
 #!/usr/bin/env python3
-"""Realtime-mode loop timing of sim_node over DDS on loopback (catenary and damper as processes).
+"""Realtime-mode loop timing of sim_node on loopback (catenary and damper as processes).
+
+``--backend dds`` (default): the Cyclone DDS backend (no ROS 2 needed). ``--backend rclpy``: the
+same three nodes on rclpy (rmw_cyclonedds_cpp) -- run it in a sourced ROS 2 environment with a
+python that imports rclpy (``. "$(bash ../shared/ros2/ensure.sh | tail -1)"`` then
+``python3 benchmarks/loop_timing.py --backend rclpy``).
 
 Runs sim_node in ``mode:=realtime`` for ``--duration`` seconds of wall time (default 60) with
 catenary_node and damper_node, then reports from sim_node's timing log: achieved rate, period
@@ -60,13 +65,21 @@ def _scheduling_of(pid: int) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
+    ap.add_argument('--backend', choices=('dds', 'rclpy'), default='dds',
+                    help='middleware backend of all three nodes (rclpy: needs a sourced ROS 2)')
     ap.add_argument('--rt-priority', type=int, default=30,
                     help="sim_node's SCHED_FIFO priority P (damper P-10, catenary normal); 0 = off")
     ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list); '' = all")
     ap.add_argument('-p', '--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                     help='extra sim_node parameter (repeatable), e.g. spin_s:=0.0')
     args = ap.parse_args()
-    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    if args.backend == 'rclpy':
+        import importlib.util
+        if importlib.util.find_spec('rclpy') is None:
+            sys.exit(f'loop_timing: --backend rclpy needs rclpy importable by {sys.executable} '
+                     '(source a ROS 2 environment first)')
+    env = dict(os.environ, PANTO_BACKEND=args.backend,
+               PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
     for var in ('PANTO_RT_PRIORITY', 'PANTO_CPUS'):
         env.pop(var, None)
     role_env = lambda role: dict(env, **realtime_env(role, args.rt_priority, args.cpus))  # noqa: E731
@@ -75,6 +88,7 @@ def main() -> None:
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=role_env('catenary_node')),
              subprocess.Popen(node('panto_ros.nodes.damper_node'), env=role_env('damper_node'))]
     steal = StealMeter().start()
+    load_start = os.getloadavg()[0]
     sim = subprocess.Popen(node('panto_ros.nodes.sim_node', 'mode:=realtime', f'duration:={args.duration}',
                                 f'timing_log:={log}', 'realtime_timeout_s:=0.5', *args.sim_param),
                            env=role_env('sim_node'))
@@ -95,7 +109,8 @@ def main() -> None:
     per, rtt = data['periods'], data['rtt']
     mean = sum(per) / len(per)
     out = {
-        'benchmark': 'loop_timing', 'duration_s': args.duration, 'rt_priority': args.rt_priority,
+        'benchmark': 'loop_timing', 'backend': args.backend, 'duration_s': args.duration,
+        'rt_priority': args.rt_priority,
         'cpus': args.cpus, **applied, 'sim_node_exit': code,
         'ticks': data['summary']['ticks'], 'achieved_rate_hz': 1.0 / mean,
         'period_mean_ms': mean * 1e3, 'period_p50_ms': pct(per, 50) * 1e3, 'period_p99_ms': pct(per, 99) * 1e3,
@@ -104,6 +119,7 @@ def main() -> None:
         'rtt_p50_ms': pct(rtt, 50) * 1e3, 'rtt_p99_ms': pct(rtt, 99) * 1e3, 'rtt_samples': len(rtt),
         'stalls_over_10ms': sum(1 for p in per if p > 10e-3),
         'cpu_steal_pct': steal.pct,
+        'load_avg_1m_start_end': [load_start, os.getloadavg()[0]],
         'goals': GOALS,
     }
     out['goals_met'] = {'period_mean_ms': round(out['period_mean_ms'], 3) == GOALS['period_mean_ms'],

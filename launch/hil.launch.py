@@ -1,62 +1,80 @@
-"""ROS 2 launch: sim_node (realtime), catenary_node, damper_bridge_node (and the recorder).
+"""ROS 2 launch: sim_node (realtime), catenary_node, damper_bridge_node (and ``ros2 bag record``).
 
     ros2 launch panto_ros hil.launch.py can_interface:=socketcan can_channel:=can0 [record:=true]
-        [rt_priority:=30 cpus:=0]
+        [duration:=10.0] [scenario:=operating] [case:=2] [compensation:=true]
+        [relax_watchdogs:=auto|true|false] [rt_priority:=30 cpus:=0,1]
 
 With ``can_interface:=virtual`` (default) the bench emulator runs inside the bridge process on a
-python-can virtual channel (as ``panto launch hil`` does when no bench is named). Bridge and
-emulator parameters come from config/bench.yaml. ``rt_priority``/``cpus``: the realtime
-deployment, as in sim.launch.py (:func:`panto_ros.launcher.realtime_env`).
+python-can virtual channel (``emulator_delay`` [s] its transport delay), the same wiring as
+``panto launch hil`` when no bench is named (:func:`panto_ros.bench.launch.hil_processes`).
+Bridge and emulator parameters come from config/bench.yaml, the launch arguments override them
+(node-scoped, :func:`panto_ros.ros_launch.panto_node`). ``relax_watchdogs``: ``auto`` (default)
+gives an emulated bench on a shared host the slack of ``panto launch hil``
+(:data:`panto_ros.launcher.EMULATED_HIL_WATCHDOGS`, and sim_node's damper-force watchdog
+:data:`~panto_ros.launcher.SIM_REALTIME_TIMEOUT_HIL_S`) and keeps config/bench.yaml's 10/20 ms
+for a real bench; ``true``/``false`` force it. ``realtime_timeout`` [s] (> 0) sets sim_node's
+watchdog explicitly. ``rt_priority``/``cpus``: the realtime deployment, as in sim.launch.py.
+The launch ends when sim_node ends.
 """
+import argparse
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
-from launch_ros.actions import Node
-from panto_ros.launcher import realtime_env, require_cpus_for_loops
+from launch.substitutions import LaunchConfiguration
+from panto_ros.bench.launch import hil_processes
+from panto_ros.errors import ParameterError
+from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
+                                require_cpus_for_loops)
+from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
 
 
 def _nodes(context):
     """The nodes, each with its realtime environment (needs the launch arguments' values)."""
+    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     share = get_package_share_directory('panto_ros')
     sim_params = os.path.join(share, 'config', 'sim.yaml')
     bench_params = os.path.join(share, 'config', 'bench.yaml')
-    rt = int(LaunchConfiguration('rt_priority').perform(context))
-    cpus = LaunchConfiguration('cpus').perform(context)
-    iface = LaunchConfiguration('can_interface')
-    emulated = PythonExpression(["'", iface, "' == 'virtual'"])
-    require_cpus_for_loops(cpus, ['sim_node', 'damper_bridge_node']
-                           + (['bench emulator'] if iface.perform(context) == 'virtual' else []))
-    common = {'case': LaunchConfiguration('case')}
+    rt, cpus = int(arg('rt_priority')), arg('cpus')
+    iface = arg('can_interface')
+    emulated = iface == 'virtual'
+    relax = arg('relax_watchdogs').strip().lower()
+    if relax not in ('auto', 'true', 'false'):
+        raise ParameterError('relax_watchdogs', relax, 'expected auto, true or false')
+    relax = emulated if relax == 'auto' else relax == 'true'
+    common = {'case': int(arg('case'))}
+    (name, _module, bridge), = hil_processes(argparse.Namespace(
+        bench_interface='' if emulated else iface, bench_channel=arg('can_channel'),
+        emulator_delay=float(arg('emulator_delay')), compensation=truthy(arg('compensation')),
+        case=common['case'], params_file=''))
+    loops = ['sim_node', name] + (['bench emulator'] if emulated else [])
+    require_cpus_for_loops(cpus, loops)
+    sim = {'scenario': arg('scenario'), 'mode': 'realtime', 'duration': float(arg('duration')),
+           'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
+    if relax:
+        bridge.update(EMULATED_HIL_WATCHDOGS)
+        sim['realtime_timeout_s'] = SIM_REALTIME_TIMEOUT_HIL_S
+    if float(arg('realtime_timeout')) > 0:
+        sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
     return [
-        Node(package='panto_ros', executable='catenary_node', name='catenary_node',
-             parameters=[sim_params, common, {'scenario': LaunchConfiguration('scenario')}], output='screen',
-             additional_env=realtime_env('catenary_node', rt, cpus)),
-        Node(package='panto_ros', executable='damper_bridge_node', name='damper_bridge_node',
-             parameters=[bench_params, {'can.interface': iface, 'can.channel': LaunchConfiguration('can_channel'),
-                                        'compensation.enabled': LaunchConfiguration('compensation'),
-                                        'emulator.enabled': emulated,
-                                        'emulator.can.interface': iface,
-                                        'emulator.can.channel': LaunchConfiguration('can_channel')}],
-             output='screen', additional_env=realtime_env('damper_bridge_node', rt, cpus)),
-        Node(package='panto_ros', executable='sim_node', name='sim_node',
-             parameters=[sim_params, common, {'scenario': LaunchConfiguration('scenario'), 'mode': 'realtime',
-                                              'duration': LaunchConfiguration('duration')}],
-             output='screen', additional_env=realtime_env('sim_node', rt, cpus)),
+        panto_node('catenary_node', [sim_params, dict(common, scenario=sim['scenario'])],
+                   realtime_env('catenary_node', rt, cpus)),
+        panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus)),
+        panto_node('sim_node', [sim_params, dict(common, **sim)], realtime_env('sim_node', rt, cpus),
+                   on_exit=Shutdown(reason='sim_node ended')),
     ]
 
 
 def generate_launch_description():
     args = [DeclareLaunchArgument(n, default_value=d) for n, d in (
         ('scenario', 'operating'), ('case', '2'), ('duration', '-1.0'), ('can_interface', 'virtual'),
-        ('can_channel', 'panto_hil'), ('compensation', 'false'), ('record', 'false'),
+        ('can_channel', 'can0'), ('emulator_delay', '0.0'), ('compensation', 'false'),
+        ('relax_watchdogs', 'auto'), ('realtime_timeout', '0.0'), ('record', 'false'),
         ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''))]
     return LaunchDescription(args + [
-        OpaqueFunction(function=_nodes),
-        ExecuteProcess(cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', LaunchConfiguration('bag_path'),
-                            '/clock', '--regex', '/panto/.*'],
+        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
+        OpaqueFunction(function=_nodes),
     ])

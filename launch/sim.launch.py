@@ -1,54 +1,59 @@
-"""ROS 2 launch: catenary_node, damper_node, sim_node (and optionally the recorder).
+"""ROS 2 launch: catenary_node, damper_node, sim_node (and optionally ``ros2 bag record``).
 
-    ros2 launch panto_ros sim.launch.py [scenario:=operating] [case:=2] [mode:=lockstep] [record:=true]
+    ros2 launch panto_ros sim.launch.py [scenario:=operating] [case:=2] [mode:=lockstep]
+        [speed_kmh:=200.0] [duration:=5.0] [model:=simplified] [realtime_timeout:=0.1]
+        [record:=true bag_path:=DIR]
         [rt_priority:=30 cpus:=0]
 
 The same graph as ``panto launch sim`` (which starts these processes without ROS 2).
-Parameters come from config/sim.yaml; the launch arguments override the common ones.
-``rt_priority``/``cpus``: the realtime deployment of ``panto launch --rt-priority/--cpus``, with the
-same per-node priorities (:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off.
+Parameters come from config/sim.yaml; every launch argument overrides it (the nodes get them
+node-scoped, :func:`panto_ros.ros_launch.panto_node`). The launch ends when sim_node ends (its
+``duration``; ``duration:=0.0`` runs until Ctrl-C). ``record:=true`` records every panto topic and
+/clock with one regex (:data:`panto_ros.ros_launch.BAG_TOPIC_REGEX`), and sim_node waits for the
+recorder's subscription before its first step. ``realtime_timeout`` [s] (> 0): sim_node's
+damper-force watchdog (``panto launch --realtime-timeout``). ``rt_priority``/``cpus``: the realtime deployment
+of ``panto launch --rt-priority/--cpus``, with the same per-node priorities
+(:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
 from panto_ros.launcher import realtime_env
+from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
 
 
 def _nodes(context):
     """The nodes, each with its realtime environment (needs the launch arguments' values)."""
-    share = get_package_share_directory('panto_ros')
-    params = os.path.join(share, 'config', 'sim.yaml')
-    rt = int(LaunchConfiguration('rt_priority').perform(context))
-    cpus = LaunchConfiguration('cpus').perform(context)
-    common = {'case': LaunchConfiguration('case')}
-    scen = {'scenario': LaunchConfiguration('scenario'), 'speed_kmh': LaunchConfiguration('speed_kmh')}
+    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    params = os.path.join(get_package_share_directory('panto_ros'), 'config', 'sim.yaml')
+    rt, cpus = int(arg('rt_priority')), arg('cpus')
+    common = {'case': int(arg('case'))}
+    scen = {'scenario': arg('scenario'), 'speed_kmh': float(arg('speed_kmh'))}
+    sim = {'mode': arg('mode'), 'duration': float(arg('duration')),
+           'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
+    if float(arg('realtime_timeout')) > 0:
+        sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
     return [
-        Node(package='panto_ros', executable='catenary_node', name='catenary_node',
-             parameters=[params, common, scen], output='screen',
-             additional_env=realtime_env('catenary_node', rt, cpus)),
-        Node(package='panto_ros', executable='damper_node', name='damper_node',
-             parameters=[params, common], output='screen',
-             additional_env=realtime_env('damper_node', rt, cpus)),
-        Node(package='panto_ros', executable='sim_node', name='sim_node',
-             parameters=[params, common, scen, {'mode': LaunchConfiguration('mode'),
-                                                'duration': LaunchConfiguration('duration')}],
-             output='screen', additional_env=realtime_env('sim_node', rt, cpus)),
+        panto_node('catenary_node', [params, dict(common, **scen)], realtime_env('catenary_node', rt, cpus)),
+        panto_node('damper_node', [params, dict(common, model=arg('model'))],
+                   realtime_env('damper_node', rt, cpus)),
+        panto_node('sim_node', [params, dict(common, **scen, **sim)], realtime_env('sim_node', rt, cpus),
+                   on_exit=Shutdown(reason='sim_node ended')),
     ]
 
 
 def generate_launch_description():
     args = [DeclareLaunchArgument(n, default_value=d) for n, d in (
         ('scenario', 'operating'), ('case', '2'), ('mode', 'lockstep'), ('speed_kmh', '-1.0'),
-        ('duration', '-1.0'), ('record', 'false'), ('bag_path', 'panto_bag'),
+        ('duration', '-1.0'), ('model', 'simplified'), ('realtime_timeout', '0.0'),
+        ('record', 'false'), ('bag_path', 'panto_bag'),
         ('rt_priority', '0'), ('cpus', ''))]
     return LaunchDescription(args + [
-        OpaqueFunction(function=_nodes),
-        ExecuteProcess(cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', LaunchConfiguration('bag_path'),
-                            '/clock', '--regex', '/panto/.*'],
+        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
+        OpaqueFunction(function=_nodes),
     ])

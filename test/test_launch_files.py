@@ -36,7 +36,7 @@ def _stand_in(monkeypatch) -> None:
         'launch', 'launch.actions', 'launch.conditions', 'launch.substitutions', 'launch_ros',
         'launch_ros.actions', 'ament_index_python', 'ament_index_python.packages')}
     mods['launch'].LaunchDescription = lambda entities: list(entities)
-    for name in ('DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction'):
+    for name in ('DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction', 'Shutdown'):
         setattr(mods['launch.actions'], name, type(name, (_Recorded,), {}))
     mods['launch.conditions'].IfCondition = type('IfCondition', (_Recorded,), {})
     mods['launch.substitutions'].LaunchConfiguration = LaunchConfiguration

@@ -274,6 +274,11 @@ class Node(abc.ABC):
     #: 'dds' or 'rclpy' (for diagnostics and logs only; never branch on it).
     backend: str = ''
 
+    @property
+    def middleware_name(self) -> str:
+        """What carries the samples, for the start-up log line (e.g. ``RMW rmw_cyclonedds_cpp``)."""
+        return ''
+
     def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue]) -> None:
         self._ros_args = ros_args
         self._parameters: dict[str, ParamValue] = dict(parameters)
@@ -698,10 +703,14 @@ def create_node(name: str, args: Sequence[str] | None = None,
                                        install_signal_handlers=install_signal_handlers)
     else:
         raise MiddlewareError(f'unknown backend {chosen!r}')
-    if install_signal_handlers and chosen == 'dds':
-        # rclpy installs its own SIGINT/SIGTERM handlers in rclpy.init(); the DDS backend
-        # mirrors them: the signal requests shutdown, spin() returns, the caller's finally runs.
+    if install_signal_handlers:
+        # Both backends: the signal only requests shutdown; spin() returns, the caller's finally
+        # runs node.shutdown() in order. (rclpy's own handlers, SignalHandlerOptions.ALL, shut
+        # the context down from the signal -- under a loop thread that still publishes that gave
+        # "RCLError: publisher's context is invalid" tracebacks and non-zero exits; they are not
+        # installed, see rclpy_backend.)
         _install_signal_handlers(node)
+    node.logger.info(f'{node.fully_qualified_name}: backend {node.backend}, {node.middleware_name}')
     return node
 
 
@@ -768,18 +777,29 @@ def _apply_process_scheduling() -> None:
         log.warning(f'{RT_PRIORITY_ENV}={value!r}: SCHED_FIFO not applied ({err}); normal scheduling')
 
 
+#: A SIGINT this long [s] after shutdown was requested raises KeyboardInterrupt (the escape
+#: hatch for a node that hangs in its shutdown). Earlier repeats are ignored: under
+#: ``ros2 launch`` a Ctrl-C reaches each node twice (the terminal's process group, then launch).
+FORCE_INTERRUPT_AFTER_S = 3.0
+
+
 def _install_signal_handlers(node: Node) -> None:
     """SIGINT/SIGTERM -> node.request_shutdown(); restored by node.shutdown().
 
-    A second SIGINT after shutdown was requested raises KeyboardInterrupt (an escape hatch for
-    a callback that never returns).
+    A SIGINT more than :data:`FORCE_INTERRUPT_AFTER_S` after the first request raises
+    KeyboardInterrupt (a callback that never returns can still be interrupted); :func:`run_main`
+    turns that into exit code 130 without a traceback.
     """
     if threading.current_thread() is not threading.main_thread():
         return
+    first: list[float] = []
 
     def handler(signum: int, _frame: object) -> None:
-        if not node.ok() and signum == signal.SIGINT:
+        if first and signum == signal.SIGINT \
+                and time.monotonic() - first[0] > FORCE_INTERRUPT_AFTER_S:
             raise KeyboardInterrupt
+        if not first:
+            first.append(time.monotonic())
         node.request_shutdown()
 
     previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
@@ -810,14 +830,21 @@ def run_main(body: Callable[[Sequence[str] | None], Any], args: Sequence[str] | 
     Returns
     -------
     int
-        0 on success, 2 for a :class:`~panto_ros.errors.ParameterError` (bad configuration),
-        1 for any other :class:`~panto_ros.errors.PantoError`.
+        0 on success (also when stopped by SIGINT/SIGTERM: the node's spin returns and its body
+        ends normally), 2 for a :class:`~panto_ros.errors.ParameterError` (bad configuration),
+        1 for any other :class:`~panto_ros.errors.PantoError`, 130 for a KeyboardInterrupt (a
+        SIGINT during start-up, or the forced interrupt of a hung shutdown), without traceback.
     """
     if args is None:
         args = sys.argv[1:]
     console = _console_logger()
     try:
         code = body(args)
+    except KeyboardInterrupt:
+        # a SIGINT before the node installed its handlers (start-up) or the forced interrupt of
+        # a hung shutdown (see _install_signal_handlers): stopped by the user, no traceback
+        console.warning(f'{name}: interrupted')
+        return 130
     except ParameterError as err:
         console.debug('parameter error', exc_info=True)
         console.error(f'{name}: parameter error: {err}')

@@ -434,6 +434,16 @@ class DdsNode(Node):
     def logger(self) -> NodeLogger:
         return self._logger
 
+    @property
+    def middleware_name(self) -> str:
+        try:
+            from importlib.metadata import version
+            release = version('cyclonedds')
+        except Exception:  # noqa: BLE001 - only for the log line
+            release = '?'
+        return (f'Eclipse Cyclone DDS {release} (cyclonedds-python, ROS 2 wire conventions; '
+                f'not in `ros2 node list`), domain {domain_id_from_env()}')
+
     # -- endpoints -------------------------------------------------------------------------------
     def msg_type(self, ros_type: str) -> type:
         try:

@@ -19,11 +19,13 @@ unknown-name and type rules as the DDS backend); rclpy then applies the same ove
 from __future__ import annotations
 
 import importlib
+import os
 import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from panto_ros.errors import MiddlewareError, ParameterError
+from panto_ros.middleware import loopback
 from panto_ros.middleware.base import (
     MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, ThreadExecutor, Timer,
     resolve_qos,
@@ -127,33 +129,66 @@ class _RclpyTimer(Timer):
 
 
 class _RclpyThreadExecutor(ThreadExecutor):
-    """A hidden helper node (name ``_<node>_rt<k>``, hidden from ``ros2 node list`` by the leading
-    underscore) with its own ``SingleThreadedExecutor``: rclpy executors serve whole nodes, so
-    subscriptions that one thread must serve itself live on a node of their own."""
+    """Serves its subscriptions from the calling thread with rclpy's own wait set, no executor.
 
-    def __init__(self, owner: 'RclpyNode', node: Any, executor: Any) -> None:
+    The subscriptions live on a hidden helper node (name ``_<node>_rt<k>``, hidden from
+    ``ros2 node list`` by the leading underscore) that no executor serves: rclpy executors serve
+    whole nodes. :meth:`spin_once` waits in ``_rclpy.WaitSet.wait`` (C, GIL released), then takes
+    every sample with ``take_message`` and runs the callbacks in source-timestamp order -- what
+    ``rclpy.wait_for_message`` and the executor do inside, without the executor's per-call
+    Python (it rebuilds its wait set from every entity of the node, runs one callback per
+    ``spin_once`` and wraps it in a task: measured on a 1 kHz round trip, see docs/middleware.md).
+    """
+
+    #: Samples taken from one subscription per wake-up (the rest stay queued for the next).
+    MAX_TAKE = 64
+
+    def __init__(self, owner: 'RclpyNode', node: Any) -> None:
         self._owner = owner
         self._node = node
-        self._executor = executor
+        self._subs: list[tuple[Any, Callable[..., None]]] = []
+        self._wait_set: Any = None
         self._dispatched = 0
 
+    def _add(self, subscription: Any, deliver: Callable[..., None]) -> None:
+        self._subs.append((subscription, deliver))
+        self._wait_set = None           # sized for the subscriptions: rebuilt on the next wait
+
     def spin_once(self, timeout_s: float = 0.0) -> int:
-        if not self._owner.ok():
+        if not self._owner.ok() or not self._subs:
             return 0
-        before = self._dispatched
+        rclpy_impl = self._owner._rclpy_impl
         try:
-            self._executor.spin_once(timeout_sec=max(0.0, timeout_s))
-            for _ in range(1000):  # rclpy runs one callback per spin_once: take the rest
-                count = self._dispatched
-                self._executor.spin_once(timeout_sec=0.0)
-                if self._dispatched == count:
-                    break
+            wait_set = self._wait_set
+            if wait_set is None:
+                wait_set = self._wait_set = rclpy_impl.WaitSet(
+                    len(self._subs), 0, 0, 0, 0, 0, self._owner._context.handle)
+            wait_set.clear_entities()
+            for sub, _ in self._subs:
+                wait_set.add_subscription(sub.handle)
+            wait_set.wait(max(0, int(timeout_s * 1e9)))
+            taken = []
+            for i, (sub, deliver) in enumerate(self._subs):
+                if not wait_set.is_ready('subscription', i):
+                    continue
+                handle = sub.handle
+                for _ in range(self.MAX_TAKE):
+                    msg_info = handle.take_message(sub.msg_type, sub.raw)
+                    if msg_info is None:
+                        break
+                    taken.append((msg_info[1]['source_timestamp'], i, msg_info, deliver))
         except self._owner._shutdown_errors:
             self._owner._stop.set()
-        return self._dispatched - before
+            return 0
+        if len(taken) > 1:
+            taken.sort(key=lambda item: (item[0], item[1]))   # arrival order across topics
+        for _, _, msg_info, deliver in taken:
+            deliver(*msg_info)
+        return len(taken)
 
     def _close(self) -> None:
-        self._executor.shutdown(timeout_sec=1.0)
+        self._wait_set = None
+        self._subs.clear()
         self._node.destroy_node()
 
 
@@ -193,14 +228,26 @@ class RclpyNode(Node):
         from rclpy.node import Node as _RosNode
         from rclpy.signals import SignalHandlerOptions
 
+        from rclpy.exceptions import InvalidHandle
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
         self._rclpy = rclpy
+        self._rclpy_impl = rclpy_implementation
         self._shutdown_errors: tuple[type[BaseException], ...] = (
-            KeyboardInterrupt, ExternalShutdownException)
+            KeyboardInterrupt, ExternalShutdownException, InvalidHandle)
         self._stop = threading.Event()
         self._closed = False
         self._dispatched = 0
         self._context = Context()
-        options = SignalHandlerOptions.ALL if install_signal_handlers else SignalHandlerOptions.NO
+        # rclpy's own handlers stay off: create_node installs the same handlers as for the DDS
+        # backend (the signal requests shutdown; spin returns; shutdown() runs in order), see
+        # base.create_node. ``install_signal_handlers`` is honoured there.
+        options = SignalHandlerOptions.NO
+        # the project's loopback-only rule holds on rclpy too: rmw_cyclonedds_cpp reads
+        # CYCLONEDDS_URI, every RMW reads ROS_AUTOMATIC_DISCOVERY_RANGE, both at rclpy.init
+        loopback.ensure_loopback_before_participant()
+        if not loopback.network_allowed():
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         try:
             rclpy.init(args=['panto_ros'] + list(ros_args.ros_args), context=self._context,
                        signal_handler_options=options)
@@ -229,12 +276,19 @@ class RclpyNode(Node):
         self._wake = self._node.create_guard_condition(lambda: None)
         self._thread_executors: list[_RclpyThreadExecutor] = []
         self._make_node = _RosNode
-        self._make_executor = SingleThreadedExecutor
 
     # -- identity / parameters -------------------------------------------------------------------
     @property
     def logger(self) -> NodeLogger:
         return self._logger
+
+    @property
+    def middleware_name(self) -> str:
+        try:
+            rmw = self._rclpy.get_rmw_implementation_identifier()
+        except Exception:  # noqa: BLE001 - only for the log line
+            rmw = '?'
+        return f'RMW {rmw}, domain {self._context.get_domain_id()}'
 
     def get_parameter(self, name: str) -> ParamValue:
         if name not in self._parameters:
@@ -287,8 +341,18 @@ class RclpyNode(Node):
             subscription = self._node.create_subscription(
                 self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
         else:  # the helper node ignores the command line: give it the name resolved here
+            def deliver_taken(msg: Any, info: Any) -> None:   # (msg, info) from take_message
+                counter._dispatched += 1
+                if with_info:
+                    callback(msg, MessageInfo(int(info['source_timestamp']),
+                                              int(info['received_timestamp'])))
+                else:
+                    callback(msg)
+
             subscription = executor._node.create_subscription(  # type: ignore[attr-defined]
-                self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
+                self.msg_type(ros_type), full, deliver_taken, self._qos(resolve_qos(qos)),
+                raw=raw)
+            executor._add(subscription, deliver_taken)  # type: ignore[attr-defined]
         return _RclpySubscription(subscription, full, ros_type)
 
     def create_thread_executor(self) -> ThreadExecutor:
@@ -299,9 +363,7 @@ class RclpyNode(Node):
                                      start_parameter_services=False)
         except Exception as err:  # noqa: BLE001 - rclpy raises RCLError/ValueError here
             raise MiddlewareError(f'rclpy could not create helper node {name}: {err}') from err
-        executor = self._make_executor(context=self._context)
-        executor.add_node(helper)
-        thread_executor = _RclpyThreadExecutor(self, helper, executor)
+        thread_executor = _RclpyThreadExecutor(self, helper)
         self._thread_executors.append(thread_executor)
         return thread_executor
 

@@ -226,6 +226,9 @@ def _run(node: Any) -> int:
                 and pubs[topics.CONTACT_FORCE.name].matched_count() >= n_readers)
 
     if not node.wait_for(peers_ready, float(node.get_parameter('start_timeout_s'))):
+        if not node.ok():
+            node.logger.info('sim_node stopped before its peers matched')
+            return 0
         raise ModelError('start-up: no damper/catenary (or recorder) matched within start_timeout_s')
     node.logger.info(f'sim_node running: {setup.scenario.name}, case {params.damper.case}, {mode}, '
                      f'{rate:g} Hz, {setup.duration:g} s')
@@ -335,7 +338,9 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
     # only once its soft start has ended)
     t_end = time.monotonic() + float(node.get_parameter('start_timeout_s'))
     while latest['F_d'] is None or latest['k_c'] is None:
-        if time.monotonic() > t_end or not node.ok():
+        if not node.ok():
+            return                  # stopped (SIGINT/SIGTERM) before the loop started
+        if time.monotonic() > t_end:
             enter_safe_state('no damper force / catenary stiffness before the realtime start')
             return
         publish_request(stepper.t)

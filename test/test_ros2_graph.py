@@ -1,0 +1,208 @@
+"""The node suite on a REAL ROS 2 Jazzy: colcon, ``ros2 run``, ``ros2 launch``, ``ros2 bag``.
+
+Skipped (with the reason) where no ROS 2 is sourced; ``.ci/run`` runs it on the source-built
+Jazzy of ../shared/ros2. Truths: the embedded runner (``panto run``'s code path, in this process)
+for the lockstep results; a plain rclpy subscriber in this process (not the backend under test)
+for what the graph publishes; ``ros2 bag info`` / ``ros2 bag play`` (rosbag2's own reader) for
+the bags; the processes' exit codes and output for the shutdown.
+"""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, python_node, ros2_run,
+                           ros_env, share_dir)
+
+pytestmark = needs_ros2
+
+CONSOLE_SCRIPTS = ('sim_node', 'catenary_node', 'damper_node', 'damper_bridge_node',
+                   'recorder_node', 'bench_emulator')
+#: Every topic the sim graph publishes (a bag of it must hold each).
+SIM_GRAPH_TOPICS = ('/clock', '/panto/catenary/stiffness', '/panto/contact/force',
+                    '/panto/damper/force', '/panto/damper/kinematics', '/panto/framework/state',
+                    '/panto/head/state', '/panto/sim/status')
+RMW_LINE = r'backend rclpy, RMW rmw_cyclonedds_cpp'
+
+
+def _reference(scenario: str, case: int, speed_kmh: float | None, duration: float):
+    """Contact force of the embedded runner (``panto run``) by ns stamp."""
+    from panto_ros.model.params import load_params
+    from panto_ros.sim.runner import run
+    from panto_ros.sim.scenarios import build
+    ref = run(build(scenario, load_params(case=case), speed_kmh=speed_kmh, duration=duration))
+    return dict(zip(np.rint(ref['t'] * 1e9).astype(np.int64).tolist(), ref['F_c'].tolist()))
+
+
+def _assert_equals_reference(got: list, ref: dict[int, float]) -> None:
+    forces = {stamp: msg.wrench.force.z for stamp, msg in got}
+    assert sorted(forces) == sorted(ref), \
+        f'{len(forces)} contact-force stamps received, {len(ref)} steps expected'
+    err = max(abs(forces[s] - ref[s]) for s in ref)
+    assert err <= 1e-9 * max(abs(v) for v in ref.values()), f'max |F_c - panto run| = {err} N'
+
+
+def _stop_all(procs: list[Proc]) -> None:
+    for p in procs:
+        p.kill()
+
+
+def test_colcon_built_package_lists_every_console_script() -> None:
+    out = subprocess.run(['ros2', 'pkg', 'executables', 'panto_ros'], env=ros_env(),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert {line.split()[1] for line in out.stdout.splitlines()} >= set(CONSOLE_SCRIPTS)
+
+
+def test_ros2_run_lockstep_graph_equals_panto_run_and_p_beats_the_params_file(tmp_path) -> None:
+    """``ros2 run`` of each node with the packaged params file and -p overrides after it; the
+    overrides take effect (they did not before config/sim.yaml went /**), the result equals the
+    embedded runner, and SIGINT / SIGTERM end the peers with exit 0, no traceback, no ERROR."""
+    params = str(share_dir() / 'config' / 'sim.yaml')
+    common = ['--params-file', params, '-p', 'case:=1']
+    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    procs = []
+    try:
+        procs = [Proc(ros2_run('catenary_node', *common, '-p', 'speed_kmh:=160.0'), ros_env(),
+                      tmp_path, 'catenary'),
+                 Proc(ros2_run('damper_node', *common), ros_env(), tmp_path, 'damper'),
+                 Proc(ros2_run('sim_node', *common, '-p', 'speed_kmh:=160.0', '-p', 'duration:=0.3',
+                               '-p', 'wait_for_subscribers:=1'), ros_env(), tmp_path, 'sim')]
+        sim = procs[2]
+        assert sim.wait(120) == 0, sim.output()
+        assert re.search(r'sim_node running: operating, case 1, lockstep, 1000 Hz, 0\.3 s', sim.output())
+        assert procs[0].wait_for_output(r'v = 160\.0 km/h', 10), procs[0].output()
+        procs[0].signal(signal.SIGINT)
+        procs[1].signal(signal.SIGTERM)
+        for p in procs:
+            assert p.wait(30) == 0, p.output()
+            assert re.search(RMW_LINE, p.output()), p.output()
+            assert_clean(p.output(), p.name)
+    finally:
+        _stop_all(procs)
+        collector.close()
+    _assert_equals_reference(collector.got['/panto/contact/force'],
+                             _reference('operating', 1, 160.0, 0.3))
+
+
+def test_mixed_backend_graph_dds_damper_with_rclpy_sim_equals_panto_run(tmp_path) -> None:
+    """damper_node on the Cyclone DDS backend, catenary_node and sim_node on rclpy."""
+    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    procs = []
+    try:
+        procs = [Proc(ros2_run('catenary_node'), ros_env(), tmp_path, 'catenary'),
+                 Proc(python_node('damper_node'), ros_env('dds'), tmp_path, 'damper_dds'),
+                 Proc(ros2_run('sim_node', '-p', 'duration:=0.2', '-p', 'wait_for_subscribers:=1'),
+                      ros_env(), tmp_path, 'sim')]
+        assert procs[2].wait(120) == 0, procs[2].output()
+        assert 'backend dds' in procs[1].output()
+        for p in procs[:2]:
+            p.signal(signal.SIGINT)
+        for p in procs:
+            assert p.wait(30) == 0, p.output()
+            assert_clean(p.output(), p.name)
+    finally:
+        _stop_all(procs)
+        collector.close()
+    _assert_equals_reference(collector.got['/panto/contact/force'],
+                             _reference('operating', 2, None, 0.2))
+
+
+def test_sim_launch_arguments_take_effect_and_record_true_bags_every_topic(tmp_path) -> None:
+    """``ros2 launch panto_ros sim.launch.py`` with arguments: the run has the asked scenario,
+    case, speed, damper model and duration (the launch ends by itself after it), and
+    ``record:=true`` writes a bag that ``ros2 bag info`` lists with every topic and
+    ``ros2 bag play`` replays."""
+    bag = tmp_path / 'bag'
+    launch = Proc(['ros2', 'launch', 'panto_ros', 'sim.launch.py', 'scenario:=operating', 'case:=3',
+                   'speed_kmh:=160.0', 'model:=linear', 'duration:=0.4', 'record:=true',
+                   f'bag_path:={bag}'], ros_env(), tmp_path, 'launch')
+    try:
+        assert launch.wait(180) == 0, launch.output()
+    finally:
+        launch.kill()
+    out = launch.output()
+    assert re.search(r'sim_node running: operating, case 3, lockstep, 1000 Hz, 0\.4 s', out), out
+    assert re.search(r'v = 160\.0 km/h', out) and "'model': 'linear'" in out, out
+    assert re.search(RMW_LINE, out), out
+    assert_clean(out, 'ros2 launch sim.launch.py')
+    info = subprocess.run(['ros2', 'bag', 'info', str(bag)], env=ros_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 0, info.stderr
+    counts = {m.group(1): int(m.group(2)) for m in
+              re.finditer(r'Topic: (\S+) \| Type: \S+ \| Count: (\d+)', info.stdout)}
+    assert set(SIM_GRAPH_TOPICS) <= set(counts), info.stdout
+    assert all(counts[t] > 0 for t in SIM_GRAPH_TOPICS), info.stdout
+
+    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    try:
+        play = subprocess.run(['ros2', 'bag', 'play', str(bag), '--topics', '/panto/contact/force',
+                               '--delay', '1.0'],
+                              env=ros_env(), capture_output=True, text=True, timeout=120)
+        assert play.returncode == 0, play.stdout + play.stderr
+    finally:
+        collector.close()
+    played = collector.got['/panto/contact/force']
+    assert len(played) == counts['/panto/contact/force'], (len(played), info.stdout)
+    ref = _reference('operating', 3, 160.0, 0.4)
+    assert all(abs(msg.wrench.force.z - ref[stamp]) < 1e-9 * abs(ref[stamp]) for stamp, msg in played
+               if stamp in ref) and len([s for s, _ in played if s in ref]) == len(played)
+    # (model:=linear reaches damper_node: the linear damper differs from the default simplified one)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_sim_launch_realtime_stops_cleanly_on_a_signal(tmp_path, signum) -> None:
+    """The issue's failure: stopping a realtime rclpy graph printed RCLError tracebacks and exit
+    codes -2. SIGINT goes to the whole process group (a terminal's Ctrl-C: every node gets it
+    and then launch's own), SIGTERM to ``ros2 launch`` only."""
+    # a generous watchdog: this test is about the shutdown, not about timing on a loaded host
+    launch = Proc(['ros2', 'launch', 'panto_ros', 'sim.launch.py', 'mode:=realtime', 'duration:=0.0',
+                   'realtime_timeout:=2.0'], ros_env(), tmp_path, 'launch')
+    try:
+        assert launch.wait_for_output(r'sim_node running: .*realtime', 90), launch.output()
+        time.sleep(1.5)                 # inside the 1 kHz loop
+        if signum == signal.SIGINT:
+            launch.signal(signal.SIGINT)
+        else:
+            launch.popen.send_signal(signal.SIGTERM)
+        assert launch.wait(60) == 0, launch.output()
+    finally:
+        launch.kill()
+    out = launch.output()
+    assert_clean(out, 'ros2 launch sim.launch.py mode:=realtime')
+    for node in ('catenary_node', 'damper_node', 'sim_node'):
+        assert re.search(rf'\[INFO\] \[{node}-\d+\]: process has finished cleanly', out), out
+
+
+def test_hil_launch_runs_realtime_with_the_relaxed_watchdogs_of_panto_launch(tmp_path) -> None:
+    """``hil.launch.py`` with the emulated bench: sim_node in realtime mode (the packaged file
+    used to win and ran lockstep), the watchdog relaxation of ``panto launch hil`` applied
+    (read back with ``ros2 param get``), and SIGINT ends it cleanly."""
+    from panto_ros.launcher import EMULATED_HIL_WATCHDOGS
+    launch = Proc(['ros2', 'launch', 'panto_ros', 'hil.launch.py', 'duration:=0.0', 'case:=1',
+                   'realtime_timeout:=2.0'],
+                  ros_env(), tmp_path, 'launch')
+    try:
+        assert launch.wait_for_output(r'sim_node running: operating, case 1, realtime', 120), \
+            launch.output()
+
+        def param(node: str, name: str) -> str:
+            res = subprocess.run(['ros2', 'param', 'get', '--no-daemon', node, name], env=ros_env(),
+                                 capture_output=True, text=True, timeout=60)
+            assert res.returncode == 0, res.stdout + res.stderr
+            return res.stdout.strip()
+
+        assert param('/sim_node', 'mode').endswith('realtime')
+        assert param('/sim_node', 'realtime_timeout_s').endswith('2.0')    # the explicit argument
+        name = 'watchdog.feedback_timeout_s'
+        assert param('/damper_bridge_node', name).endswith(str(EMULATED_HIL_WATCHDOGS[name]))
+        launch.signal(signal.SIGINT)
+        assert launch.wait(60) == 0, launch.output()
+    finally:
+        launch.kill()
+    assert_clean(launch.output(), 'ros2 launch hil.launch.py')
