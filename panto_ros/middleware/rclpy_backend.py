@@ -21,6 +21,7 @@ from __future__ import annotations
 import importlib
 import os
 import threading
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -143,9 +144,10 @@ class _RclpyThreadExecutor(ThreadExecutor):
     #: Samples taken from one subscription per wake-up (the rest stay queued for the next).
     MAX_TAKE = 64
 
-    def __init__(self, owner: 'RclpyNode', node: Any) -> None:
+    def __init__(self, owner: 'RclpyNode', node: Any, guards: tuple[Any, ...] = ()) -> None:
         self._owner = owner
         self._node = node
+        self._guards = guards           # rclpy GuardConditions that also end a wait
         self._subs: list[tuple[Any, Callable[..., None]]] = []
         self._wait_set: Any = None
         self._dispatched = 0
@@ -154,18 +156,27 @@ class _RclpyThreadExecutor(ThreadExecutor):
         self._subs.append((subscription, deliver))
         self._wait_set = None           # sized for the subscriptions: rebuilt on the next wait
 
+    def _drain(self) -> int:
+        """Take and run what already arrived (also after shutdown was requested)."""
+        return self._serve(0.0) if self._subs else 0
+
     def spin_once(self, timeout_s: float = 0.0) -> int:
-        if not self._owner.ok() or not self._subs:
+        if not self._owner.ok() or not (self._subs or self._guards):
             return 0
+        return self._serve(timeout_s)
+
+    def _serve(self, timeout_s: float) -> int:
         rclpy_impl = self._owner._rclpy_impl
         try:
             wait_set = self._wait_set
             if wait_set is None:
                 wait_set = self._wait_set = rclpy_impl.WaitSet(
-                    len(self._subs), 0, 0, 0, 0, 0, self._owner._context.handle)
+                    len(self._subs), len(self._guards), 0, 0, 0, 0, self._owner._context.handle)
             wait_set.clear_entities()
             for sub, _ in self._subs:
                 wait_set.add_subscription(sub.handle)
+            for guard in self._guards:
+                wait_set.add_guard_condition(guard.handle)
             wait_set.wait(max(0, int(timeout_s * 1e9)))
             taken = []
             for i, (sub, deliver) in enumerate(self._subs):
@@ -274,6 +285,11 @@ class RclpyNode(Node):
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
         self._wake = self._node.create_guard_condition(lambda: None)
+        # the node's own subscriptions are served by a wait set of their own (what a
+        # ThreadExecutor does); rclpy's executor serves the rest (parameter services, timers)
+        self._fast = _RclpyThreadExecutor(self, self._node, guards=(self._wake,))
+        self._timers: list[Any] = []
+        self._next_executor_poll = 0.0
         self._thread_executors: list[_RclpyThreadExecutor] = []
         self._make_node = _RosNode
 
@@ -336,19 +352,22 @@ class RclpyNode(Node):
             def deliver(msg: Any) -> None:  # type: ignore[misc]
                 counter._dispatched += 1
                 callback(msg)
+        def deliver_taken(msg: Any, info: Any) -> None:   # (msg, info) from take_message
+            counter._dispatched += 1
+            if with_info:
+                callback(msg, MessageInfo(int(info['source_timestamp']),
+                                          int(info['received_timestamp'])))
+            else:
+                callback(msg)
+
         full = self.resolve_topic_name(topic)
         if executor is None:
+            # on the node itself (``ros2 node info`` lists it); taken by the wait-set server in
+            # spin/spin_once, and by rclpy's executor if that gets to a sample first
             subscription = self._node.create_subscription(
                 self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
+            self._fast._add(subscription, deliver_taken)
         else:  # the helper node ignores the command line: give it the name resolved here
-            def deliver_taken(msg: Any, info: Any) -> None:   # (msg, info) from take_message
-                counter._dispatched += 1
-                if with_info:
-                    callback(msg, MessageInfo(int(info['source_timestamp']),
-                                              int(info['received_timestamp'])))
-                else:
-                    callback(msg)
-
             subscription = executor._node.create_subscription(  # type: ignore[attr-defined]
                 self.msg_type(ros_type), full, deliver_taken, self._qos(resolve_qos(qos)),
                 raw=raw)
@@ -375,6 +394,7 @@ class RclpyNode(Node):
             callback()
 
         timer = self._node.create_timer(period_s, tick, clock=self._steady)
+        self._timers.append(timer)
         return _RclpyTimer(timer, period_s)
 
     # -- execution -------------------------------------------------------------------------------
@@ -388,10 +408,36 @@ class RclpyNode(Node):
         except Exception:  # noqa: BLE001 - already destroyed: nothing to wake
             pass
 
+    #: rclpy's executor (parameter services; timers when due) is polled at least this often [s]
+    #: while the node spins: each poll rebuilds its wait set in Python (the GIL held for
+    #: ~0.1-0.3 ms), so not more often than needed for ``ros2 param`` to answer promptly.
+    EXECUTOR_POLL_S = 0.05
+
+    def _serve(self, timeout_s: float | None) -> None:
+        """Wait up to ``timeout_s`` (None: one poll period) for our subscriptions, run what
+        arrived, then poll rclpy's executor if a timer is due or the poll period has passed."""
+        now = time.monotonic()
+        wait = self.EXECUTOR_POLL_S if timeout_s is None else max(0.0, timeout_s)
+        wait = min(wait, max(0.0, self._next_executor_poll - now))
+        for timer in self._timers:
+            if not timer.is_canceled():
+                wait = min(wait, max(0.0, timer.time_until_next_call() * 1e-9))
+        self._fast.spin_once(wait)
+        now = time.monotonic()
+        due = now >= self._next_executor_poll or any(
+            not t.is_canceled() and t.time_until_next_call() <= 0 for t in self._timers)
+        if due:
+            for _ in range(100):                  # one callback per rclpy spin_once
+                before = self._dispatched
+                self._executor.spin_once(timeout_sec=0.0)
+                if self._dispatched == before:
+                    break
+            self._next_executor_poll = now + self.EXECUTOR_POLL_S
+
     def spin(self) -> None:
         try:
             while self.ok():
-                self._executor.spin_once(timeout_sec=0.1)
+                self._serve(None)
         except self._shutdown_errors:
             self._stop.set()
 
@@ -402,6 +448,7 @@ class RclpyNode(Node):
         try:
             for _ in range(10_000):
                 before = self._dispatched
+                self._fast._drain()
                 self._executor.spin_once(timeout_sec=0.0)
                 if self._dispatched == before:
                     break
@@ -414,7 +461,7 @@ class RclpyNode(Node):
         if not self.ok():
             return
         try:
-            self._executor.spin_once(timeout_sec=timeout_s)
+            self._serve(timeout_s)
         except self._shutdown_errors:
             self._stop.set()
 
@@ -432,6 +479,10 @@ class RclpyNode(Node):
         try:
             for thread_executor in getattr(self, '_thread_executors', ()):
                 thread_executor._close()
+            fast = getattr(self, '_fast', None)
+            if fast is not None:
+                fast._wait_set = None
+                fast._subs.clear()
             executor = getattr(self, '_executor', None)
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
