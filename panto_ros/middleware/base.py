@@ -710,7 +710,7 @@ def create_node(name: str, args: Sequence[str] | None = None,
         # "RCLError: publisher's context is invalid" tracebacks and non-zero exits; they are not
         # installed, see rclpy_backend.)
         _install_signal_handlers(node)
-    node.logger.info(f'{node.fully_qualified_name}: backend {node.backend}, {node.middleware_name}')
+    node.logger.info(f'backend {node.backend}, {node.middleware_name}')
     return node
 
 

@@ -66,6 +66,18 @@ from panto_ros.middleware import msgs as _msgs
 
 __all__ = ['DdsNode', 'ros_topic_to_dds', 'dds_qos', 'domain_id_from_env']
 
+
+# --- the ROS 2 graph: rmw_dds_common's ros_discovery_info (types in discovery.py) -------------
+from panto_ros.middleware.discovery import (  # noqa: E402
+    DISCOVERY_TOPIC, Gid as _Gid, NodeEntitiesInfo as _NodeEntitiesInfo,
+    ParticipantEntitiesInfo as _ParticipantEntitiesInfo,
+)
+
+
+def _gid(entity: Any) -> _Gid:
+    """The rmw gid of a DDS entity: its 16-byte GUID."""
+    return _Gid(data=list(entity.guid.bytes))
+
 #: Longest uninterrupted wait in the WaitSet [ns]: bounds the reaction time to signals.
 _WAIT_SLICE_NS = 50_000_000
 #: Maximum samples taken from one reader per wake-up.
@@ -425,9 +437,39 @@ class DdsNode(Node):
         self._entity_lock = threading.Lock()
         self._sim_time_ns: int | None = None
         self._use_sim_time = bool(self._parameters.get('use_sim_time', False))
+        try:
+            discovery = Topic(self._participant, DISCOVERY_TOPIC, _ParticipantEntitiesInfo)
+            self._discovery: DataWriter | None = DataWriter(self._participant, discovery, qos=Qos(
+                Policy.Reliability.Reliable(max_blocking_time=_MAX_BLOCKING_NS),
+                Policy.Durability.TransientLocal, Policy.History.KeepLast(depth=1),
+                Policy.DataRepresentation(use_cdrv0_representation=True)))
+            self._announce()
+        except DDSException as err:  # the graph entry is a convenience: the node works without
+            self._discovery = None
+            self._logger.warning(f'not announced in the ROS graph ({DISCOVERY_TOPIC}): {err}')
         if self._use_sim_time:
             self._sim_time_ns = 0
             self.create_subscription('rosgraph_msgs/msg/Clock', '/clock', self._on_clock)
+
+    def _announce(self) -> None:
+        """Publish this node and its endpoints on ``ros_discovery_info`` (see _Gid)."""
+        writer = getattr(self, '_discovery', None)
+        if writer is None:
+            return
+        node = _NodeEntitiesInfo(
+            node_namespace=self.namespace, node_name=self.name,
+            reader_gid_seq=[_gid(sub._reader) for sub in self._all_subscriptions()
+                            if getattr(sub, '_reader', None) is not None],
+            writer_gid_seq=[_gid(pub._writer) for pub in self._publishers
+                            if getattr(pub, '_writer', None) is not None])
+        writer.write(_ParticipantEntitiesInfo(gid=_gid(self._participant),
+                                              node_entities_info_seq=[node]))
+
+    def _all_subscriptions(self) -> list[Any]:
+        subs = list(self._subscriptions)
+        for executor in self._executors:
+            subs.extend(executor._subscriptions)
+        return subs
 
     # -- identity / logging ----------------------------------------------------------------------
     @property
@@ -442,7 +484,7 @@ class DdsNode(Node):
         except Exception:  # noqa: BLE001 - only for the log line
             release = '?'
         return (f'Eclipse Cyclone DDS {release} (cyclonedds-python, ROS 2 wire conventions; '
-                f'not in `ros2 node list`), domain {domain_id_from_env()}')
+                f'no parameter services), domain {domain_id_from_env()}')
 
     # -- endpoints -------------------------------------------------------------------------------
     def msg_type(self, ros_type: str) -> type:
@@ -485,6 +527,7 @@ class DdsNode(Node):
                 raise MiddlewareError(f'cannot create a writer on {full}: {err}') from err
             publisher = _DdsPublisher(writer, cls, full, _msgs.normalize_type_name(ros_type))
             self._publishers.append(publisher)
+            self._announce()
         return publisher
 
     def create_subscription(self, ros_type: str, topic: str, callback: Callable[..., None],
@@ -509,6 +552,7 @@ class DdsNode(Node):
                     self._subscriptions.append(subscription)
                 else:
                     executor._attach(subscription)  # type: ignore[attr-defined]
+                self._announce()
             except DDSException as err:
                 raise MiddlewareError(f'cannot create a reader on {full}: {err}') from err
         self._guard.set(True)  # let a blocked spinner pick the new reader up
@@ -662,5 +706,6 @@ class DdsNode(Node):
             # Entities are deleted when their Python objects go; drop children before parents.
             self._waitset = None  # type: ignore[assignment]
             self._guard = None  # type: ignore[assignment]
+            self._discovery = None
             self._participant = None  # type: ignore[assignment]
         self._logger.debug('DDS node shut down')
