@@ -91,7 +91,8 @@ def test_ros2_run_lockstep_graph_equals_panto_run_and_p_beats_the_params_file(tm
 
 
 def test_mixed_backend_graph_dds_damper_with_rclpy_sim_equals_panto_run(tmp_path) -> None:
-    """damper_node on the Cyclone DDS backend, catenary_node and sim_node on rclpy."""
+    """damper_node on the Cyclone DDS backend, catenary_node and sim_node on rclpy; the DDS node
+    is visible to ``ros2 node info`` with its endpoints (ros_discovery_info)."""
     collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
     procs = []
     try:
@@ -101,6 +102,15 @@ def test_mixed_backend_graph_dds_damper_with_rclpy_sim_equals_panto_run(tmp_path
                       ros_env(), tmp_path, 'sim')]
         assert procs[2].wait(120) == 0, procs[2].output()
         assert 'backend dds' in procs[1].output()
+        # the DDS-backend node is in the ROS graph (its ros_discovery_info), with its endpoints
+        info = subprocess.run(['ros2', 'node', 'info', '/damper_node', '--no-daemon',
+                               '--spin-time', '3'], env=ros_env(), capture_output=True, text=True,
+                              timeout=60)
+        assert info.returncode == 0, info.stdout + info.stderr
+        pubs = info.stdout.split('Publishers:')[1].split('Service Servers:')[0]
+        subs = info.stdout.split('Subscribers:')[1].split('Publishers:')[0]
+        assert '/panto/damper/force: geometry_msgs/msg/WrenchStamped' in pubs, info.stdout
+        assert '/panto/damper/kinematics: sensor_msgs/msg/JointState' in subs, info.stdout
         for p in procs[:2]:
             p.signal(signal.SIGINT)
         for p in procs:

@@ -5,13 +5,15 @@ each call onto the rclpy API; every rclpy call used here is listed with the docu
 checked against in ``docs/middleware.md``.  rclpy is imported lazily, inside
 :class:`RclpyNode`, so importing this module works without ROS.
 
-Lifecycle (the Jazzy idiom)
----------------------------
-``rclpy.init(args=..., context=own_context, signal_handler_options=...)``, a ``Node`` with
-``declare_parameter(name, default)`` for every declared parameter, a ``SingleThreadedExecutor``;
-:meth:`RclpyNode.spin` runs the executor and treats ``KeyboardInterrupt`` and
-``ExternalShutdownException`` (SIGINT / SIGTERM through rclpy's signal handlers) as a normal end;
-:meth:`RclpyNode.shutdown` does ``destroy_node()`` then ``try_shutdown()`` of the context, once.
+Lifecycle
+---------
+``rclpy.init(args=..., context=own_context, signal_handler_options=NO)`` (SIGINT/SIGTERM are
+handled by :func:`~panto_ros.middleware.base.create_node`: they only request shutdown), a
+``Node`` with ``declare_parameter(name, default)`` for every declared parameter, a
+``SingleThreadedExecutor`` for what rclpy keeps on the node (parameter services, timers); the
+node's subscriptions and every ThreadExecutor are served by rclpy's low-level wait set
+(:class:`_RclpyThreadExecutor`, see docs/middleware.md). :meth:`RclpyNode.shutdown` does
+``destroy_node()`` then ``try_shutdown()`` of the context, once.
 
 Parameters are validated by :mod:`panto_ros.middleware.params` *before* rclpy sees them (same
 unknown-name and type rules as the DDS backend); rclpy then applies the same overrides itself.
@@ -132,9 +134,10 @@ class _RclpyTimer(Timer):
 class _RclpyThreadExecutor(ThreadExecutor):
     """Serves its subscriptions from the calling thread with rclpy's own wait set, no executor.
 
-    The subscriptions live on a hidden helper node (name ``_<node>_rt<k>``, hidden from
-    ``ros2 node list`` by the leading underscore) that no executor serves: rclpy executors serve
-    whole nodes. :meth:`spin_once` waits in ``_rclpy.WaitSet.wait`` (C, GIL released), then takes
+    For a ThreadExecutor the subscriptions live on a hidden helper node (name ``_<node>_rt<k>``,
+    hidden from ``ros2 node list`` by the leading underscore) that no executor serves: rclpy
+    executors serve whole nodes. The node itself uses one for its own subscriptions too (with its
+    wake-up guard condition). :meth:`spin_once` waits in ``_rclpy.WaitSet.wait`` (C, GIL released), then takes
     every sample with ``take_message`` and runs the callbacks in source-timestamp order -- what
     ``rclpy.wait_for_message`` and the executor do inside, without the executor's per-call
     Python (it rebuilds its wait set from every entity of the node, runs one callback per
@@ -215,7 +218,8 @@ class RclpyNode(Node):
     declared : mapping
         Declared defaults (what is passed to ``declare_parameter``).
     install_signal_handlers : bool, optional
-        Let rclpy install its SIGINT/SIGTERM handlers (``SignalHandlerOptions.ALL``); else NO.
+        Unused here: rclpy's own handlers are never installed (``SignalHandlerOptions.NO``);
+        :func:`~panto_ros.middleware.base.create_node` installs the project's handlers.
 
     Raises
     ------
@@ -238,7 +242,6 @@ class RclpyNode(Node):
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
         from rclpy.node import Node as _RosNode
         from rclpy.signals import SignalHandlerOptions
-
         from rclpy.exceptions import InvalidHandle
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
