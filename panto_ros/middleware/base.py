@@ -279,6 +279,13 @@ class Node(abc.ABC):
         """What carries the samples, for the start-up log line (e.g. ``RMW rmw_cyclonedds_cpp``)."""
         return ''
 
+    def _log_backend_once(self) -> None:
+        """Log ``backend <name>, <middleware>`` at INFO once, when the node first spins (not at
+        creation: a node that stops on a bad parameter keeps its one-line error)."""
+        if not getattr(self, '_backend_logged', False):
+            self._backend_logged = True
+            self.logger.info(f'backend {self.backend}, {self.middleware_name}')
+
     def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue]) -> None:
         self._ros_args = ros_args
         self._parameters: dict[str, ParamValue] = dict(parameters)
@@ -710,7 +717,6 @@ def create_node(name: str, args: Sequence[str] | None = None,
         # "RCLError: publisher's context is invalid" tracebacks and non-zero exits; they are not
         # installed, see rclpy_backend.)
         _install_signal_handlers(node)
-    node.logger.info(f'backend {node.backend}, {node.middleware_name}')
     return node
 
 

@@ -592,6 +592,7 @@ class DdsNode(Node):
             self.spin_once(None)
 
     def spin_once(self, timeout_s: float | None = None) -> None:
+        self._log_backend_once()
         me = threading.get_ident()
         if self._spin_owner == me:
             raise MiddlewareError('spin_once()/wait_for() called from inside a callback')

@@ -419,6 +419,7 @@ class RclpyNode(Node):
     def _serve(self, timeout_s: float | None) -> None:
         """Wait up to ``timeout_s`` (None: one poll period) for our subscriptions, run what
         arrived, then poll rclpy's executor if a timer is due or the poll period has passed."""
+        self._log_backend_once()
         now = time.monotonic()
         wait = self.EXECUTOR_POLL_S if timeout_s is None else max(0.0, timeout_s)
         wait = min(wait, max(0.0, self._next_executor_poll - now))
