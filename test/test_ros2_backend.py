@@ -7,12 +7,15 @@ own parameter and graph API, and the environment rmw_cyclonedds_cpp reads.
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 import time
 
 import pytest
 
 from _ros2_helpers import needs_ros2
-from _dds_helpers import DOMAIN_ID
+from _dds_helpers import DOMAIN_ID, REPO
 
 pytestmark = needs_ros2
 
@@ -112,29 +115,26 @@ def test_publish_subscribe_with_info_raw_and_latched_against_a_plain_rclpy_peer(
 
 
 def test_thread_executor_takes_samples_itself_in_source_order_and_the_node_spin_does_not(peer) -> None:
-    from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
 
     node = _node('sim_node')
     try:
         inputs = node.create_thread_executor()
         order: list[tuple[str, float]] = []
         on_main: list[object] = []
-        node.create_subscription('geometry_msgs/msg/WrenchStamped', '/panto/damper/force',
-                                 lambda m: order.append(('F', m.wrench.force.z)), executor=inputs)
-        node.create_subscription('sensor_msgs/msg/JointState', '/panto/catenary/stiffness',
-                                 lambda m: order.append(('k', m.position[0])), executor=inputs)
-        node.create_subscription('geometry_msgs/msg/WrenchStamped', '/panto/damper/force', on_main.append)
-        f_pub = peer.create_publisher(WrenchStamped, '/panto/damper/force', 10)
-        k_pub = peer.create_publisher(JointState, '/panto/catenary/stiffness', 10)
+        node.create_subscription('std_msgs/msg/Float64', '/panto/damper/force',
+                                 lambda m: order.append(('F', m.data)), executor=inputs)
+        node.create_subscription('std_msgs/msg/Float64', '/panto/catenary/stiffness',
+                                 lambda m: order.append(('k', m.data)), executor=inputs)
+        node.create_subscription('std_msgs/msg/Float64', '/panto/damper/force', on_main.append)
+        f_pub = peer.create_publisher(Float64, '/panto/damper/force', 10)
+        k_pub = peer.create_publisher(Float64, '/panto/catenary/stiffness', 10)
         assert node.wait_for(lambda: f_pub.get_subscription_count() == 2
                              and k_pub.get_subscription_count() == 1, 10.0)
         time.sleep(0.3)
         for i in range(3):
-            w = WrenchStamped()
-            w.wrench.force.z = float(i)
-            f_pub.publish(w)
-            k_pub.publish(JointState(name=['k_c'], position=[10.0 + i]))
+            f_pub.publish(Float64(data=float(i)))
+            k_pub.publish(Float64(data=10.0 + i))
         time.sleep(0.3)                             # all six arrived
         node.drain()                                # the node's own executor: only its subscription
         assert len(on_main) == 3 and order == []
@@ -142,7 +142,8 @@ def test_thread_executor_takes_samples_itself_in_source_order_and_the_node_spin_
         assert n == 6
         assert order == [('F', 0.0), ('k', 10.0), ('F', 1.0), ('k', 11.0), ('F', 2.0), ('k', 12.0)]
         assert inputs.spin_once(0.0) == 0
-        # the helper node is hidden from `ros2 node list` (leading underscore) and not renamed
+        # the helper node exists under its hidden name (leading underscore: `ros2 node list`
+        # leaves it out), beside the node itself
         names = [name for name, _ in peer.get_node_names_and_namespaces()]
         assert 'sim_node' in names and '_sim_node_rt0' in names
     finally:
@@ -162,3 +163,123 @@ def test_timer_and_request_shutdown_end_spin() -> None:
         assert not node.ok()
     finally:
         node.shutdown()
+
+
+# -- parameter precedence with the real rcl and launch_ros (issue 12 item 1) ---------------------
+def _sim_node_values(args: list[str]) -> dict:
+    """sim_node's parameters as rclpy resolves them from ``args`` (rcl's precedence)."""
+    from panto_ros.nodes.sim_node import PARAMETERS
+    node = _node('sim_node', args, PARAMETERS)
+    try:
+        return {name: node._node.get_parameter(name).value for name in ('duration', 'mode', 'case')}
+    finally:
+        node.shutdown()
+
+
+def test_p_override_after_the_packaged_params_file_wins_in_rcl() -> None:
+    sim_yaml = str(REPO / 'config' / 'sim.yaml')
+    got = _sim_node_values(['--ros-args', '--params-file', sim_yaml, '-p', 'duration:=0.0',
+                            '-p', 'mode:=realtime'])
+    assert got == {'duration': 0.0, 'mode': 'realtime', 'case': 2}
+
+
+def test_launch_arguments_are_written_node_scoped_by_launch_ros_and_win_in_rcl() -> None:
+    """What launch_ros makes of a launch file's node (panto_node): the packaged file, then the
+    dict as a node-scoped temp file; rcl then gives the dict's values (they were lost to
+    config/sim.yaml's node-scoped block before)."""
+    from launch import LaunchContext
+    from panto_ros.ros_launch import panto_node
+    sim_yaml = str(REPO / 'config' / 'sim.yaml')
+    action = panto_node('sim_node', [sim_yaml, {'duration': 5.0, 'mode': 'realtime', 'case': 3}], {})
+    action._perform_substitutions(LaunchContext())       # what launch_ros does before it runs it
+    files = [path for path, is_file in action._Node__expanded_parameter_arguments if is_file]
+    assert files[0] == sim_yaml and len(files) == 2
+    assert open(files[1], encoding='utf-8').read().startswith('/sim_node:')
+    args = ['--ros-args', '-r', '__ns:=/'] + [x for f in files for x in ('--params-file', f)]
+    assert _sim_node_values(args) == {'duration': 5.0, 'mode': 'realtime', 'case': 3}
+
+
+# -- signals (issue 12 item 2) ------------------------------------------------------------------
+_LOOP_NODE = r'''
+import sys, threading, time
+from panto_ros.middleware import create_node, run_main
+
+def body(args):
+    node = create_node('loop_node', args=args)
+    try:
+        Float64 = node.msg_type('std_msgs/msg/Float64')
+        pub = node.create_publisher('std_msgs/msg/Float64', '/panto/test/loop')
+        node.create_subscription('std_msgs/msg/Float64', '/panto/test/loop', lambda m: None)
+        stop = threading.Event()
+        def loop():                       # a 1 kHz thread that publishes until it is stopped
+            while not stop.is_set():
+                pub.publish(Float64(data=time.time()))
+                time.sleep(0.001)
+        worker = threading.Thread(target=loop)
+        worker.start()
+        node.logger.info('looping')
+        node.spin()
+        stop.set()
+        worker.join()
+        node.logger.info('stopped')
+    finally:
+        node.shutdown()
+    return 0
+
+sys.exit(run_main(body, name='loop_node'))
+'''
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_ends_an_rclpy_node_with_a_publishing_loop_thread_cleanly(tmp_path, signum) -> None:
+    """The issue's failure: rclpy's own handlers shut the context down under a publishing
+    thread (RCLError tracebacks, non-zero exits, KeyboardInterrupt)."""
+    env = dict(os.environ, PANTO_BACKEND='rclpy', PYTHONUNBUFFERED='1',
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.Popen([sys.executable, '-c', _LOOP_NODE], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        lines = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            lines.append(line)
+            if 'looping' in line or not line:
+                break
+        time.sleep(0.5)
+        os.killpg(proc.pid, signum)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    out = ''.join(lines) + out
+    assert proc.returncode == 0, out
+    assert 'stopped' in out and 'Traceback' not in out and '[ERROR]' not in out, out
+
+
+# -- the DDS backend in the ROS graph (issue 12 item 6) -----------------------------------------
+def test_a_dds_backend_node_is_in_the_rclpy_graph_with_its_endpoints(peer, tmp_path) -> None:
+    """rclpy's graph API (what ros2 node list/info use) sees a DDS-backend node and its topics,
+    from its ros_discovery_info."""
+    env = dict(os.environ, PANTO_BACKEND='dds', PYTHONUNBUFFERED='1',
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    code = ("from panto_ros.middleware import create_node\n"
+            "n = create_node('dds_talker', args=['--ros-args', '-r', '__ns:=/panto_test'])\n"
+            "n.create_publisher('std_msgs/msg/Float64', '/panto/test/out')\n"
+            "n.create_subscription('std_msgs/msg/Float64', '/panto/test/in', lambda m: None)\n"
+            "n.spin()\nn.shutdown()\n")
+    proc = subprocess.Popen([sys.executable, '-c', code], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        def seen() -> bool:
+            return ('dds_talker', '/panto_test') in peer.get_node_names_and_namespaces()
+        assert _spin_peer_until(peer, seen, 20.0), peer.get_node_names_and_namespaces()
+        pubs = peer.get_publisher_names_and_types_by_node('dds_talker', '/panto_test')
+        subs = peer.get_subscriber_names_and_types_by_node('dds_talker', '/panto_test')
+        assert ('/panto/test/out', ['std_msgs/msg/Float64']) in pubs, pubs
+        assert ('/panto/test/in', ['std_msgs/msg/Float64']) in subs, subs
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out

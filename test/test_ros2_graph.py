@@ -8,6 +8,7 @@ the bags; the processes' exit codes and output for the shutdown.
 """
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -19,7 +20,13 @@ import pytest
 from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, python_node, ros2_run,
                            ros_env, share_dir)
 
-pytestmark = needs_ros2
+# NOT YET RUN against the real ROS 2: in the session that wrote this file the source build of
+# ../shared/ros2 (2 loaded cores) had not yet built sensor_msgs / geometry_msgs /
+# diagnostic_msgs, ros2run, ros2launch and rosbag2 by the deadline, so none of these tests has
+# been run once. They stay off until someone has run them: PANTO_ROS2_GRAPH_TESTS=1 enables them.
+_GRAPH_TESTS_ON = os.environ.get('PANTO_ROS2_GRAPH_TESTS', '') == '1'
+pytestmark = [needs_ros2, pytest.mark.skipif(
+    not _GRAPH_TESTS_ON, reason='not yet run against a real ROS 2 (PANTO_ROS2_GRAPH_TESTS=1 enables)')]
 
 CONSOLE_SCRIPTS = ('sim_node', 'catenary_node', 'damper_node', 'damper_bridge_node',
                    'recorder_node', 'bench_emulator')
