@@ -91,3 +91,30 @@ def test_hil_launch_file_refuses_fewer_cpus_than_its_1khz_loops(monkeypatch, ifa
     from panto_ros.errors import ParameterError
     with pytest.raises(ParameterError, match='1 kHz loops'):
         _nodes(monkeypatch, 'hil.launch.py', rt_priority='30', cpus=cpus, can_interface=iface)
+
+
+@pytest.mark.parametrize('iface, relax, relaxed', [
+    ('virtual', 'auto', True), ('socketcan', 'auto', False), ('socketcan', 'true', True),
+    ('virtual', 'false', False)])
+def test_hil_launch_file_runs_realtime_and_relaxes_watchdogs_as_panto_launch(
+        monkeypatch, iface, relax, relaxed) -> None:
+    from panto_ros.launcher import EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S
+    nodes = {n.kwargs['name']: n for n in _nodes(monkeypatch, 'hil.launch.py', can_interface=iface,
+                                                  can_channel='can0', relax_watchdogs=relax,
+                                                  duration='3.0')}
+    bridge = nodes['damper_bridge_node'].kwargs['parameters'][-1]
+    sim = nodes['sim_node'].kwargs['parameters'][-1]
+    assert sim['mode'] == 'realtime' and sim['duration'] == 3.0
+    assert bridge.get('emulator.enabled', False) is (iface == 'virtual')
+    for key, value in EMULATED_HIL_WATCHDOGS.items():
+        assert (bridge.get(key) == value) is relaxed
+    assert (sim.get('realtime_timeout_s') == SIM_REALTIME_TIMEOUT_HIL_S) is relaxed
+
+
+def test_launch_files_give_every_node_a_namespace_so_overrides_are_node_scoped(monkeypatch) -> None:
+    """launch_ros writes dict parameters under /<ns>/<name> only when both are given (then they
+    beat the packaged files' node-scoped blocks; see panto_ros/ros_launch.py)."""
+    for path in ('sim.launch.py', 'hil.launch.py'):
+        for n in _nodes(monkeypatch, path):
+            assert n.kwargs['namespace'] == '/' and n.kwargs['name'] == n.kwargs['executable']
+            assert isinstance(n.kwargs['parameters'][-1], dict)
