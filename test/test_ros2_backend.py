@@ -219,8 +219,10 @@ def body(args):
         worker.start()
         node.logger.info('looping')
         node.spin()
-        stop.set()
+        time.sleep(0.05)                  # the loop runs on until the node stops it, and the
+        stop.set()                        # node publishes its last status after that (sim_node)
         worker.join()
+        pub.publish(Float64(data=-1.0))
         node.logger.info('stopped')
     finally:
         node.shutdown()
@@ -232,8 +234,9 @@ sys.exit(run_main(body, name='loop_node'))
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_a_signal_ends_an_rclpy_node_with_a_publishing_loop_thread_cleanly(tmp_path, signum) -> None:
-    """The issue's failure: rclpy's own handlers shut the context down under a publishing
-    thread (RCLError tracebacks, non-zero exits, KeyboardInterrupt)."""
+    """The issue's failure: rclpy's own handlers shut the context down from the signal, under a
+    thread that still publishes and before the node's last publish (RCLError "publisher's
+    context is invalid" tracebacks, non-zero exits). Checked to fail on the code before."""
     env = dict(os.environ, PANTO_BACKEND='rclpy', PYTHONUNBUFFERED='1',
                PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     proc = subprocess.Popen([sys.executable, '-c', _LOOP_NODE], env=env, stdout=subprocess.PIPE,
