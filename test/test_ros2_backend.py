@@ -275,13 +275,18 @@ def test_a_dds_backend_node_is_in_the_rclpy_graph_with_its_endpoints(peer, tmp_p
     proc = subprocess.Popen([sys.executable, '-c', code], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        def seen() -> bool:
-            return ('dds_talker', '/panto_test') in peer.get_node_names_and_namespaces()
-        assert _spin_peer_until(peer, seen, 20.0), peer.get_node_names_and_namespaces()
-        pubs = peer.get_publisher_names_and_types_by_node('dds_talker', '/panto_test')
-        subs = peer.get_subscriber_names_and_types_by_node('dds_talker', '/panto_test')
-        assert ('/panto/test/out', ['std_msgs/msg/Float64']) in pubs, pubs
-        assert ('/panto/test/in', ['std_msgs/msg/Float64']) in subs, subs
+        def endpoints() -> tuple[list, list]:
+            if ('dds_talker', '/panto_test') not in peer.get_node_names_and_namespaces():
+                return [], []
+            return (peer.get_publisher_names_and_types_by_node('dds_talker', '/panto_test'),
+                    peer.get_subscriber_names_and_types_by_node('dds_talker', '/panto_test'))
+
+        def seen() -> bool:   # the node is announced first, its endpoints as they are created
+            pubs, subs = endpoints()
+            return ('/panto/test/out', ['std_msgs/msg/Float64']) in pubs \
+                and ('/panto/test/in', ['std_msgs/msg/Float64']) in subs
+        assert _spin_peer_until(peer, seen, 20.0), (peer.get_node_names_and_namespaces(),
+                                                    endpoints())
     finally:
         os.killpg(proc.pid, signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
