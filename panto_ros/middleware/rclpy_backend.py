@@ -5,13 +5,15 @@ each call onto the rclpy API; every rclpy call used here is listed with the docu
 checked against in ``docs/middleware.md``.  rclpy is imported lazily, inside
 :class:`RclpyNode`, so importing this module works without ROS.
 
-Lifecycle (the Jazzy idiom)
----------------------------
-``rclpy.init(args=..., context=own_context, signal_handler_options=...)``, a ``Node`` with
-``declare_parameter(name, default)`` for every declared parameter, a ``SingleThreadedExecutor``;
-:meth:`RclpyNode.spin` runs the executor and treats ``KeyboardInterrupt`` and
-``ExternalShutdownException`` (SIGINT / SIGTERM through rclpy's signal handlers) as a normal end;
-:meth:`RclpyNode.shutdown` does ``destroy_node()`` then ``try_shutdown()`` of the context, once.
+Lifecycle
+---------
+``rclpy.init(args=..., context=own_context, signal_handler_options=NO)`` (SIGINT/SIGTERM are
+handled by :func:`~panto_ros.middleware.base.create_node`: they only request shutdown), a
+``Node`` with ``declare_parameter(name, default)`` for every declared parameter, a
+``SingleThreadedExecutor`` for what rclpy keeps on the node (parameter services, timers); the
+node's subscriptions and every ThreadExecutor are served by rclpy's low-level wait set
+(:class:`_RclpyThreadExecutor`, see docs/middleware.md). :meth:`RclpyNode.shutdown` does
+``destroy_node()`` then ``try_shutdown()`` of the context, once.
 
 Parameters are validated by :mod:`panto_ros.middleware.params` *before* rclpy sees them (same
 unknown-name and type rules as the DDS backend); rclpy then applies the same overrides itself.
@@ -19,11 +21,14 @@ unknown-name and type rules as the DDS backend); rclpy then applies the same ove
 from __future__ import annotations
 
 import importlib
+import os
 import threading
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from panto_ros.errors import MiddlewareError, ParameterError
+from panto_ros.middleware import loopback
 from panto_ros.middleware.base import (
     MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, ThreadExecutor, Timer,
     resolve_qos,
@@ -139,33 +144,77 @@ class _RclpyTimer(Timer):
 
 
 class _RclpyThreadExecutor(ThreadExecutor):
-    """A hidden helper node (name ``_<node>_rt<k>``, hidden from ``ros2 node list`` by the leading
-    underscore) with its own ``SingleThreadedExecutor``: rclpy executors serve whole nodes, so
-    subscriptions that one thread must serve itself live on a node of their own."""
+    """Serves its subscriptions from the calling thread with rclpy's own wait set, no executor.
 
-    def __init__(self, owner: 'RclpyNode', node: Any, executor: Any) -> None:
+    For a ThreadExecutor the subscriptions live on a hidden helper node (name ``_<node>_rt<k>``,
+    hidden from ``ros2 node list`` by the leading underscore) that no executor serves: rclpy
+    executors serve whole nodes. The node itself uses one for its own subscriptions too (with its
+    wake-up guard condition). :meth:`spin_once` waits in ``_rclpy.WaitSet.wait`` (C, GIL released), then takes
+    every sample with ``take_message`` and runs the callbacks in source-timestamp order -- what
+    ``rclpy.wait_for_message`` and the executor do inside, without the executor's per-call
+    Python (it rebuilds its wait set from every entity of the node, runs one callback per
+    ``spin_once`` and wraps it in a task: measured on a 1 kHz round trip, see docs/middleware.md).
+    """
+
+    #: Samples taken from one subscription per wake-up (the rest stay queued for the next).
+    MAX_TAKE = 64
+
+    def __init__(self, owner: 'RclpyNode', node: Any, guards: tuple[Any, ...] = ()) -> None:
         self._owner = owner
         self._node = node
-        self._executor = executor
+        self._guards = guards           # rclpy GuardConditions that also end a wait
+        self._subs: list[tuple[Any, Callable[..., None]]] = []
+        self._wait_set: Any = None
         self._dispatched = 0
 
+    def _add(self, subscription: Any, deliver: Callable[..., None]) -> None:
+        self._subs.append((subscription, deliver))
+        self._wait_set = None           # sized for the subscriptions: rebuilt on the next wait
+
+    def _drain(self) -> int:
+        """Take and run what already arrived (also after shutdown was requested)."""
+        return self._serve(0.0) if self._subs else 0
+
     def spin_once(self, timeout_s: float = 0.0) -> int:
-        if not self._owner.ok():
+        if not self._owner.ok() or not (self._subs or self._guards):
             return 0
-        before = self._dispatched
+        return self._serve(timeout_s)
+
+    def _serve(self, timeout_s: float) -> int:
+        rclpy_impl = self._owner._rclpy_impl
         try:
-            self._executor.spin_once(timeout_sec=max(0.0, timeout_s))
-            for _ in range(1000):  # rclpy runs one callback per spin_once: take the rest
-                count = self._dispatched
-                self._executor.spin_once(timeout_sec=0.0)
-                if self._dispatched == count:
-                    break
+            wait_set = self._wait_set
+            if wait_set is None:
+                wait_set = self._wait_set = rclpy_impl.WaitSet(
+                    len(self._subs), len(self._guards), 0, 0, 0, 0, self._owner._context.handle)
+            wait_set.clear_entities()
+            for sub, _ in self._subs:
+                wait_set.add_subscription(sub.handle)
+            for guard in self._guards:
+                wait_set.add_guard_condition(guard.handle)
+            wait_set.wait(max(0, int(timeout_s * 1e9)))
+            taken = []
+            for i, (sub, deliver) in enumerate(self._subs):
+                if not wait_set.is_ready('subscription', i):
+                    continue
+                handle = sub.handle
+                for _ in range(self.MAX_TAKE):
+                    msg_info = handle.take_message(sub.msg_type, sub.raw)
+                    if msg_info is None:
+                        break
+                    taken.append((msg_info[1]['source_timestamp'], i, msg_info, deliver))
         except self._owner._shutdown_errors:
             self._owner._stop.set()
-        return self._dispatched - before
+            return 0
+        if len(taken) > 1:
+            taken.sort(key=lambda item: (item[0], item[1]))   # arrival order across topics
+        for _, _, msg_info, deliver in taken:
+            deliver(*msg_info)
+        return len(taken)
 
     def _close(self) -> None:
-        self._executor.shutdown(timeout_sec=1.0)
+        self._wait_set = None
+        self._subs.clear()
         self._node.destroy_node()
 
 
@@ -181,7 +230,8 @@ class RclpyNode(Node):
     declared : mapping
         Declared defaults (what is passed to ``declare_parameter``).
     install_signal_handlers : bool, optional
-        Let rclpy install its SIGINT/SIGTERM handlers (``SignalHandlerOptions.ALL``); else NO.
+        Unused here: rclpy's own handlers are never installed (``SignalHandlerOptions.NO``);
+        :func:`~panto_ros.middleware.base.create_node` installs the project's handlers.
 
     Raises
     ------
@@ -204,15 +254,26 @@ class RclpyNode(Node):
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
         from rclpy.node import Node as _RosNode
         from rclpy.signals import SignalHandlerOptions
+        from rclpy.exceptions import InvalidHandle
+        from rclpy.impl.implementation_singleton import rclpy_implementation
 
         self._rclpy = rclpy
+        self._rclpy_impl = rclpy_implementation
         self._shutdown_errors: tuple[type[BaseException], ...] = (
-            KeyboardInterrupt, ExternalShutdownException)
+            KeyboardInterrupt, ExternalShutdownException, InvalidHandle)
         self._stop = threading.Event()
         self._closed = False
         self._dispatched = 0
         self._context = Context()
-        options = SignalHandlerOptions.ALL if install_signal_handlers else SignalHandlerOptions.NO
+        # rclpy's own handlers stay off: create_node installs the same handlers as for the DDS
+        # backend (the signal requests shutdown; spin returns; shutdown() runs in order), see
+        # base.create_node. ``install_signal_handlers`` is honoured there.
+        options = SignalHandlerOptions.NO
+        # the project's loopback-only rule holds on rclpy too: rmw_cyclonedds_cpp reads
+        # CYCLONEDDS_URI, every RMW reads ROS_AUTOMATIC_DISCOVERY_RANGE, both at rclpy.init
+        loopback.ensure_loopback_before_participant()
+        if not loopback.network_allowed():
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         try:
             rclpy.init(args=['panto_ros'] + list(ros_args.ros_args), context=self._context,
                        signal_handler_options=options)
@@ -239,14 +300,26 @@ class RclpyNode(Node):
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
         self._wake = self._node.create_guard_condition(lambda: None)
+        # the node's own subscriptions are served by a wait set of their own (what a
+        # ThreadExecutor does); rclpy's executor serves the rest (parameter services, timers)
+        self._fast = _RclpyThreadExecutor(self, self._node, guards=(self._wake,))
+        self._timers: list[Any] = []
+        self._next_executor_poll = 0.0
         self._thread_executors: list[_RclpyThreadExecutor] = []
         self._make_node = _RosNode
-        self._make_executor = SingleThreadedExecutor
 
     # -- identity / parameters -------------------------------------------------------------------
     @property
     def logger(self) -> NodeLogger:
         return self._logger
+
+    @property
+    def middleware_name(self) -> str:
+        try:
+            rmw = self._rclpy.get_rmw_implementation_identifier()
+        except Exception:  # noqa: BLE001 - only for the log line
+            rmw = '?'
+        return f'RMW {rmw}, domain {self._context.get_domain_id()}'
 
     def get_parameter(self, name: str) -> ParamValue:
         if name not in self._parameters:
@@ -295,13 +368,27 @@ class RclpyNode(Node):
             def deliver(msg: Any) -> None:  # type: ignore[misc]
                 counter._dispatched += 1
                 callback(msg)
+        def deliver_taken(msg: Any, info: Any) -> None:   # (msg, info) from take_message
+            counter._dispatched += 1
+            if with_info:
+                callback(msg, MessageInfo(int(info['source_timestamp']),
+                                          int(info['received_timestamp']),
+                                          _gid_hex(info.get('publisher_gid'))))
+            else:
+                callback(msg)
+
         full = self.resolve_topic_name(topic)
         if executor is None:
+            # on the node itself (``ros2 node info`` lists it); taken by the wait-set server in
+            # spin/spin_once, and by rclpy's executor if that gets to a sample first
             subscription = self._node.create_subscription(
                 self.msg_type(ros_type), topic, deliver, self._qos(resolve_qos(qos)), raw=raw)
+            self._fast._add(subscription, deliver_taken)
         else:  # the helper node ignores the command line: give it the name resolved here
             subscription = executor._node.create_subscription(  # type: ignore[attr-defined]
-                self.msg_type(ros_type), full, deliver, self._qos(resolve_qos(qos)), raw=raw)
+                self.msg_type(ros_type), full, deliver_taken, self._qos(resolve_qos(qos)),
+                raw=raw)
+            executor._add(subscription, deliver_taken)  # type: ignore[attr-defined]
         return _RclpySubscription(subscription, full, ros_type, self._node)
 
     def create_thread_executor(self) -> ThreadExecutor:
@@ -312,9 +399,7 @@ class RclpyNode(Node):
                                      start_parameter_services=False)
         except Exception as err:  # noqa: BLE001 - rclpy raises RCLError/ValueError here
             raise MiddlewareError(f'rclpy could not create helper node {name}: {err}') from err
-        executor = self._make_executor(context=self._context)
-        executor.add_node(helper)
-        thread_executor = _RclpyThreadExecutor(self, helper, executor)
+        thread_executor = _RclpyThreadExecutor(self, helper)
         self._thread_executors.append(thread_executor)
         return thread_executor
 
@@ -326,6 +411,7 @@ class RclpyNode(Node):
             callback()
 
         timer = self._node.create_timer(period_s, tick, clock=self._steady)
+        self._timers.append(timer)
         return _RclpyTimer(timer, period_s)
 
     # -- execution -------------------------------------------------------------------------------
@@ -339,10 +425,37 @@ class RclpyNode(Node):
         except Exception:  # noqa: BLE001 - already destroyed: nothing to wake
             pass
 
+    #: rclpy's executor (parameter services; timers when due) is polled at least this often [s]
+    #: while the node spins: each poll rebuilds its wait set in Python (the GIL held for
+    #: ~0.1-0.3 ms), so not more often than needed for ``ros2 param`` to answer promptly.
+    EXECUTOR_POLL_S = 0.05
+
+    def _serve(self, timeout_s: float | None) -> None:
+        """Wait up to ``timeout_s`` (None: one poll period) for our subscriptions, run what
+        arrived, then poll rclpy's executor if a timer is due or the poll period has passed."""
+        self._log_backend_once()
+        now = time.monotonic()
+        wait = self.EXECUTOR_POLL_S if timeout_s is None else max(0.0, timeout_s)
+        wait = min(wait, max(0.0, self._next_executor_poll - now))
+        for timer in self._timers:
+            if not timer.is_canceled():
+                wait = min(wait, max(0.0, timer.time_until_next_call() * 1e-9))
+        self._fast.spin_once(wait)
+        now = time.monotonic()
+        due = now >= self._next_executor_poll or any(
+            not t.is_canceled() and t.time_until_next_call() <= 0 for t in self._timers)
+        if due:
+            for _ in range(100):                  # one callback per rclpy spin_once
+                before = self._dispatched
+                self._executor.spin_once(timeout_sec=0.0)
+                if self._dispatched == before:
+                    break
+            self._next_executor_poll = now + self.EXECUTOR_POLL_S
+
     def spin(self) -> None:
         try:
             while self.ok():
-                self._executor.spin_once(timeout_sec=0.1)
+                self._serve(None)
         except self._shutdown_errors:
             self._stop.set()
 
@@ -353,6 +466,7 @@ class RclpyNode(Node):
         try:
             for _ in range(10_000):
                 before = self._dispatched
+                self._fast._drain()
                 self._executor.spin_once(timeout_sec=0.0)
                 if self._dispatched == before:
                     break
@@ -365,7 +479,7 @@ class RclpyNode(Node):
         if not self.ok():
             return
         try:
-            self._executor.spin_once(timeout_sec=timeout_s)
+            self._serve(timeout_s)
         except self._shutdown_errors:
             self._stop.set()
 
@@ -383,6 +497,10 @@ class RclpyNode(Node):
         try:
             for thread_executor in getattr(self, '_thread_executors', ()):
                 thread_executor._close()
+            fast = getattr(self, '_fast', None)
+            if fast is not None:
+                fast._wait_set = None
+                fast._subs.clear()
             executor = getattr(self, '_executor', None)
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
