@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from panto_ros.errors import ModelError
-from panto_ros.model.damper import batch_force, make_damper
+from panto_ros.model.damper import SimplifiedDamper, make_damper
 from panto_ros.model.params import load_params
-from panto_ros.sim.batch import BatchStepper, run_batch
+from panto_ros.sim.batch import BatchStepper, array_law, run_batch
 from panto_ros.sim.runner import run
 from panto_ros.sim.scenarios import build
 from panto_ros.sim.stepper import CoupledStepper
@@ -47,7 +47,7 @@ def test_every_case_of_a_batch_equals_its_scalar_run(scenario, damper):
     b = run_batch(setups, [damper] * len(setups))
     worst = 0.0
     for j, st in enumerate(setups):
-        r = run(st, damper)
+        r = run(st, damper, coupling='sampled')         # the coupling the batch integrates
         s = b.series(j)
         assert set(s) == set(r.series)
         for k in r.series:
@@ -59,7 +59,7 @@ def test_lowering_crosses_the_shielding_zone_and_hits_the_stop_equal_to_scalar()
     p = load_params(case=1)
     setups = [build('lowering', p, duration=3.0)]
     b = run_batch(setups)
-    r = run(setups[0])
+    r = run(setups[0], coupling='sampled')
     zone_start = p.damper.s_a / 2.0 - p.damper.s1
     x = b.field('x')[:, 0]
     assert x.max() > zone_start + p.damper.ds1 + p.damper.ds2          # several stages covered
@@ -78,7 +78,7 @@ def test_loss_of_contact_is_the_scalar_ones():
     fast = build('operating', p, speed_kmh=400.0, duration=1.0)
     b = run_batch([lift, fast])
     for j, st in enumerate((lift, fast)):
-        r = run(st)
+        r = run(st, coupling='sampled')
         F = b.field('F_c')[:, j]
         assert np.array_equal(F == 0.0, r['F_c'] == 0.0)
         assert _rel(F, r['F_c']) <= TOL
@@ -128,33 +128,52 @@ def test_a_non_finite_input_is_refused_naming_the_case_and_keeps_the_state():
 
 
 def test_array_damper_laws_equal_the_scalar_laws_across_every_stage():
-    p = load_params()
-    for name in ('simplified', 'full', 'linear'):
-        models = [make_damper(name, p, case=c) for c in (1, 2, 3)]
-        law = batch_force(models)
-        assert law is not None
-        for xv in np.linspace(-0.07, 0.07, 57):
-            for vv in (-0.8, -0.01, 0.0, 0.02, 0.9):
-                got = law(np.full(3, xv), np.full(3, vv))
-                want = [m.force(xv, vv) for m in models]
-                np.testing.assert_allclose(got, want, rtol=1e-15, atol=0.0)
+    """array_law (damper.py's array functions, one value per case) against each model's scalar
+    force, through every stage bound and the orifice-covering bands, for each covering and law."""
+    base = load_params()
+    for over in ({}, {'damper.covering': 'step'}, {'damper.compression_law': 'min'},
+                 {'damper.compression_law': 'tanh_c0'}, {'damper.full_ab': 'fit'}):
+        p = base.replace(**over) if over else base
+        for name in ('simplified', 'full', 'linear'):
+            models = [make_damper(name, p, case=c) for c in (1, 2, 3)]
+            law = array_law(models)
+            assert law is not None
+            for xv in np.linspace(-0.07, 0.07, 141):
+                for vv in (-0.8, -0.01, -1e-9, 0.0, 1e-9, 0.02, 0.9):
+                    got = law(np.full(3, xv), np.full(3, vv))
+                    want = [m.force(xv, vv) for m in models]
+                    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-300)
 
 
-def test_an_array_law_that_no_longer_matches_its_model_is_not_used(monkeypatch):
-    """A changed scalar law (as an edit of damper.py would make) makes batch_force decline:
-    the batch then calls the scalar laws per case and stays equal to the scalar runs."""
-    from panto_ros.model.damper import SimplifiedDamper
-    original = SimplifiedDamper.force
+def test_a_model_without_an_array_form_is_called_per_case():
+    """A subclass that changes the law has no array form: the batch calls its scalar force per
+    case and stays equal to the scalar run."""
+    class Changed(SimplifiedDamper):
+        def force(self, x, xdot, temperature_c=None):
+            return super().force(x, xdot, temperature_c) * (1.0 + 0.1 * math.tanh(x))
 
-    def changed(self, x, xdot, temperature_c=None):
-        return original(self, x, xdot, temperature_c) * (1.0 + 0.1 * math.tanh(x))
-
-    monkeypatch.setattr(SimplifiedDamper, 'force', changed)
     p = load_params(case=2)
-    assert batch_force([make_damper('simplified', p)]) is None
+    m = Changed(p.damper, p.damper.cases[2])
+    assert array_law([m]) is None
+    assert array_law([make_damper('simplified', p), make_damper('full', p)]) is None
     st = build('lowering', p, duration=1.0)
-    b = run_batch([st], ['simplified'])
-    assert _rel(b.field('F_d')[:, 0], run(st, 'simplified')['F_d']) <= TOL
+    b = run_batch([st], [m])
+    assert _rel(b.field('F_d')[:, 0], run(st, m, coupling='sampled')['F_d']) <= TOL
+
+
+@pytest.mark.parametrize('scenario', ['raising', 'lowering'])
+def test_a_batch_refuses_cases_whose_coupling_is_internal(scenario):
+    """'auto' is internal for raising and lowering with a stateless damper (runner.resolve_coupling):
+    the batch integrates only the sampled step and says so; operating resolves to sampled."""
+    p = load_params(case=2)
+    st = build(scenario, p, duration=0.1)
+    with pytest.raises(ValueError, match=r'sampled coupling only; case\(s\) \[1\]'):
+        run_batch([build('operating', p, duration=0.1), st], coupling='auto')
+    with pytest.raises(ValueError, match='sampled coupling only'):
+        run_batch([st], coupling='internal')
+    op = build('operating', p, duration=0.2)
+    b = run_batch([op], coupling='auto')
+    assert _rel(b.field('F_c')[:, 0], run(op)['F_c']) <= TOL       # run's auto: sampled
 
 
 def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):

@@ -217,6 +217,7 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypa
     orig = batch_mod.run_batch
     monkeypatch.setattr(batch_mod, 'run_batch', lambda *a, **k: stepped.append(len(a[0])) or orig(*a, **k))
     for scenario, metric_set in (('operating', 'operating'), ('lowering', 'lowering')):
+        stepped.clear()
         base = {'scenario': scenario, 'case': 2, 'duration': 0.6 if scenario == 'operating' else 1.5}
         cases = grid_cases([('C0', [4000.0, 15570.0]), ('F_const', [31.0, 927.7])], base)
         cases += grid_cases([('base_stop.k_stop', [-5.0])], base)
@@ -230,7 +231,10 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypa
                 run_sweep(cases, t, workers=1, progress=False, batch=batch)
             rows[batch] = {r['hash']: r for r in sweep.read_table(path)}
         assert set(rows[True]) == set(rows[False]) == {case_hash(c) for c in cases}
-        assert stepped and max(stepped) >= 4          # the batch path did step cases together
+        if scenario == 'operating':
+            assert stepped and max(stepped) >= 4      # the batch path did step cases together
+        else:                                         # internal coupling: one by one, as simulate
+            assert stepped == [] and not sweep.batchable(cases[0])
         for h, a in rows[True].items():
             b = rows[False][h]
             assert a['status'] == b['status'] and a['error'] == b['error']

@@ -232,11 +232,25 @@ def _full_ext_coefficient(x: Any, t: OrificeTable, K_ab: Any, bcd_level: Any) ->
     return (1.0 - w) * K_ab + w * bcd_level * Ku
 
 
-def full_force(x: Any, xdot: Any, t: OrificeTable, K_ab: Any, k13: Any, bcd_level: Any) -> np.ndarray:
-    """F_d [N] of Eqs. 24-40: K(x) xdot^2 in extension (K_ab in a-b), -k13 |xdot|^(2/3) (Eq. 39)."""
+def _pow_2_3_libm(u: np.ndarray) -> np.ndarray:
+    """u^(2/3) per element with CPython's float pow (libm): bit-identical to :func:`full_scalar`.
+    numpy's vectorised power differs from libm in the last bit for about 5 % of elements."""
+    return np.array([w ** (2.0 / 3.0) for w in u.ravel().tolist()]).reshape(u.shape)
+
+
+def full_force(x: Any, xdot: Any, t: OrificeTable, K_ab: Any, k13: Any, bcd_level: Any,
+               libm_pow: bool = False) -> np.ndarray:
+    """F_d [N] of Eqs. 24-40: K(x) xdot^2 in extension (K_ab in a-b), -k13 |xdot|^(2/3) (Eq. 39).
+
+    ``libm_pow``: evaluate |xdot|^(2/3) per element with CPython's pow (slower), so the result
+    equals the scalar :meth:`FullDamper.force` to the last bit -- the batch stepper's need: the
+    law's infinite slope at xdot = 0 turns a last-bit difference at rest into state differences
+    of ~1e-7 relative within a second.
+    """
     v = np.asarray(xdot, dtype=float)
     a = _full_ext_coefficient(x, t, K_ab, bcd_level)
-    return np.where(v >= 0.0, a * v * v, -k13 * np.abs(np.minimum(v, 0.0)) ** (2.0 / 3.0))
+    u = np.abs(np.minimum(v, 0.0))
+    return np.where(v >= 0.0, a * v * v, -k13 * (_pow_2_3_libm(u) if libm_pow else u ** (2.0 / 3.0)))
 
 
 def full_slope(x: Any, xdot: Any, t: OrificeTable, K_ab: Any, k13: Any, bcd_level: Any) -> np.ndarray:
@@ -529,112 +543,3 @@ def check_force(value: float, where: str) -> float:
     if not math.isfinite(value):
         raise ParameterError(where, value, 'damper force is not finite')
     return value
-
-
-# -- array form of the base laws, for the batch stepper (panto_ros.sim.batch) ------------------
-# The laws above stay the one definition: ``batch_force`` reads each model's own attributes,
-# evaluates the same expressions on arrays (one element per case) and, before it is used,
-# checks itself against every model's scalar ``force`` at points on both sides of each stage
-# bound and in both directions.  If a law changes (or a subclass overrides ``force``) and the
-# array form no longer matches, it returns None and the batch calls the scalar laws per case.
-
-def _first_open_stage(x: Any, bounds: Any) -> Any:
-    """n of Eq. 27 for arrays: 6 - (first i with x < b_i), 0 past the last bound."""
-    import numpy as np
-    below = x[:, None] < bounds
-    first = np.where(below.any(axis=1), below.argmax(axis=1), 6)
-    return 6 - first
-
-
-def _array_law(models: list) -> Any:
-    import numpy as np
-    cls = type(models[0])
-    if cls is LinearDamper:
-        C = np.array([m.C_lin for m in models])
-        return lambda x, xdot: C * xdot
-    if cls not in (SimplifiedDamper, FullDamper):
-        return None
-    z0 = np.array([m.z0 for m in models])
-    bounds = np.array([m.bounds for m in models])
-    K = np.array([m.K for m in models])
-    rows = np.arange(len(models))
-    if cls is SimplifiedDamper:
-        laws = {m.law for m in models}
-        if len(laws) != 1:
-            return None
-        law = laws.pop()
-        C0 = np.array([m.C0 for m in models])
-        F_const = np.array([m.F_const for m in models])
-        v_sat = np.array([m.v_sat for m in models])
-
-        def ab(x: Any, xdot: Any) -> Any:
-            return C0 * xdot                                  # Eq. 41 (a-b)
-
-        def comp(xdot: Any) -> Any:                           # d-e-a
-            if law == 'tanh':
-                return -F_const * np.tanh(-xdot / v_sat)
-            if law == 'min':
-                return -np.minimum(F_const, -C0 * xdot)
-            return -F_const + 0.0 * xdot
-    else:
-        K_ab = np.array([m.K_ab for m in models])
-        k13 = np.array([m.k13 for m in models])
-
-        def ab(x: Any, xdot: Any) -> Any:
-            return K_ab * xdot * xdot                         # Eq. 31 with A_6
-
-        def comp(xdot: Any) -> Any:                           # Eq. 39
-            # CPython's pow per element: numpy's power differs from it in the last bit, and
-            # this law's infinite slope at x_dot = 0 amplifies that at rest a millionfold
-            p = np.array([(-v) ** (2.0 / 3.0) if v < 0.0 else 0.0 for v in xdot.tolist()])
-            return -k13 * p
-
-    def force(x: Any, xdot: Any) -> Any:
-        F = ab(x, xdot)
-        zone = x >= z0
-        if zone.any():                                        # Eq. 42 (b-c-d)
-            Kn = K[rows, _first_open_stage(x, bounds)]
-            F = np.where(zone, Kn * xdot * xdot, F)
-        ext = xdot >= 0.0
-        if not ext.all():
-            F = np.where(ext, F, comp(xdot))
-        return F
-    return force
-
-
-def batch_force(models: Any) -> Any:
-    """F_d(x, x_dot) [N] of many stateless base models at once, or None.
-
-    Parameters
-    ----------
-    models : sequence of DamperModel
-        One per case, all of the same class (linear, simplified or full).
-
-    Returns
-    -------
-    callable or None
-        ``force(x, x_dot)`` on arrays of shape (len(models),), equal to each model's scalar
-        :meth:`DamperModel.force` (checked here at probe points around every stage bound, in
-        both directions, to 1e-12 relative); None if there is no array form for these models
-        or it does not match their scalar laws.
-    """
-    import numpy as np
-    models = list(models)
-    if not models or any(type(m) is not type(models[0]) or m.stateful for m in models):
-        return None
-    if _array_law(models) is None:
-        return None
-    probe = models[:2] + models[-1:]                # the same expressions for every model
-    law = _array_law(probe)
-    pts_x = [-0.07, -0.034, 0.0, 0.07]
-    for m in probe:
-        for b in getattr(m, 'bounds', ()):
-            pts_x += [b - 1e-4, b + 1e-4]
-    for xv in pts_x:
-        for vv in (-1.0, -0.05, -1e-3, 0.0, 1e-3, 0.05, 1.0):
-            x = np.full(len(probe), xv)
-            v = np.full(len(probe), vv)
-            want = np.array([m.force(xv, vv, None) for m in probe])
-            if not np.allclose(law(x, v), want, rtol=1e-12, atol=1e-9):
-                return None
-    return _array_law(models)

@@ -19,9 +19,14 @@ same order of operations, so a batch equals the scalar stepper to the last bit e
 numpy's cos, tanh or power differ from libm's in the last bit (``test_batch`` checks <= 1e-9
 relative for every scenario and damper, through the shielding zone, the base stop and loss of
 contact).  Keeping the order matters: with the full model's |x_dot|^(2/3) law a pantograph at
-rest turns rounding noise in x_dot into force differences a million times larger.  The damper laws are the
-models' own (:func:`panto_ros.model.damper.batch_force`, self-checked against the scalar laws;
-a model without an array form is called per case), the catenary is Eq. 23 per case's speed.
+rest turns rounding noise in x_dot into force differences a million times larger.  The damper laws are
+damper.py's array law functions with one value per case (:func:`array_law`; a model without
+an array form is called per case), the catenary is Eq. 23 per case's speed.
+
+The batch integrates the ``sampled`` coupling only (inputs held over a step, as sim_node and a
+bench): :func:`run_batch` refuses a case whose coupling resolves to ``internal``
+(:func:`panto_ros.sim.runner.resolve_coupling`, the embedded runner's default for raising and
+lowering), and sweeps run those cases one by one (:func:`panto_ros.sim.sweep.batchable`).
 
 :func:`run_batch` is the embedded runner for a batch (:func:`panto_ros.sim.runner.run` for one
 case): it stores only the state, the stage-1 accelerations and the two held inputs per step
@@ -367,8 +372,37 @@ class BatchResult:
                          self.wall_time / self.N)
 
 
+def array_law(models: Sequence[Any]) -> Any:
+    """F_d(x, x_dot) [N] of N stateless base damper models on arrays of N, or None.
+
+    The laws are damper.py's own array functions (:func:`~panto_ros.model.damper.simplified_force`,
+    :func:`~panto_ros.model.damper.full_force`; ``linear`` is C_lin x_dot) with each case's C0,
+    F_const, b-c-d level, v_t, K_ab and k13 as arrays, so there is one home for the physics.
+    None (the batch then calls each model's scalar ``force`` per step) if the models are not
+    all of one of those exact classes or do not share one :class:`~panto_ros.model.damper.OrificeTable`
+    (covering, compression law, orifice geometry).
+    """
+    from panto_ros.model.damper import FullDamper, LinearDamper, SimplifiedDamper, full_force, simplified_force
+    models = list(models)
+    cls = type(models[0]) if models else None
+    if cls not in (LinearDamper, SimplifiedDamper, FullDamper) or any(type(m) is not cls for m in models):
+        return None
+    if cls is LinearDamper:
+        C = _arr(m.C_lin for m in models)
+        return lambda x, xdot: C * xdot
+    tab = models[0].table
+    if any(m.table != tab for m in models):
+        return None
+    lvl = _arr(m.bcd_level for m in models)
+    if cls is SimplifiedDamper:
+        C0, Fc, v_t = _arr(m.C0 for m in models), _arr(m.F_const for m in models), _arr(m.v_sat for m in models)
+        return lambda x, xdot: simplified_force(x, xdot, tab, C0, Fc, lvl, v_t)
+    K_ab, k13 = _arr(m.K_ab for m in models), _arr(m.k13 for m in models)
+    return lambda x, xdot: full_force(x, xdot, tab, K_ab, k13, lvl, libm_pow=True)
+
+
 def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h: float = 1e-3,
-              case: int | None = None) -> BatchResult:
+              case: int | None = None, coupling: str = 'sampled') -> BatchResult:
     """Run N scenario set-ups of equal duration together (the batch form of
     :func:`panto_ros.sim.runner.run` with ``coupling='sampled'``).
 
@@ -380,13 +414,28 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
         One per set-up (default each parameter set's model and case).
     h : float
         Step [s].
+    coupling : str
+        'sampled' (default), or 'auto' accepted when every case resolves to 'sampled'
+        (:func:`panto_ros.sim.runner.resolve_coupling`).
+
+    Raises
+    ------
+    ValueError
+        If a case's coupling resolves to 'internal' (not integrated by the batch: run it with
+        :func:`panto_ros.sim.runner.run`), or the set-ups' durations differ.
     """
-    from panto_ros.model.damper import DamperModel, batch_force, make_damper
+    from panto_ros.model.damper import DamperModel, make_damper
+    from panto_ros.sim.runner import resolve_coupling
     setups = list(setups)
     if dampers is None:
         dampers = [None] * len(setups)
     models = [d if isinstance(d, DamperModel) else make_damper(d, s.params, case=case)
               for d, s in zip(dampers, setups)]
+    internal = [j for j, (s, m) in enumerate(zip(setups, models))
+                if resolve_coupling(coupling, s, m) != 'sampled']
+    if internal:
+        raise ValueError(f'the batch integrates the sampled coupling only; case(s) {internal} '
+                         f'resolve coupling {coupling!r} to internal (run them with sim.runner.run)')
     for m in models:
         m.reset()
     n_steps = {int(round(s.duration / h)) for s in setups}
@@ -397,7 +446,7 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     t_wall = time.perf_counter()
     k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
     F_d = np.empty((n, len(setups)))
-    law = batch_force(models)
+    law = array_law(models)
     temps = [s.temperature_c for s in setups]
     t0 = stepper.t0
     kin, step = stepper.damper_kinematics, stepper.step
