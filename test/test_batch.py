@@ -161,19 +161,44 @@ def test_a_model_without_an_array_form_is_called_per_case():
     assert _rel(b.field('F_d')[:, 0], run(st, m, coupling='sampled')['F_d']) <= TOL
 
 
+@pytest.mark.parametrize('damper', ['simplified', 'full', 'linear'])
 @pytest.mark.parametrize('scenario', ['raising', 'lowering'])
-def test_a_batch_refuses_cases_whose_coupling_is_internal(scenario):
-    """'auto' is internal for raising and lowering with a stateless damper (runner.resolve_coupling):
-    the batch integrates only the sampled step and says so; operating resolves to sampled."""
+def test_internal_coupling_batch_equals_the_scalar_internal_run(scenario, damper):
+    """coupling='internal' (damper and k_c at every stage, sub-steps near the base stop, only in
+    the cases near it) against the scalar runner with the same coupling; 'auto' resolves to it."""
+    setups = [build(scenario, p, duration=DURATION[scenario]) for p, _ in _cases(scenario)]
+    b = run_batch(setups, [damper] * len(setups), coupling='auto')
+    assert b.coupling == 'internal'
+    worst = 0.0
+    for j, st in enumerate(setups):
+        r = run(st, damper, coupling='internal')
+        s = b.series(j)
+        for k in r.series:
+            worst = max(worst, _rel(s[k], r[k]))
+    assert worst <= TOL, worst
+    if scenario == 'lowering':          # the base stop acted (so the sub-steps were exercised)
+        assert (b.field('y_e') < setups[0].params.base_stop.y_stop).any()
+
+
+def test_internal_batch_differs_from_sampled_where_the_scalar_runs_do():
+    """The two couplings really differ (the comparison above is not vacuous)."""
+    p = load_params(case=1)
+    st = build('lowering', p, duration=2.0)
+    bi, bs = run_batch([st], coupling='internal'), run_batch([st], coupling='sampled')
+    ri, rs = run(st, coupling='internal'), run(st, coupling='sampled')
+    assert _rel(bi.field('y_e_ddot')[:, 0], bs.field('y_e_ddot')[:, 0]) > 1e-3
+    assert _rel(bi.field('y_e_ddot')[:, 0], ri['y_e_ddot']) <= TOL
+    assert _rel(bs.field('y_e_ddot')[:, 0], rs['y_e_ddot']) <= TOL
+
+
+def test_a_batch_refuses_mixed_couplings():
+    """'auto' is internal for lowering and sampled for operating: one batch cannot hold both."""
     p = load_params(case=2)
-    st = build(scenario, p, duration=0.1)
-    with pytest.raises(ValueError, match=r'sampled coupling only; case\(s\) \[1\]'):
-        run_batch([build('operating', p, duration=0.1), st], coupling='auto')
-    with pytest.raises(ValueError, match='sampled coupling only'):
-        run_batch([st], coupling='internal')
-    op = build('operating', p, duration=0.2)
-    b = run_batch([op], coupling='auto')
-    assert _rel(b.field('F_c')[:, 0], run(op)['F_c']) <= TOL       # run's auto: sampled
+    with pytest.raises(ValueError, match=r'one coupling.*internal \(case\(s\) \[1\]\)'):
+        run_batch([build('operating', p, duration=0.1), build('lowering', p, duration=0.1)],
+                  coupling='auto')
+    with pytest.raises(ValueError, match='substeps'):
+        run_batch([build('lowering', p, duration=0.1)], coupling='internal', substeps=0)
 
 
 def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):

@@ -231,10 +231,7 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypa
                 run_sweep(cases, t, workers=1, progress=False, batch=batch)
             rows[batch] = {r['hash']: r for r in sweep.read_table(path)}
         assert set(rows[True]) == set(rows[False]) == {case_hash(c) for c in cases}
-        if scenario == 'operating':
-            assert stepped and max(stepped) >= 4      # the batch path did step cases together
-        else:                                         # internal coupling: one by one, as simulate
-            assert stepped == [] and not sweep.batchable(cases[0])
+        assert stepped and max(stepped) >= 4          # the batch path did step cases together
         for h, a in rows[True].items():
             b = rows[False][h]
             assert a['status'] == b['status'] and a['error'] == b['error']

@@ -138,6 +138,16 @@ class BatchStepper:
         self._q = self.lookup(self.y[0])
         self._q_u_min = self._u_min
 
+    def restart(self, y: np.ndarray, t0: float) -> None:
+        """Start again from the state y (4, N) at time t0 [s] (no history kept)."""
+        if self.hist is not None:
+            raise ValueError('restart is for a stepper without history')
+        self.t0, self.n = float(t0), 0
+        self._ping[0][...] = y
+        self.y = self._ping[0]
+        self._q = self.lookup(self.y[0])
+        self._q_u_min = self._u_min
+
     @property
     def t(self) -> float:
         """Current time [s] (t0 + n h)."""
@@ -251,8 +261,13 @@ class BatchStepper:
             dy[j] = f(t)
         return dy
 
-    def step(self, F_d: np.ndarray, k_c: np.ndarray) -> None:
+    def step(self, F_d: np.ndarray, k_c: np.ndarray, internal: tuple | None = None) -> None:
         """Advance every case one step with F_d [N] and k_c [N/m] (arrays of N) held.
+
+        ``internal = (law, k_c_of_t)`` instead evaluates the damper ``law(x, x_dot)`` and
+        ``k_c_of_t(t)`` (arrays of N) at the 2nd and 3rd stage too, F_d and k_c being their
+        values at the step's start: the ``internal`` coupling of
+        :meth:`~panto_ros.sim.stepper.CoupledStepper.step_internal`.
 
         Raises
         ------
@@ -269,11 +284,17 @@ class BatchStepper:
         hh = 0.5 * h
         np.multiply(K1, hh, out=Ys)
         Ys += Y
-        self._rhs(t + hh, Ys, self.lookup(Ys[0]), F_d, k_c, K2)
+        q = self.lookup(Ys[0])
+        if internal is not None:
+            F_d, k_c = internal[0](q[2] - self.s0, q[3] * Ys[1]), internal[1](t + hh)
+        self._rhs(t + hh, Ys, q, F_d, k_c, K2)
         h3 = 0.75 * h
         np.multiply(K2, h3, out=Ys)
         Ys += Y
-        self._rhs(t + h3, Ys, self.lookup(Ys[0]), F_d, k_c, K3)
+        q = self.lookup(Ys[0])
+        if internal is not None:
+            F_d, k_c = internal[0](q[2] - self.s0, q[3] * Ys[1]), internal[1](t + h3)
+        self._rhs(t + h3, Ys, q, F_d, k_c, K3)
         np.multiply(K1, 2.0, out=tmp)
         tmp += 3.0 * K2
         tmp += 4.0 * K3
@@ -312,8 +333,9 @@ class BatchResult:
     one case in the layout of :class:`~panto_ros.sim.runner.RunResult`."""
 
     def __init__(self, stepper: BatchStepper, F_d: np.ndarray, k_c: np.ndarray, setups: Sequence[Any],
-                 dampers: Sequence[Any], wall_time: float) -> None:
+                 dampers: Sequence[Any], wall_time: float, coupling: str = 'sampled') -> None:
         n = stepper.n
+        self.coupling = coupling
         self.stepper, self.setups, self.dampers = stepper, list(setups), list(dampers)
         self.h, self.n_steps, self.N, self.wall_time = stepper.h, n, stepper.N, wall_time
         self.t = stepper.t0 + np.arange(n) * stepper.h
@@ -368,7 +390,7 @@ class BatchResult:
     def run_result(self, j: int) -> Any:
         """Case j as a :class:`~panto_ros.sim.runner.RunResult` (wall time: its share of the batch)."""
         from panto_ros.sim.runner import RunResult
-        return RunResult(self.series(j), self.setups[j], self.dampers[j], self.h, 'ode3', 'sampled',
+        return RunResult(self.series(j), self.setups[j], self.dampers[j], self.h, 'ode3', self.coupling,
                          self.wall_time / self.N)
 
 
@@ -401,8 +423,57 @@ def array_law(models: Sequence[Any]) -> Any:
     return lambda x, xdot: full_force(x, xdot, tab, K_ab, k13, lvl, libm_pow=True)
 
 
+def _force_law(models: Sequence[Any], temps: Sequence[Any]) -> Any:
+    """F_d(x, x_dot) of stateless models on arrays: :func:`array_law`, else each model's scalar
+    ``force`` per case."""
+    law = array_law(models)
+    if law is not None:
+        return law
+
+    def per_case(x: np.ndarray, x_dot: np.ndarray) -> np.ndarray:
+        return np.array([m.force(a, b, T) for m, a, b, T in zip(models, x.tolist(), x_dot.tolist(), temps)])
+    return per_case
+
+
+def _k_c_of_t(catenaries: Sequence[Any]) -> Any:
+    """k_c(t) [N/m] of every catenary at one time t [s], an array (Eq. 23, the expressions of
+    :func:`catenary_stiffness`)."""
+    K = np.array([c._K for c in catenaries]).T
+    wc, wd = _arr(c._wc for c in catenaries), _arr(c._wd for c in catenaries)
+    x0, v = _arr(c.x0 for c in catenaries), _arr(c.v for c in catenaries)
+
+    def k_c(t: float) -> np.ndarray:
+        x = x0 + t * v
+        cc = np.cos(wc * x)
+        return K[0] + (K[1] + K[3] * cc) * cc + K[2] * np.cos(wd * x)
+    return k_c
+
+
+def _substep(stepper: BatchStepper, idx: np.ndarray, Y0: np.ndarray, t: float, m: int,
+             setups: Sequence[Any], models: Sequence[Any], cache: dict) -> None:
+    """Replace the cases idx of the step just taken from state Y0 (4, len(idx)) at t by m
+    internal-coupling sub-steps of h/m (:meth:`~panto_ros.sim.stepper.CoupledStepper.step_substeps`).
+    The sub-batch of a set of cases is built once (``cache``) and restarted."""
+    key = tuple(idx.tolist())
+    if key not in cache:
+        sm = [models[j] for j in key]
+        law = _force_law(sm, [setups[j].temperature_c for j in key])
+        kc = _k_c_of_t([setups[j].catenary for j in key])
+        cache[key] = (BatchStepper([setups[j].model for j in key], Y0.T.tolist(), h=stepper.h / m),
+                      law, kc)
+    fine, law, kc = cache[key]
+    fine.restart(Y0, t)
+    for _ in range(m):
+        _, _, x, x_dot = fine.damper_kinematics()
+        fine.step(law(x, x_dot), kc(fine.t), internal=(law, kc))
+    stepper.y[:, idx] = fine.y
+    stepper._q = stepper.lookup(stepper.y[0])
+    stepper._q_u_min = stepper._u_min
+
+
 def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h: float = 1e-3,
-              case: int | None = None, coupling: str = 'sampled') -> BatchResult:
+              case: int | None = None, coupling: str = 'sampled', substeps: int | None = None
+              ) -> BatchResult:
     """Run N scenario set-ups of equal duration together (the batch form of
     :func:`panto_ros.sim.runner.run` with ``coupling='sampled'``).
 
@@ -415,27 +486,33 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     h : float
         Step [s].
     coupling : str
-        'sampled' (default), or 'auto' accepted when every case resolves to 'sampled'
-        (:func:`panto_ros.sim.runner.resolve_coupling`).
+        'sampled' (default), 'internal' or 'auto', as :func:`panto_ros.sim.runner.run`
+        (:func:`~panto_ros.sim.runner.resolve_coupling`); every case must resolve to the same.
+    substeps : int
+        With 'internal': sub-steps of a step in which a case's E may touch or leave the base
+        stop (the criterion of :func:`panto_ros.sim.runner.run`; only those cases are sub-stepped).
 
     Raises
     ------
     ValueError
-        If a case's coupling resolves to 'internal' (not integrated by the batch: run it with
-        :func:`panto_ros.sim.runner.run`), or the set-ups' durations differ.
+        If the cases resolve to different couplings, or the set-ups' durations differ.
     """
     from panto_ros.model.damper import DamperModel, make_damper
-    from panto_ros.sim.runner import resolve_coupling
+    from panto_ros.sim.runner import EVENT_SUBSTEPS, resolve_coupling
     setups = list(setups)
     if dampers is None:
         dampers = [None] * len(setups)
     models = [d if isinstance(d, DamperModel) else make_damper(d, s.params, case=case)
               for d, s in zip(dampers, setups)]
-    internal = [j for j, (s, m) in enumerate(zip(setups, models))
-                if resolve_coupling(coupling, s, m) != 'sampled']
-    if internal:
-        raise ValueError(f'the batch integrates the sampled coupling only; case(s) {internal} '
-                         f'resolve coupling {coupling!r} to internal (run them with sim.runner.run)')
+    resolved = [resolve_coupling(coupling, s, m) for s, m in zip(setups, models)]
+    if len(set(resolved)) != 1:
+        raise ValueError(f'the cases of a batch must have one coupling; {coupling!r} resolves to '
+                         + ', '.join(f'{c} (case(s) {[j for j, r in enumerate(resolved) if r == c]})'
+                                     for c in sorted(set(resolved))))
+    internal = resolved[0] == 'internal'
+    m_sub = EVENT_SUBSTEPS if substeps is None else substeps
+    if not (isinstance(m_sub, int) and m_sub >= 1):
+        raise ValueError(f'substeps {substeps!r} must be an integer >= 1')
     for m in models:
         m.reset()
     n_steps = {int(round(s.duration / h)) for s in setups}
@@ -446,10 +523,29 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     t_wall = time.perf_counter()
     k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
     F_d = np.empty((n, len(setups)))
-    law = array_law(models)
     temps = [s.temperature_c for s in setups]
     t0 = stepper.t0
     kin, step = stepper.damper_kinematics, stepper.step
+    if internal:
+        law = _force_law(models, temps)
+        inner = (law, _k_c_of_t([s.catenary for s in setups]))
+        y_stop = np.array([s.params.base_stop.y_stop for s in setups])
+        near, cache = None, {}
+        for i in range(n):
+            q, Y = stepper._q, stepper.y
+            _, _, x, x_dot = kin()
+            Fi = F_d[i]
+            Fi[:] = law(x, x_dot)
+            Y0 = Y.copy() if near is not None and near.any() else None
+            step(Fi, k_c[i], internal=inner)
+            if Y0 is not None:
+                idx = np.flatnonzero(near)
+                _substep(stepper, idx, Y0[:, idx], t0 + i * h, m_sub, setups, models, cache)
+            if m_sub > 1:    # E within 0.1 mm plus three steps of travel of the stop (as run())
+                near = np.abs(q[0] - y_stop) < 1e-4 + 3.0 * h * np.abs(q[1] * Y[1])
+        return BatchResult(stepper, F_d, k_c, setups, models, time.perf_counter() - t_wall,
+                           coupling='internal')
+    law = array_law(models)
     for i in range(n):
         _, _, x, x_dot = kin()
         Fi = F_d[i]

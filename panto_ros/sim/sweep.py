@@ -267,30 +267,22 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
     from panto_ros.analysis.metrics import run_metrics, vertical_momentum
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
-    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [simulate(c, spectra=spectra) for c in cases]
-    setups, dampers, idx = [], [], []
-    out: list[Any] = [None] * len(cases)
-    for k, c in enumerate(cases):
+    setups, dampers = [], []
+    for c in cases:
         params = _case_params(c)
-        st = fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'), duration=c.get('duration'))
-        d = make_damper(c.get('damper'), params)
-        if resolve_coupling('auto', st, d) != 'sampled':      # the batch is the sampled step only
-            out[k] = simulate(c, spectra=spectra)
-            continue
-        setups.append(st)
-        dampers.append(d)
-        idx.append(k)
-    if not setups:
-        return out
-    b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)))
-    for j, (k, st) in enumerate(zip(idx, setups)):
+        setups.append(fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'),
+                                 duration=c.get('duration')))
+        dampers.append(make_damper(c.get('damper'), params))
+    b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)), coupling='auto')
+    out = []
+    for j, st in enumerate(setups):
         result = b.run_result(j)
         metrics = run_metrics(result, spectra=spectra)
         if spectra and st.scenario.metrics == 'lowering':
             result.series['momentum'] = vertical_momentum(result)
-        out[k] = (result.series, metrics)
+        out.append((result.series, metrics))
     return out
 
 
@@ -358,24 +350,6 @@ def batch_key(case: Mapping[str, Any]) -> tuple:
             case.get('params_file'), geo)
 
 
-def batchable(case: Mapping[str, Any]) -> bool:
-    """Whether a case can be stepped in a batch: its coupling under :func:`simulate`
-    (``auto``, :func:`panto_ros.sim.runner.resolve_coupling`) is ``sampled``.  Raising and
-    lowering with a stateless damper resolve to ``internal`` (damper evaluated at every stage,
-    sub-steps at the base stop), which the batch does not integrate; they run one by one.
-    The answer is the same for every case of one :func:`batch_key` (scenario and damper model);
-    a case whose parameters are refused counts as batchable (its error row comes from the batch)."""
-    from panto_ros.errors import PantoError
-    from panto_ros.model.damper import make_damper
-    from panto_ros.sim.runner import INTERNAL_SCENARIOS
-    if _scenario(case['scenario']).metrics not in INTERNAL_SCENARIOS:
-        return True
-    try:
-        return bool(make_damper(case.get('damper'), _case_params(case)).stateful)
-    except (PantoError, ValueError, ArithmeticError):
-        return True
-
-
 BATCH_MIN = 16
 """Fewer cases than this run one by one: a batch step costs about as much as 15-20 scalar steps
 (numpy's per-call overhead, measured with ``benchmarks/sweep_throughput.py``), so a small batch
@@ -394,9 +368,6 @@ def make_batches(cases: Sequence[Mapping[str, Any]], workers: int = 1,
         groups.setdefault(batch_key(c), []).append(c)
     out = []
     for key, group in groups.items():
-        if not batchable(group[0]):               # one task per case: every core has work
-            out.extend([c] for c in group)
-            continue
         dur = key[1]
         if dur is None:
             dur = _scenario(key[0]).duration
@@ -409,8 +380,8 @@ def make_batches(cases: Sequence[Mapping[str, Any]], workers: int = 1,
 
 def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """The rows of :func:`evaluate_case` for cases of one :func:`batch_key`, stepped together
-    (fewer than :data:`BATCH_MIN`, or whose coupling resolves to ``internal``: one by one, as
-    :func:`simulate` runs them; see :func:`batchable`).
+    (fewer than :data:`BATCH_MIN`: one by one), with the coupling :func:`simulate` uses
+    (``auto``: internal for raising and lowering with a stateless damper, else sampled).
 
     Cases whose parameters are refused give their error rows; if the integration of the batch
     fails (a non-finite state), every case is run on its own by :func:`evaluate_case`, so the
@@ -421,7 +392,6 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     from panto_ros.errors import PantoError
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
-    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [evaluate_case(c) for c in cases]
     t0 = time.perf_counter()
@@ -431,22 +401,18 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         try:
             params = _case_params(c)
             st = fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'), duration=c.get('duration'))
-            d = make_damper(c.get('damper'), params)
+            dampers.append(make_damper(c.get('damper'), params))
         except (PantoError, ValueError, ArithmeticError) as err:
             rows[k].update(status='error', error=f'{type(err).__name__}: {err}',
                            speed_kmh=c.get('speed_kmh'), wall_time=time.perf_counter() - t0)
             continue
-        if resolve_coupling('auto', st, d) != 'sampled':      # the batch is the sampled step only
-            rows[k] = evaluate_case(c)
-            continue
         setups.append(st)
-        dampers.append(d)
         idx.append(k)
     if not setups:
         return rows
     h = float(cases[idx[0]].get('h', 1e-3))
     try:
-        b = run_batch(setups, dampers, h=h)
+        b = run_batch(setups, dampers, h=h, coupling='auto')
     except (PantoError, ValueError, ArithmeticError):
         log.debug('batch of %d failed; running its cases one by one', len(setups), exc_info=True)
         return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
@@ -489,6 +455,8 @@ def _set_metrics_batch(b: Any, metric_set: str) -> list[dict[str, float]]:
             zone_start = p.damper.s_a / 2.0 - p.damper.s1
             out.append(M.lowering_metrics(t, x[:, j], y_e[:, j], a_e[:, j], zone_start,
                                           p.base_stop.y_stop, v_e=v_e[:, j], F_d=F_d[:, j]))
+            if b.coupling == 'internal' and not b.dampers[j].stateful:    # as run_metrics
+                M._dense_lowering(b.run_result(j), out[-1], p.base_stop.y_stop)
         elif metric_set == 'pulse':
             sc = st.scenario
             t_p = float(sc.pulse['t_start']) if sc.pulse else 0.0
