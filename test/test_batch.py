@@ -206,6 +206,7 @@ def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):
     from panto_ros.analysis.reproduce import run_item, run_items
     from panto_ros.sim import sweep
     monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
+    monkeypatch.setattr(sweep, 'BATCH_MIN_INTERNAL', 1)
     from panto_ros.sim.sweep import make_case
     items = [{'key': f'low/{c}', 'case': make_case('lowering', case=c, duration=1.2)} for c in (1, 2, 3)]
     batched = run_items(items)

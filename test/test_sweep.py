@@ -212,6 +212,7 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypa
     """The batch path (cases stepped together) against the scalar path, case by case; a refused
     case in the middle of a batch keeps its error row."""
     monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
+    monkeypatch.setattr(sweep, 'BATCH_MIN_INTERNAL', 1)
     stepped = []
     import panto_ros.sim.batch as batch_mod
     orig = batch_mod.run_batch

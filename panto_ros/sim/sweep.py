@@ -267,6 +267,7 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
     from panto_ros.analysis.metrics import run_metrics, vertical_momentum
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [simulate(c, spectra=spectra) for c in cases]
     setups, dampers = [], []
@@ -275,6 +276,8 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
         setups.append(fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'),
                                  duration=c.get('duration')))
         dampers.append(make_damper(c.get('damper'), params))
+    if len(cases) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+        return [simulate(c, spectra=spectra) for c in cases]
     b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)), coupling='auto')
     out = []
     for j, st in enumerate(setups):
@@ -354,6 +357,11 @@ BATCH_MIN = 16
 """Fewer cases than this run one by one: a batch step costs about as much as 15-20 scalar steps
 (numpy's per-call overhead, measured with ``benchmarks/sweep_throughput.py``), so a small batch
 would be slower than its cases one after the other."""
+BATCH_MIN_INTERNAL = 96
+"""Fewer cases than this whose coupling is ``internal`` (raising, lowering) run one by one: the
+internal batch step evaluates the array damper law at all three stages and sub-steps the cases
+near the base stop; measured here (host at load 13) it was 0.6-0.8x one by one for 32 lowering
+cases and 1.3x for 128."""
 BATCH_MEMORY = 384 * 2 ** 20
 """Memory a batch may use [bytes] (its stored series, :data:`panto_ros.sim.batch.BYTES_PER_CASE_STEP`)."""
 
@@ -392,6 +400,7 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     from panto_ros.errors import PantoError
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [evaluate_case(c) for c in cases]
     t0 = time.perf_counter()
@@ -410,6 +419,9 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         idx.append(k)
     if not setups:
         return rows
+    if len(setups) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+        return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
+                for k in range(len(cases))]
     h = float(cases[idx[0]].get('h', 1e-3))
     try:
         b = run_batch(setups, dampers, h=h, coupling='auto')
