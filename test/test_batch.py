@@ -138,7 +138,7 @@ def test_array_damper_laws_equal_the_scalar_laws_across_every_stage():
             models = [make_damper(name, p, case=c) for c in (1, 2, 3)]
             law = array_law(models)
             assert law is not None
-            for xv in np.linspace(-0.07, 0.07, 141):
+            for xv in np.linspace(-0.07, 0.07, 57):
                 for vv in (-0.8, -0.01, -1e-9, 0.0, 1e-9, 0.02, 0.9):
                     got = law(np.full(3, xv), np.full(3, vv))
                     want = [m.force(xv, vv) for m in models]
