@@ -212,11 +212,13 @@ def test_batched_sweep_gives_the_rows_of_the_one_by_one_sweep(tmp_path, monkeypa
     """The batch path (cases stepped together) against the scalar path, case by case; a refused
     case in the middle of a batch keeps its error row."""
     monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
+    monkeypatch.setattr(sweep, 'BATCH_MIN_INTERNAL', 1)
     stepped = []
     import panto_ros.sim.batch as batch_mod
     orig = batch_mod.run_batch
     monkeypatch.setattr(batch_mod, 'run_batch', lambda *a, **k: stepped.append(len(a[0])) or orig(*a, **k))
     for scenario, metric_set in (('operating', 'operating'), ('lowering', 'lowering')):
+        stepped.clear()
         base = {'scenario': scenario, 'case': 2, 'duration': 0.6 if scenario == 'operating' else 1.5}
         cases = grid_cases([('C0', [4000.0, 15570.0]), ('F_const', [31.0, 927.7])], base)
         cases += grid_cases([('base_stop.k_stop', [-5.0])], base)

@@ -267,6 +267,7 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
     from panto_ros.analysis.metrics import run_metrics, vertical_momentum
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [simulate(c, spectra=spectra) for c in cases]
     setups, dampers = [], []
@@ -275,7 +276,9 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
         setups.append(fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'),
                                  duration=c.get('duration')))
         dampers.append(make_damper(c.get('damper'), params))
-    b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)))
+    if len(cases) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+        return [simulate(c, spectra=spectra) for c in cases]
+    b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)), coupling='auto')
     out = []
     for j, st in enumerate(setups):
         result = b.run_result(j)
@@ -354,6 +357,11 @@ BATCH_MIN = 16
 """Fewer cases than this run one by one: a batch step costs about as much as 15-20 scalar steps
 (numpy's per-call overhead, measured with ``benchmarks/sweep_throughput.py``), so a small batch
 would be slower than its cases one after the other."""
+BATCH_MIN_INTERNAL = 96
+"""Fewer cases than this whose coupling is ``internal`` (raising, lowering) run one by one: the
+internal batch step evaluates the array damper law at all three stages and sub-steps the cases
+near the base stop; measured here (host at load 13) it was 0.6-0.8x one by one for 32 lowering
+cases and 1.3x for 128."""
 BATCH_MEMORY = 384 * 2 ** 20
 """Memory a batch may use [bytes] (its stored series, :data:`panto_ros.sim.batch.BYTES_PER_CASE_STEP`)."""
 
@@ -380,7 +388,8 @@ def make_batches(cases: Sequence[Mapping[str, Any]], workers: int = 1,
 
 def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """The rows of :func:`evaluate_case` for cases of one :func:`batch_key`, stepped together
-    (fewer than :data:`BATCH_MIN`: one by one).
+    (fewer than :data:`BATCH_MIN`: one by one), with the coupling :func:`simulate` uses
+    (``auto``: internal for raising and lowering with a stateless damper, else sampled).
 
     Cases whose parameters are refused give their error rows; if the integration of the batch
     fails (a non-finite state), every case is run on its own by :func:`evaluate_case`, so the
@@ -391,6 +400,7 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     from panto_ros.errors import PantoError
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
+    from panto_ros.sim.runner import resolve_coupling
     if len(cases) < BATCH_MIN:
         return [evaluate_case(c) for c in cases]
     t0 = time.perf_counter()
@@ -409,9 +419,12 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         idx.append(k)
     if not setups:
         return rows
+    if len(setups) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+        return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
+                for k in range(len(cases))]
     h = float(cases[idx[0]].get('h', 1e-3))
     try:
-        b = run_batch(setups, dampers, h=h)
+        b = run_batch(setups, dampers, h=h, coupling='auto')
     except (PantoError, ValueError, ArithmeticError):
         log.debug('batch of %d failed; running its cases one by one', len(setups), exc_info=True)
         return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
@@ -454,6 +467,8 @@ def _set_metrics_batch(b: Any, metric_set: str) -> list[dict[str, float]]:
             zone_start = p.damper.s_a / 2.0 - p.damper.s1
             out.append(M.lowering_metrics(t, x[:, j], y_e[:, j], a_e[:, j], zone_start,
                                           p.base_stop.y_stop, v_e=v_e[:, j], F_d=F_d[:, j]))
+            if b.coupling == 'internal' and not b.dampers[j].stateful:    # as run_metrics
+                M._dense_lowering(b.run_result(j), out[-1], p.base_stop.y_stop)
         elif metric_set == 'pulse':
             sc = st.scenario
             t_p = float(sc.pulse['t_start']) if sc.pulse else 0.0
