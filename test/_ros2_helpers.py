@@ -158,6 +158,14 @@ def python_node(node: str, *ros_args: str) -> list[str]:
     return [sys.executable, '-m', f'panto_ros.nodes.{node}', '--ros-args', *ros_args]
 
 
+def sim_node_topics() -> dict[str, str]:
+    """Every topic sim_node publishes, ``{name: type}``: with ``wait_for_subscribers`` = 1 it
+    starts only once a reader (the recorder, or a :class:`Collector`) matched each of them."""
+    from panto_ros.middleware import topics as t
+    return {s.name: s.type for s in (t.DAMPER_KINEMATICS, t.FRAMEWORK_STATE, t.HEAD_STATE,
+                                     t.CONTACT_FORCE, t.SIM_STATUS, t.SIM_TIMING, t.CLOCK)}
+
+
 class Collector:
     """A plain rclpy node in the test process (an independent peer, not the backend under test)
     that keeps every message of some topics: ``{topic: [(stamp_ns, msg), ...]}``."""

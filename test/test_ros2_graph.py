@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, python_node, ros2_run,
+from _ros2_helpers import (Collector, sim_node_topics, Proc, assert_clean, needs_ros2, python_node, ros2_run,
                            ros_env, share_dir)
 
 # NOT YET RUN against the real ROS 2: in the session that wrote this file the source build of
@@ -72,7 +72,7 @@ def test_ros2_run_lockstep_graph_equals_panto_run_and_p_beats_the_params_file(tm
     embedded runner, and SIGINT / SIGTERM end the peers with exit 0, no traceback, no ERROR."""
     params = str(share_dir() / 'config' / 'sim.yaml')
     common = ['--params-file', params, '-p', 'case:=1']
-    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    collector = Collector(sim_node_topics())
     procs = []
     try:
         procs = [Proc(ros2_run('catenary_node', *common, '-p', 'speed_kmh:=160.0'), ros_env(),
@@ -100,7 +100,7 @@ def test_ros2_run_lockstep_graph_equals_panto_run_and_p_beats_the_params_file(tm
 def test_mixed_backend_graph_dds_damper_with_rclpy_sim_equals_panto_run(tmp_path) -> None:
     """damper_node on the Cyclone DDS backend, catenary_node and sim_node on rclpy; the DDS node
     is visible to ``ros2 node info`` with its endpoints (ros_discovery_info)."""
-    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    collector = Collector(sim_node_topics())
     procs = []
     try:
         procs = [Proc(ros2_run('catenary_node'), ros_env(), tmp_path, 'catenary'),
@@ -156,7 +156,7 @@ def test_sim_launch_arguments_take_effect_and_record_true_bags_every_topic(tmp_p
     assert set(SIM_GRAPH_TOPICS) <= set(counts), info.stdout
     assert all(counts[t] > 0 for t in SIM_GRAPH_TOPICS), info.stdout
 
-    collector = Collector({'/panto/contact/force': 'geometry_msgs/msg/WrenchStamped'})
+    collector = Collector(sim_node_topics())
     try:
         play = subprocess.run(['ros2', 'bag', 'play', str(bag), '--topics', '/panto/contact/force',
                                '--delay', '1.0'],
