@@ -30,7 +30,7 @@ A lumped two-mass model in the vertical direction:
   ``c2 v^2`` [N, v in km/h] on the head, Coulomb hinge friction ``M / (dy_E/dalpha)`` smoothed
   as ``v / sqrt(v^2 + v_e^2)``.
 * sensors: Gaussian noise low-passed at 100 Hz (one-pole), quantised (0.1 N, 0.1 mm).
-* integration: classical RK4 at 0.5 ms (the contact and stop kinks make it first order there,
+* integration: classical RK4 at 1 ms (the contact and stop kinks make it first order there,
   far below the sensor noise), sampled at 200 Hz.
 
 Why a lumped model is a fair independent truth
@@ -86,7 +86,7 @@ R_FOLD = 0.5                        # damper ratio r folded / at operating heigh
 BCD_Y, BCD_FACTOR = 0.6, 6.0        # extension damping x6 below E = 0.6 m (b-c-d; calibrated below)
 V_E = 1e-3                          # friction smoothing [m/s]
 CASES = {1: (15570.0, 927.7), 2: (9500.0, 480.0), 3: (4000.0, 31.0)}   # C0, F_const (paper)
-H = 5e-4                            # RK4 step [s]
+H = 1e-3                            # RK4 step [s]
 RATE = 200.0                        # sample rate [Hz]
 NOISE = {'contact_force': (1.0, 0.1), 'collector_height': (0.5e-3, 1e-4)}   # sigma, LSB
 BANDWIDTH = 100.0                   # sensor bandwidth [Hz]
@@ -225,8 +225,8 @@ def simulate(tr: Truth, scenario: str, speed_kmh: float, duration: float) -> dic
     return {'t': np.arange(n_out) / RATE, 'contact_force': out_F, 'collector_height': out_y}
 
 
-RUN_SET = (('raising', 0.0, 8.0), ('operating', 200.0, 5.0), ('operating', 120.0, 5.0),
-           ('lowering', 0.0, 5.0))
+RUN_SET = (('raising', 0.0, 6.0), ('operating', 200.0, 5.0), ('operating', 120.0, 5.0),
+           ('lowering', 0.0, 4.0))
 """(scenario, speed [km/h], duration [s]) of a set: one raising, two speeds, one lowering."""
 
 

@@ -1448,7 +1448,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
 
 PARAM_UNITS = {'actuator.F_u': 'N', 'actuator.tau': 's', 'actuator.dead_time': 's',
                'actuator.aero_c2': 'N/(km/h)^2', 'actuator.hinge_friction': 'N m',
-               'actuator.friction_omega': 'rad/s'}
+               'actuator.friction_omega': 'rad/s', 'catenary.k0': 'N/m', 'catenary.a1': '1',
+               'catenary.a2': '1', 'catenary.a3': '1'}
 
 
 def _unit_of(key: str) -> str:

@@ -1,0 +1,455 @@
+"""Pantograph level of ``panto diagnose``: baseline structure (uplift, damper, catenary) before
+effects, noise-aware selection of several causes, and an ``unexplained`` verdict.
+
+Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model file are those of
+:mod:`panto_ros.analysis.diagnose_pantograph`):
+
+1. **Replay and split** the runs (one interleaved block in three held out).
+2. **Noise** (:func:`noise_floor`): per run and channel, the sensor-noise density is the median
+   Welch PSD of the measured signal above :data:`NOISE_BAND_LO_HZ` (the lumped modes lie below
+   15 Hz), assumed flat down to 0 Hz, times the equivalent noise bandwidth of the 20 Hz
+   zero-phase evaluation filter; divided by the channel's variance it is the floor of that
+   pair's NRMSE^2.  The white-noise sigma (:func:`panto_ros.diagnosis.noise.white_noise_sigma`)
+   is reported beside it.
+3. **Baseline structure**: refit uplift ``actuator.F_u`` (and the active case's C0 with a
+   lowering run) as before; then, when a run is at speed, the **catenary** of Eq. 23 --
+   ``catenary.k0`` the span and dropper amplitudes ``catenary.a1``, ``catenary.a2`` and the span's cos^2 term
+   ``catenary.a3`` -- with F_u, on the runs at speed only (where the line acts).  The catenary refit is a structure candidate tested with the same
+   noise-aware rule as the effects (:func:`panto_ros.diagnosis.selection.test`); accepted, the
+   line "differs from the model" (``baseline_refit.catenary``, the verdict says so) and the
+   effects are fitted on the refitted line.  A catenary difference is never an effect.
+4. **Effects**: each candidate (``actuator_lag``, ``aero_uplift``, ``hinge_friction``) is
+   fitted with the baseline parameters and tested against the baseline
+   (:func:`selection.test`: BIC on the candidate residual's effective size >= 10, held-out drop
+   >= 25 % of the *explainable* residual and >= 10 % of the floor, size >= 3 s.e.).  Forward
+   selection: the accepted one with the largest drop is the first cause; each other candidate
+   accepted in round 1 is refitted jointly with the causes so far and tested against them
+   (round 2, 3: limited to candidates accepted in round 1, to bound the cost).  Two round-1
+   winners within :data:`~panto_ros.diagnosis.selection.AMBIGUOUS_RATIO` of each other, of
+   which the second fails once the first is in, are an ``ambiguous`` pair.
+5. **Verdict** (:func:`judge`): per run and channel, the final model's held-out NRMSE^2 against
+   its floor; the residual is ``unexplained`` when the total excess is > 30 % of the floor,
+   > :data:`PRACTICAL_NRMSE2` in absolute terms, and some pair is > 100 % above its floor;
+   ``unexplained.where`` lists those pairs (scenario, speed, channel).  ``unexplained`` is then
+   appended to ``causes``.
+
+``diagnosis.json`` keeps every key of the former engine and adds ``causes``, ``sizes`` (95 %
+intervals), ``ambiguous``, ``unexplained``, ``verdict``, ``noise``, ``selection`` and, in
+``baseline_refit``, ``catenary`` and ``verdict``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from panto_ros.analysis import diagnose_pantograph as dp
+from panto_ros.analysis.fitting import DEFAULT_RULE, SignificanceRule, gain, information_criteria
+from panto_ros.analysis.jsonable import jsonable
+from panto_ros.diagnosis import selection
+from panto_ros.diagnosis.noise import white_noise_sigma
+from panto_ros.errors import ParameterError
+
+NOISE_BAND_LO_HZ = 40.0
+"""Lower edge of the band whose PSD gives the sensor-noise density [Hz] (twice the evaluation
+band; the model's response to the line and impacts is small there)."""
+PRACTICAL_NRMSE2 = 0.01
+"""Smallest excess NRMSE^2 over the floor called structure (an RMS error of 10 % of the
+signal's spread); below it a residual is not reported ``unexplained``."""
+VERDICT_EXCESS, VERDICT_PAIR = 0.30, 1.0
+"""``unexplained``: total excess > 30 % of the floor and some pair > 100 % above its floor
+(the damper level's thresholds, :mod:`panto_ros.diagnosis.verdict`)."""
+CATENARY_PARAMS = (
+    dp.FitParam('catenary.k0', 'N/m', 500.0, 30000.0, 5.0, 500.0, 3684.5,
+                'D: 0.5-30 kN/m around the 3.7 kN/m of parameters.md §2 (L)'),
+    dp.FitParam('catenary.a1', '1', -0.9, 2.0, 2e-3, 0.1, 0.4665,
+                'D: span amplitude -0.9..2 around 0.47 (parameters.md §2, L)'),
+    dp.FitParam('catenary.a2', '1', -0.9, 1.0, 2e-3, 0.05, 0.0832,
+                'D: dropper amplitude -0.9..1 around 0.08 (parameters.md §2, L)'),
+    dp.FitParam('catenary.a3', '1', -0.9, 1.5, 2e-3, 0.05, 0.2603,
+                'D: span cos^2 amplitude -0.9..1.5 around 0.26 (parameters.md §2, L)'),
+)
+"""Eq. 23 parameters refitted as baseline structure: k0, span a1, dropper a2 and the span's
+cos^2 term a3 -- with a4, a5 held, these four span Eq. 23's whole function space
+(K0 + Kc cos u + Kcc cos^2 u + Kd cos w), so a uniform line is reachable."""
+Z95 = 1.96
+
+
+def _enbw_hz(fs: float) -> float:
+    """Equivalent noise bandwidth [Hz] of :func:`dp.band_limit` (zero phase: |H|^4)."""
+    from scipy.signal import butter, sosfreqz
+    fc = min(dp.EVAL_BAND_HZ, 0.45 * fs)
+    sos = butter(4, fc, fs=fs, output='sos')
+    f, h = sosfreqz(sos, worN=4096, fs=fs)
+    from scipy.integrate import trapezoid
+    return float(trapezoid(np.abs(h) ** 4, f))
+
+
+def noise_floor(data: Any) -> dict[str, Any]:
+    """Per (run, channel): white sigma [unit], in-band noise RMS [unit], NRMSE^2 floor."""
+    from scipy.signal import welch
+    rows, floors = [], {}
+    for k, c in data.pairs:
+        r = data.runs[k]
+        y = np.asarray(r.channels[c], dtype=float)
+        fs = 1.0 / float(np.median(np.diff(r.t)))
+        f, P = welch(y - np.mean(y), fs=fs, nperseg=min(256, y.size))
+        band = (f >= min(NOISE_BAND_LO_HZ, 0.3 * fs)) & (f <= 0.45 * fs)
+        dens = float(np.median(P[band])) / 2.0 if band.any() else 0.0   # one-sided -> per Hz
+        ms = 2.0 * dens * _enbw_hz(fs)
+        floors[(k, c)] = ms / data.scale[(k, c)] ** 2
+        rows.append({'run': r.index, 'label': r.label, 'channel': c,
+                     'white_sigma': white_noise_sigma(y), 'in_band_rms': math.sqrt(ms),
+                     'nrmse2_floor': floors[(k, c)]})
+    total = float(np.mean(list(floors.values())))
+    return {'pairs': rows, 'floors': floors, 'nrmse2_floor': total,
+            'method': f'median Welch PSD above {NOISE_BAND_LO_HZ:g} Hz, flat to 0 Hz, times the '
+                      'equivalent noise bandwidth of the 20 Hz zero-phase filter'}
+
+
+def _score(name: str, mf: Any, size_keys: Sequence[str] = ()) -> selection.Score:
+    z = max((mf.fit.z(k) for k in size_keys), default=math.inf)
+    return selection.Score(name, mf, mf.fit, mf.fit.rss, mf.nrmse_held ** 2,
+                           len(mf.keys), z)
+
+
+def _test(ref: selection.Score, cand: selection.Score, floor: float) -> dict[str, Any]:
+    return selection.test(ref, cand, cand.fit.n_eff, floor)
+
+
+def judge(data: Any, mf: Any, floors: Mapping[tuple[int, str], float]) -> dict[str, Any]:
+    """Residual verdict of a final model (see the module docstring, step 5)."""
+    where, excess, floor = [], 0.0, 0.0
+    for row, (k, c) in zip(mf.rows, data.pairs):
+        ms, fl = row['nrmse_held_out'] ** 2, floors[(k, c)]
+        excess += (ms - fl) / len(data.pairs)
+        floor += fl / len(data.pairs)
+        if ms > (1.0 + VERDICT_PAIR) * fl and ms - fl > PRACTICAL_NRMSE2:
+            where.append({'run': row['run'], 'scenario': row['scenario'],
+                          'speed_kmh': row['speed_kmh'], 'channel': c,
+                          'nrmse2_held_out': ms, 'nrmse2_floor': fl})
+    structured = excess > VERDICT_EXCESS * floor and excess > PRACTICAL_NRMSE2 and bool(where)
+    return {'unexplained': structured, 'excess_nrmse2': excess, 'floor_nrmse2': floor,
+            'where': where}
+
+
+def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike[str],
+                        seed: int = 0, *, params: Any = None, h: float = 1e-3,
+                        figures: bool = True, rule: SignificanceRule = DEFAULT_RULE,
+                        candidates: Sequence[str] | None = None,
+                        catenary: bool = True) -> dict[str, Any]:
+    """Diagnose measured pantograph runs (module docstring); returns diagnosis.json's content.
+
+    ``rule`` is kept for the former signature: its ``min_gain`` only screens which candidate
+    fits may supply a better baseline; decisions use :func:`selection.test`.
+    ``catenary=False`` skips the catenary structure step.  Raises DataError on unusable runs.
+    """
+    from panto_ros.model.params import load_params
+    t_start = time.perf_counter()
+    mruns = dp.validate_runs(runs)
+    names = list(dp.CANDIDATES) if candidates is None else list(candidates)
+    for n in names:
+        if n not in dp.CANDIDATES:
+            raise ParameterError('candidates', n, f'unknown; valid: {", ".join(dp.CANDIDATES)}')
+    params = params or load_params()
+    out_dir = os.fspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    data = dp._make_data(mruns, seed)
+    replay = dp.Replay(mruns, params, h=h)
+    noise = noise_floor(data)
+    floor = noise['nrmse2_floor']
+
+    nominal = dp._fit_model(replay, data, 'nominal', [], {}, {})
+    base_specs = [dp.BASELINE_PARAMS['F_u']]
+    if any(r.scenario == 'lowering' for r in mruns):
+        base_specs.append(dp.BASELINE_PARAMS['C0'])
+    F_u0 = dp._initial_F_u(data, replay.value_of('actuator.F_u'))
+    x0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
+
+    # 3. catenary structure, on the runs at speed (where the line acts along x = v t)
+    cat_specs = [dataclass_replace(s, initial=replay.value_of(s.key)) for s in CATENARY_PARAMS]
+    cat_nominal = {s.key: replay.value_of(s.key) for s in cat_specs}
+    cat: dict[str, Any] = {'checked': False, 'differs': False, 'nominal': cat_nominal,
+                           'units': {s.key: s.unit for s in cat_specs}}
+    fixed: dict[str, float] = {}
+    line_runs = [r for r in mruns if r.speed_kmh > 0]
+    if catenary and line_runs:
+        ldata = dp._make_data(line_runs, seed)
+        lrep = dp.Replay(line_runs, params, h=h)
+        lfloor = noise_floor(ldata)['nrmse2_floor']
+        fu = [dp.BASELINE_PARAMS['F_u']]
+        lbase = dp._fit_model(lrep, ldata, 'line baseline', fu, x0, {}, stages=dp.BASELINE_STAGES)
+        cfit = dp._fit_model(lrep, ldata, 'catenary', fu + cat_specs,
+                             dict(lbase.values, **cat_nominal), {}, stages=dp.BASELINE_STAGES)
+        cfit.exact_se()
+        # the size of a catenary change: the largest z of its parameters from nominal
+        zs = [cfit.fit.z(s.key, cat_nominal[s.key]) for s in cat_specs]
+        t = _test(_score('line baseline', lbase),
+                  selection.Score('catenary', cfit, cfit.fit, cfit.fit.rss,
+                                  cfit.nrmse_held ** 2, len(cfit.keys), max(zs)), lfloor)
+        cat.update({'checked': True, 'differs': bool(t['accepted']), 'test': t,
+                    'runs': [r.label for r in line_runs],
+                    'params': {s.key: cfit.values[s.key] for s in cat_specs},
+                    'param_se': {s.key: float(cfit.fit.se[cfit.fit.names.index(s.key)])
+                                 for s in cat_specs},
+                    'nrmse_held_out_model_line': lbase.nrmse_held,
+                    'nrmse_held_out_refit_line': cfit.nrmse_held,
+                    'n_sim': lrep.n_sim})
+        replay.n_sim += lrep.n_sim
+        replay.sim_time += lrep.sim_time
+        if t['accepted']:
+            fixed = dict(cat['params'])
+    else:
+        cat['note'] = ('not checked: no run at speed (the span and dropper terms act only '
+                       'along the line)' if catenary else 'not checked (catenary=False)')
+    base = dp._fit_model(replay, data, 'baseline', base_specs, {**x0, **fixed}, fixed,
+                         stages=dp.BASELINE_STAGES)
+
+    # 4. effects, round 1
+    coarse_ref = base.state['stage_costs'][0] if base.state.get('stage_costs') else None
+    fits: dict[str, Any] = {}
+    blind: dict[str, str] = {}
+    for name in names:
+        cand = dp.CANDIDATES[name]
+        if not any(cand.affects(r, su) for r, su in zip(mruns, replay.setups)):
+            blind[name] = (f'{name} cannot change any of these runs ({dp.BLIND_REASON[name]}): '
+                           'not identifiable')
+            continue
+        ev = dp.EVIDENCE[name](replay, data, base)
+        b0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
+        if name in dp.STARTERS:
+            start = dp.STARTERS[name](replay, data, base, ev, F_u0)
+        else:
+            start = {**b0, **ev['initial']}
+        start = {**start, **fixed}
+        mf = dp._fit_model(replay, data, name, base_specs + list(cand.params), start, fixed,
+                           coarse_ref=coarse_ref)
+        mf.evidence = ev
+        fits[name] = mf
+    base_note = 'fitted from the static uplift in the data and the nominal C0'
+    for name in sorted(fits, key=lambda n: fits[n].nrmse_held):
+        mf = fits[name]
+        if fixed or gain(base.nrmse_held, mf.nrmse_held) < rule.min_gain:
+            continue
+        alt = dp._nested_null(replay, data, mf, base_specs, base)
+        if alt.fit.rss < base.fit.rss:
+            base, base_note = alt, (f'improved from the {name} fit with its effect switched '
+                                    'off (lower training cost)')
+    ref_s = _score('baseline', base)
+    tests: dict[str, dict[str, Any]] = {}
+    for name, mf in fits.items():
+        keys = [p.key for p in dp.CANDIDATES[name].params]
+        t = _test(ref_s, _score(name, mf, keys), floor)
+        if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
+                t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
+            n0 = replay.n_sim       # the z criterion decides: a fresh difference Jacobian
+            mf.exact_se()
+            mf.n_sim += replay.n_sim - n0
+            t = _test(ref_s, _score(name, mf, keys), floor)
+        tests[name] = t
+
+    # forward selection over the round-1 winners
+    acc = sorted([n for n in fits if tests[n]['accepted']],
+                 key=lambda n: -tests[n]['held_drop_N2'])
+    chosen: list[str] = []
+    rounds: list[dict[str, Any]] = [{'round': 1, 'tests': {n: tests[n] for n in fits}}]
+    ambiguous: list[dict[str, Any]] = []
+    final = base
+    if acc:
+        chosen, final = [acc[0]], fits[acc[0]]
+        for other in acc[1:]:
+            specs = base_specs + [p for n in chosen + [other] for p in dp.CANDIDATES[n].params]
+            start = {**final.values, **fits[other].values}
+            start.update({p.key: final.values[p.key] for n in chosen
+                          for p in dp.CANDIDATES[n].params})
+            joint = dp._fit_model(replay, data, '+'.join(chosen + [other]), specs, start, fixed)
+            t = _test(_score('current', final),
+                      _score(other, joint, [p.key for p in dp.CANDIDATES[other].params]), floor)
+            rounds.append({'round': len(chosen) + 1, 'tests': {other: t}})
+            if t['accepted']:
+                chosen.append(other)
+                final = joint
+            elif tests[other]['held_drop_N2'] >= selection.AMBIGUOUS_RATIO * \
+                    tests[chosen[0]]['held_drop_N2']:
+                pair = (chosen[0], other)
+                ambiguous.append({
+                    'pair': list(pair), 'evidence': {n: tests[n] for n in pair},
+                    'separating_excitation': selection.SEPARATING.get(
+                        frozenset(pair), selection.DEFAULT_SEPARATING)})
+
+    verdict = judge(data, final, noise['floors'])
+    causes = list(chosen) + (['unexplained'] if verdict['unexplained'] else [])
+    cause = causes[0] if causes else 'none'
+    winner_name = chosen[0] if chosen else None
+
+    # ranking (former keys)
+    ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=base.fit.n_eff)
+    ranking = []
+    for name, mf in fits.items():
+        cand = dp.CANDIDATES[name]
+        ic = information_criteria(mf.fit.rss, mf.fit.n, mf.fit.k, n_eff=base.fit.n_eff)
+        t = tests[name]
+        ranking.append({
+            'name': name, 'description': cand.description,
+            'params': {p.key: mf.values[p.key] for p in cand.params},
+            'param_se': {p.key: float(mf.fit.se[mf.fit.names.index(p.key)]) for p in cand.params},
+            'units': {p.key: p.unit for p in cand.params},
+            'baseline_params': {replay.dotted(s.key): mf.values[s.key] for s in base_specs},
+            'baseline_param_se': {replay.dotted(s.key): float(mf.fit.se[i])
+                                  for i, s in enumerate(base_specs)},
+            'nrmse_train': mf.nrmse_train, 'nrmse_held_out': mf.nrmse_held,
+            'nrmse_val': mf.nrmse_held, 'gain': gain(base.nrmse_held, mf.nrmse_held),
+            'aic': ic['aic'], 'bic': ic['bic'], 'delta_bic': ic_base['bic'] - ic['bic'],
+            'delta_bic_improvement': t['delta_bic_improvement'],
+            'share_of_explainable': t['share_of_explainable'], 'z_size': t['z_size'],
+            'significant': bool(t['accepted']), 'identifiable': True, 'reason': t['reason'],
+            'fit': mf.fit.message, 'evidence': jsonable(mf.evidence), 'n_sim': mf.n_sim,
+            'nfev': mf.fit.nfev})
+    for name, why in blind.items():
+        ranking.append({
+            'name': name, 'description': dp.CANDIDATES[name].description, 'params': {},
+            'param_se': {}, 'units': {p.key: p.unit for p in dp.CANDIDATES[name].params},
+            'baseline_params': {}, 'baseline_param_se': {}, 'nrmse_train': base.nrmse_train,
+            'nrmse_held_out': base.nrmse_held, 'nrmse_val': base.nrmse_held, 'gain': 0.0,
+            'aic': math.nan, 'bic': math.nan, 'delta_bic': 0.0, 'z_size': 0.0,
+            'significant': False, 'identifiable': False, 'reason': why, 'fit': 'not fitted',
+            'evidence': {'text': [why]}, 'n_sim': 0, 'nfev': 0})
+    ranking.sort(key=lambda d: d['nrmse_held_out'])
+
+    # baseline refit report
+    def idx(mf: Any, key: str) -> float:
+        return float(mf.fit.se[mf.fit.names.index(key)])
+    units_b = {replay.dotted(s.key): s.unit for s in base_specs}
+    only = {replay.dotted(s.key): base.values[s.key] for s in base_specs}
+    only_se = {replay.dotted(s.key): idx(base, s.key) for s in base_specs}
+    refit = {replay.dotted(s.key): final.values[s.key] for s in base_specs}
+    se_b = {replay.dotted(s.key): idx(final, s.key) for s in base_specs}
+    nominal_vals = {replay.dotted(s.key): replay.value_of(s.key) for s in base_specs}
+    changed = [k for k in refit if abs(refit[k] - nominal_vals[k])
+               > max(3.0 * se_b[k], dp.CHANGE_REL * abs(nominal_vals[k]))]
+    with_cause = f' (fitted together with {", ".join(chosen)})' if chosen else ''
+    parts = []
+    if cat['differs']:
+        parts.append('catenary differs from the model: ' + ', '.join(
+            f'{k.split(".")[1]} {cat_nominal[k]:.4g} -> {cat["params"][k]:.4g} '
+            f'+- {cat["param_se"][k]:.2g}' for k in cat_nominal))
+    if changed:
+        parts.append(f'baseline parameter mismatch{with_cause}: ' + ', '.join(
+            f'{k} {nominal_vals[k]:.5g} -> {refit[k]:.5g} +- {se_b[k]:.2g} {units_b[k]}'
+            for k in changed))
+    if not parts:
+        parts.append(f'baseline parameters confirmed{with_cause} (no change beyond 3 standard '
+                     f'errors and {100 * dp.CHANGE_REL:g} %'
+                     + ('; catenary as modelled' if cat['checked'] else '; catenary not checked')
+                     + ')')
+    text = '; '.join(parts)
+    baseline_refit = {
+        'params': refit, 'param_se': se_b, 'nominal': nominal_vals, 'units': units_b,
+        'fitted_with': cause if chosen else 'none', 'changed': changed,
+        'mismatch': bool(changed) or cat['differs'], 'catenary': cat,
+        'catenary_differs': cat['differs'],
+        'baseline_only': {'params': only, 'param_se': only_se, 'nrmse_held_out': base.nrmse_held,
+                          'nrmse_train': base.nrmse_train, 'note': base_note,
+                          'n_sim': base.n_sim},
+        'nrmse_nominal': nominal.nrmse_held, 'nrmse_refit': base.nrmse_held,
+        'gain': gain(nominal.nrmse_held, base.nrmse_held), 'aic': ic_base['aic'],
+        'bic': ic_base['bic'], 'text': text, 'verdict': text}
+
+    error_table = []
+    for rn, rb, rf in zip(nominal.rows, base.rows, final.rows):
+        error_table.append({
+            'run': rn['run'], 'label': rn['label'], 'scenario': rn['scenario'],
+            'speed_kmh': rn['speed_kmh'], 'channel': rn['channel'], 'unit': rn['unit'],
+            'rmse_nominal': rn['rmse_held_out'], 'rmse_baseline': rb['rmse_held_out'],
+            'rmse_extended': rf['rmse_held_out'], 'nrmse_nominal': rn['nrmse_held_out'],
+            'nrmse_baseline': rb['nrmse_held_out'], 'nrmse_extended': rf['nrmse_held_out'],
+            'bias_baseline': rb['bias_held_out'], 'bias_extended': rf['bias_held_out']})
+
+    eff_params: dict[str, float] = {}
+    eff_units: dict[str, str] = {}
+    sizes = []
+    for n in chosen:
+        for p in dp.CANDIDATES[n].params:
+            v, s = final.values[p.key], idx(final, p.key)
+            eff_params[p.key], eff_units[p.key] = v, p.unit
+            sizes.append({'effect': n, 'param': p.key, 'value': v, 'se': s, 'unit': p.unit,
+                          'ci95': [v - Z95 * s, v + Z95 * s]})
+    model_path = os.path.join(out_dir, 'model.yaml')
+    overrides = dict(refit)
+    overrides.update(fixed)
+    overrides.update(eff_params)
+    dp.write_pantograph_model(model_path, overrides, cause=cause, damper_case=replay.case,
+                              label=f'{len(mruns)} measured run(s) by panto diagnose (seed {seed})')
+    noise_out = {'method': noise['method'], 'nrmse2_floor': floor, 'pairs': noise['pairs']}
+    result: dict[str, Any] = {
+        'level': 'pantograph', 'cause': cause, 'causes': causes,
+        'params': eff_params, 'param_units': eff_units, 'sizes': sizes,
+        'nrmse_before': base.nrmse_held, 'nrmse_after': final.nrmse_held,
+        'gain': gain(base.nrmse_held, final.nrmse_held),
+        'nrmse_nominal': nominal.nrmse_held,
+        'gain_vs_nominal': gain(nominal.nrmse_held, final.nrmse_held),
+        'baseline_refit': baseline_refit, 'ranking': ranking, 'ambiguous': ambiguous,
+        'unexplained': verdict if verdict['unexplained'] else None, 'verdict': verdict,
+        'noise': noise_out,
+        'selection': {'rule': {'min_delta_bic': selection.MIN_DELTA_BIC,
+                               'min_share': selection.MIN_SHARE,
+                               'min_floor': selection.MIN_FLOOR, 'min_z': selection.MIN_Z},
+                      'rounds': rounds, 'chosen': chosen},
+        'significance_rule': rule.as_dict(),
+        'split': {'method': 'fitting.block_split', 'every': dp.HELD_OUT_EVERY, 'seed': seed,
+                  'n_train': int(sum(m.sum() for m in data.train)),
+                  'n_held_out': int(sum(m.sum() for m in data.held)),
+                  'n_held_out_blocks': data.n_blocks_held},
+        'error_table': error_table,
+        'runs': [{'run': r.index, 'label': r.label, 'scenario': r.scenario,
+                  'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
+                  'channels': sorted(r.channels)} for r in mruns],
+        'model_file': model_path, 'h': h,
+        'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
+                   'sim_time_s': replay.sim_time},
+    }
+    files = ['diagnosis.json', 'report.md', 'model.yaml']
+    if figures:
+        files += dp._figures(out_dir, data, nominal, base, final, winner_name or 'none')
+    result['files'] = files
+    result['timing']['wall_time_s'] = time.perf_counter() - t_start
+    with open(os.path.join(out_dir, 'report.md'), 'w', encoding='utf-8') as fh:
+        fh.write(_report(result, rule))
+    with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
+        json.dump(jsonable(result), fh, indent=2, allow_nan=True)
+    return result
+
+
+def dataclass_replace(obj: Any, **kw: Any) -> Any:
+    from dataclasses import replace
+    return replace(obj, **kw)
+
+
+def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
+    """The former report with the structure, noise and verdict sections added."""
+    text = dp._report(res, rule)
+    head = ['', '## Structure, noise and verdict', '',
+            f'Causes: {", ".join(res["causes"]) or "none"}.',
+            f'Baseline: {res["baseline_refit"]["verdict"]}.']
+    cat = res['baseline_refit']['catenary']
+    if cat.get('checked'):
+        head.append(f'Catenary test: {cat["test"]["reason"]}.')
+    head.append(f'Noise floor (held-out NRMSE^2, mean over runs and channels): '
+                f'{res["noise"]["nrmse2_floor"]:.3g}; final excess '
+                f'{res["verdict"]["excess_nrmse2"]:.3g}.')
+    for w in res['verdict']['where']:
+        head.append(f'- structure left: run {w["run"]} ({w["scenario"]}, {w["speed_kmh"]:g} km/h) '
+                    f'{w["channel"]}: NRMSE^2 {w["nrmse2_held_out"]:.3g} vs floor '
+                    f'{w["nrmse2_floor"]:.3g}')
+    for a in res['ambiguous']:
+        head.append(f'- ambiguous: {a["pair"][0]} / {a["pair"][1]}; separate with '
+                    f'{a["separating_excitation"]}')
+    for s in res['sizes']:
+        head.append(f'- {s["param"]} = {s["value"]:.4g} {s["unit"]} (95 %: {s["ci95"][0]:.4g} '
+                    f'.. {s["ci95"][1]:.4g})')
+    lines = text.split('\n')
+    return '\n'.join(lines[:2] + head + lines[2:])
