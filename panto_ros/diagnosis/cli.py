@@ -3,7 +3,7 @@
 ``panto diagnose DATA --level damper|pantograph --out DIR [--base simplified] [--case N]``
 
 Damper level: :func:`panto_ros.diagnosis.damper.diagnose_damper`; pantograph level:
-:func:`panto_ros.analysis.diagnose_pantograph.diagnose_pantograph` (imported lazily).  A tqdm
+:func:`panto_ros.diagnosis.pantograph.diagnose_pantograph` (imported lazily).  A tqdm
 progress bar on stderr shows the step and the candidate being fitted (``--no-progress``: none),
 as ``panto reproduce`` and ``panto sweep`` do.
 """
@@ -70,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         if args.level == 'pantograph':
             try:
-                from panto_ros.analysis.diagnose_pantograph import diagnose_pantograph
+                from panto_ros.diagnosis.pantograph import diagnose_pantograph
             except ImportError as err:
                 raise ScenarioError(f'pantograph level not available ({err})') from None
             tick('read runs')

@@ -1,0 +1,85 @@
+"""Pantograph diagnosis on data from the independent lumped simulator (test/_indep_pantograph.py).
+
+Truth: the generator shares no code with panto_ros (checked with ast below); its own physics is
+checked against analytic results (static contact force, the two linear modes).  Fixed seeds.
+"""
+from __future__ import annotations
+
+import ast
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+import _indep_pantograph as ip  # noqa: E402
+
+LINE_RUNS = (('operating', 200.0, 3.0), ('operating', 120.0, 3.0))
+
+
+def test_generator_imports_nothing_from_panto_ros():
+    tree = ast.parse(open(ip.__file__, encoding='utf-8').read())
+    mods = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            mods |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            mods.add(node.module or '')
+    assert not any(m.split('.')[0] == 'panto_ros' for m in mods), mods
+
+
+def test_static_contact_force_is_the_uplift_and_modes_match_the_analytic_ones():
+    # stationary, in contact: the static force is F_u (no damper force at rest)
+    r = ip.simulate(ip.truth_for(F_u=83.0), 'operating', 0.0, 1.0)
+    assert r['contact_force'][-1] == pytest.approx(83.0, abs=1e-6)
+    assert r['collector_height'][0] == pytest.approx(ip.Y_COLL_OP + 13.0 / ip.LINES['model'].k(0),
+                                                     abs=1e-9)
+    # the two-mass eigenvalues on k(0) (analytic) against the frequencies stated in the
+    # docstring (2.637 / 8.13 Hz on k0 = 3684.5 N/m)
+    M = np.diag([ip.M_F_OP, ip.M_H])
+    K = np.array([[ip.K_H, -ip.K_H], [-ip.K_H, ip.K_H + 3684.5]])
+    f = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(M, K)).real)) / (2 * math.pi)
+    np.testing.assert_allclose(f, [2.645, 8.15], rtol=0.005)
+
+
+def test_line_forms_have_the_stated_means():
+    x = np.linspace(0.0, 650.0, 200001)
+    for name, line in ip.LINES.items():
+        k = np.array([line.k(v) for v in x[::20]])
+        if line.form == 'parabola':
+            assert k.mean() == pytest.approx(line.k_mean, rel=0.01), name
+        assert k.min() > 0.0, name
+
+
+def _diagnose(tmp_path, tr, seed, candidates=('aero_uplift',)):
+    from panto_ros.analysis.recording import read_pantograph_runs
+    from panto_ros.diagnosis.pantograph import diagnose_pantograph
+    ip.write_set(tr, str(tmp_path / 'data'), seed, runs=LINE_RUNS)
+    return diagnose_pantograph(read_pantograph_runs(str(tmp_path / 'data' / 'runs.yaml')),
+                               tmp_path / 'out', seed=seed, figures=False,
+                               candidates=list(candidates))
+
+
+def test_a_stiffer_more_uniform_line_is_reported_as_catenary_differs(tmp_path):
+    res = _diagnose(tmp_path, ip.truth_for(line='stiff_uniform'), seed=5)
+    b = res['baseline_refit']
+    assert b['catenary_differs'] and b['catenary']['differs']
+    assert 'catenary differs' in b['verdict'] and 'confirmed' not in b['verdict']
+    assert res['cause'] in ('none', 'unexplained') and not res['params']
+    assert b['catenary']['params']['catenary.k0'] > 1.5 * 3684.5
+    assert 'causes' in res and res['noise']['nrmse2_floor'] > 0
+
+
+def test_the_model_line_is_confirmed_and_aero_uplift_is_found(tmp_path):
+    clean = _diagnose(tmp_path / 'c', ip.truth_for(), seed=6)
+    assert not clean['baseline_refit']['catenary_differs']
+    assert clean['causes'] == [] and clean['cause'] == 'none'
+    assert 'confirmed' in clean['baseline_refit']['verdict']
+    aero = _diagnose(tmp_path / 'a', ip.truth_for('aero_uplift', 1.5), seed=7)
+    assert aero['causes'][:1] == ['aero_uplift'] and aero['cause'] == 'aero_uplift'
+    assert aero['params']['actuator.aero_c2'] == pytest.approx(1.5 * 0.00095, rel=0.25)
+    s = aero['sizes'][0]
+    assert s['ci95'][0] < s['value'] < s['ci95'][1]
+    assert not aero['baseline_refit']['catenary_differs']
