@@ -82,7 +82,6 @@ Model file (``model.yaml``)
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -92,11 +91,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from panto_ros.analysis.jsonable import jsonable
 from panto_ros.analysis.fitting import (DEFAULT_RULE, Fit, SignificanceRule, block_split,
-                                        effective_n, gain, information_criteria)
+                                        effective_n, gain)
 from panto_ros.errors import DataError, ModelError, ParameterError
-from panto_ros.model.params import PantographParams, from_raw, load_params, to_raw
+from panto_ros.model.params import PantographParams, from_raw, to_raw
 
 __all__ = ['diagnose_pantograph', 'validate_runs', 'read_runs', 'load_pantograph_model',
            'write_pantograph_model', 'CANDIDATES', 'BASELINE_PARAMS', 'MODEL_FILE_KIND',
