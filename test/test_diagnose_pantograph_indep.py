@@ -2,6 +2,8 @@
 
 Truth: the generator shares no code with panto_ros (checked with ast below); its own physics is
 checked against analytic results (static contact force, the two linear modes).  Fixed seeds.
+The two diagnosis tests use two 3 s operating runs and one candidate (about 25 s each on an idle
+2-core host, 90-135 s under a load of 13): marked slow, they still run in CI.
 """
 from __future__ import annotations
 
@@ -62,6 +64,7 @@ def _diagnose(tmp_path, tr, seed, candidates=('aero_uplift',)):
                                candidates=list(candidates))
 
 
+@pytest.mark.slow
 def test_a_stiffer_more_uniform_line_is_reported_as_catenary_differs(tmp_path):
     res = _diagnose(tmp_path, ip.truth_for(line='stiff_uniform'), seed=5)
     b = res['baseline_refit']
@@ -72,6 +75,7 @@ def test_a_stiffer_more_uniform_line_is_reported_as_catenary_differs(tmp_path):
     assert 'causes' in res and res['noise']['nrmse2_floor'] > 0
 
 
+@pytest.mark.slow
 def test_the_model_line_is_confirmed_and_aero_uplift_is_found(tmp_path):
     clean = _diagnose(tmp_path / 'c', ip.truth_for(), seed=6)
     assert not clean['baseline_refit']['catenary_differs']
