@@ -2,8 +2,8 @@
 
 Truth: the generator shares no code with panto_ros (checked with ast below); its own physics is
 checked against analytic results (static contact force, the two linear modes).  Fixed seeds.
-The two diagnosis tests use two 3 s operating runs and one candidate (about 25 s each on an idle
-2-core host, 90-135 s under a load of 13): marked slow, they still run in CI.
+The two diagnosis tests use two 3 s operating runs and one candidate (92 s and 135 s measured
+under a load of 13 on the 2-core host): marked slow, they still run in CI.
 """
 from __future__ import annotations
 
