@@ -87,3 +87,17 @@ def test_the_model_line_is_confirmed_and_aero_uplift_is_found(tmp_path):
     s = aero['sizes'][0]
     assert s['ci95'][0] < s['value'] < s['ci95'][1]
     assert not aero['baseline_refit']['catenary_differs']
+
+
+def test_a_refitted_line_round_trips_through_the_model_file(tmp_path):
+    from panto_ros.analysis.diagnose_pantograph import load_pantograph_model, write_pantograph_model
+    from panto_ros.model.params import load_params
+    p = load_params()
+    vals = {'catenary.k0': 8239.0, 'catenary.a1': 0.18, 'catenary.a2': 0.18, 'catenary.a3': 0.02,
+            'actuator.F_u': 71.0}
+    write_pantograph_model(tmp_path / 'm.yaml', vals, cause='none', damper_case=p.damper.case,
+                           label='test')
+    q = load_pantograph_model(tmp_path / 'm.yaml', p)
+    got = {'catenary.k0': q.catenary.k0, 'catenary.a1': q.catenary.a1, 'catenary.a2': q.catenary.a2,
+           'catenary.a3': q.catenary.a3, 'actuator.F_u': q.actuator.F_u}
+    assert got == pytest.approx(vals)
