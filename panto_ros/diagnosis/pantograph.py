@@ -341,6 +341,14 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         parts.append(f'baseline parameter mismatch{with_cause}: ' + ', '.join(
             f'{k} {nominal_vals[k]:.5g} -> {refit[k]:.5g} +- {se_b[k]:.2g} {units_b[k]}'
             for k in changed))
+    if not parts and verdict['unexplained']:
+        runs_left = sorted({f"{w['scenario']} {w['speed_kmh']:g} km/h" for w in verdict['where']})
+        parts.append('no baseline parameter change beyond 3 standard errors, but structure is '
+                     f'left unexplained ({", ".join(runs_left)}): not confirmed'
+                     + ('; the catenary refit (k0, a1-a3) did not absorb it, so a line of '
+                        'another form (span or dropper spacing) is possible'
+                        if cat['checked'] and any(w['speed_kmh'] > 0 for w in verdict['where'])
+                        else ''))
     if not parts:
         parts.append(f'baseline parameters confirmed{with_cause} (no change beyond 3 standard '
                      f'errors and {100 * dp.CHANGE_REL:g} %'
