@@ -82,7 +82,6 @@ Model file (``model.yaml``)
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -92,11 +91,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from panto_ros.analysis.jsonable import jsonable
 from panto_ros.analysis.fitting import (DEFAULT_RULE, Fit, SignificanceRule, block_split,
-                                        effective_n, gain, information_criteria)
+                                        effective_n, gain)
 from panto_ros.errors import DataError, ModelError, ParameterError
-from panto_ros.model.params import PantographParams, from_raw, load_params, to_raw
+from panto_ros.model.params import PantographParams, from_raw, to_raw
 
 __all__ = ['diagnose_pantograph', 'validate_runs', 'read_runs', 'load_pantograph_model',
            'write_pantograph_model', 'CANDIDATES', 'BASELINE_PARAMS', 'MODEL_FILE_KIND',
@@ -1228,7 +1226,10 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                         h: float = 1e-3, figures: bool = True,
                         rule: SignificanceRule = DEFAULT_RULE,
                         candidates: Sequence[str] | None = None) -> dict[str, Any]:
-    """Diagnose measured pantograph runs (see the module docstring for the procedure).
+    """Diagnose measured pantograph runs: now :func:`panto_ros.diagnosis.pantograph.diagnose_pantograph`
+    (the level module: catenary structure, noise-aware selection, ``causes``, ``unexplained``);
+    kept here for the former import path.  Steps 1-5 of this module's docstring are its
+    building blocks; its step 6 (the fixed-gain rule) is replaced by that module's test.
 
     Parameters
     ----------
@@ -1260,186 +1261,9 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     DataError
         Unusable runs (:func:`validate_runs`).
     """
-    t_start = time.perf_counter()
-    mruns = validate_runs(runs)
-    names = list(CANDIDATES) if candidates is None else list(candidates)
-    for n in names:
-        if n not in CANDIDATES:
-            raise ParameterError('candidates', n, f'unknown; valid: {", ".join(CANDIDATES)}')
-    params = params or load_params()
-    out_dir = os.fspath(out_dir)
-    os.makedirs(out_dir, exist_ok=True)
-    data = _make_data(mruns, seed)          # 3. the split (and the evaluation band)
-    replay = Replay(mruns, params, h=h)
-
-    # 2. nominal replay
-    nominal = _fit_model(replay, data, 'nominal', [], {}, {})
-
-    # 4. baseline re-fit
-    base_specs = [BASELINE_PARAMS['F_u']]
-    if any(r.scenario == 'lowering' for r in mruns):
-        base_specs.append(BASELINE_PARAMS['C0'])
-    F_u0 = _initial_F_u(data, replay.value_of('actuator.F_u'))
-    x0 = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal}
-    base = _fit_model(replay, data, 'baseline', base_specs, x0, {}, stages=BASELINE_STAGES)
-    ref_n_eff = base.fit.n_eff
-
-    # 5. candidates
-    coarse_ref = base.state['stage_costs'][0]     # the baseline's coarse-stage optimum
-    fits: dict[str, _ModelFit] = {}
-    blind: dict[str, str] = {}
-    for name in names:
-        cand = CANDIDATES[name]
-        if not any(cand.affects(r, su) for r, su in zip(mruns, replay.setups)):
-            blind[name] = (f'{name} cannot change any of these runs ({BLIND_REASON[name]}): '
-                           'not identifiable')
-            continue
-        ev = EVIDENCE[name](replay, data, base)
-        # Start from the data's static uplift and the nominal C0, not from the refitted
-        # baseline: a baseline without the effect absorbs what it can of it (a slow raising
-        # pulls F_u down, friction pushes C0 up by half), and from there the way to the
-        # effect is blocked by the needle-shaped cost of the raising impacts.
-        if name in STARTERS:
-            start = STARTERS[name](replay, data, base, ev, F_u0)
-        else:
-            start = {'actuator.F_u': F_u0, 'damper.C0': replay.c0_nominal, **ev['initial']}
-        specs = base_specs + list(cand.params)
-        mf = _fit_model(replay, data, name, specs, start, {}, coarse_ref=coarse_ref)
-        mf.evidence = ev
-        fits[name] = mf
-
-    # The reference must be the baseline's best: with an effect missing its cost is rough in
-    # F_u and C0 (the raising impacts), and a candidate's fit may have found better baseline
-    # values.  Each promising candidate's baseline values with the effect switched off are a
-    # baseline too; the one with the lowest *training* cost is the reference.
-    base_note = 'fitted from the static uplift in the data and the nominal C0'
-    for name in sorted(fits, key=lambda n: fits[n].nrmse_held):
-        mf = fits[name]
-        if gain(base.nrmse_held, mf.nrmse_held) < rule.min_gain:
-            continue
-        alt = _nested_null(replay, data, mf, base_specs, base)
-        if alt.fit.rss < base.fit.rss:
-            base, base_note = alt, (f'improved from the {name} fit with its effect switched '
-                                    'off (lower training cost)')
-    ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=ref_n_eff)
-    ranking = []
-    for name, mf in fits.items():
-        cand = CANDIDATES[name]
-        ic = information_criteria(mf.fit.rss, mf.fit.n, mf.fit.k, n_eff=ref_n_eff)
-        g = gain(base.nrmse_held, mf.nrmse_held)
-        if g >= rule.min_gain and ic_base['bic'] - ic['bic'] >= rule.min_delta_bic:
-            # the z criterion decides: use a fresh difference Jacobian, not the secant one
-            n0 = replay.n_sim
-            mf.exact_se()
-            mf.n_sim += replay.n_sim - n0
-        z = max(mf.fit.z(p.key) for p in cand.params)
-        ok, reason = rule.check(base.nrmse_held, mf.nrmse_held, ic_base['bic'], ic['bic'], z)
-        eff = {p.key: mf.values[p.key] for p in cand.params}
-        se = {p.key: float(mf.fit.se[mf.fit.names.index(p.key)]) for p in cand.params}
-        ranking.append({
-            'name': name, 'description': cand.description, 'params': eff, 'param_se': se,
-            'units': {p.key: p.unit for p in cand.params},
-            'baseline_params': {replay.dotted(s.key): mf.values[s.key] for s in base_specs},
-            'baseline_param_se': {replay.dotted(s.key): float(mf.fit.se[i])
-                                  for i, s in enumerate(base_specs)},
-            'nrmse_train': mf.nrmse_train, 'nrmse_held_out': mf.nrmse_held,
-            'nrmse_val': mf.nrmse_held, 'gain': g, 'aic': ic['aic'], 'bic': ic['bic'],
-            'delta_bic': ic_base['bic'] - ic['bic'], 'z_size': z, 'significant': ok,
-            'identifiable': True, 'reason': reason, 'fit': mf.fit.message,
-            'evidence': jsonable(mf.evidence),
-            'n_sim': mf.n_sim, 'nfev': mf.fit.nfev})
-    for name, why in blind.items():
-        ranking.append({
-            'name': name, 'description': CANDIDATES[name].description, 'params': {},
-            'param_se': {}, 'units': {p.key: p.unit for p in CANDIDATES[name].params},
-            'baseline_params': {}, 'baseline_param_se': {}, 'nrmse_train': base.nrmse_train,
-            'nrmse_held_out': base.nrmse_held, 'nrmse_val': base.nrmse_held, 'gain': 0.0,
-            'aic': math.nan, 'bic': math.nan, 'delta_bic': 0.0, 'z_size': 0.0,
-            'significant': False, 'identifiable': False, 'reason': why, 'fit': 'not fitted',
-            'evidence': {'text': [why]}, 'n_sim': 0, 'nfev': 0})
-    ranking.sort(key=lambda d: d['nrmse_held_out'])
-    sig = [d for d in ranking if d['significant']]
-    winner = max(sig, key=lambda d: d['gain']) if sig else None
-    cause = winner['name'] if winner else 'none'
-    final = fits[cause] if winner else base
-
-    # baseline refit report: the baseline parameters of the final model (with the cause, if
-    # one is named: a baseline-only refit absorbs part of a missing effect), and the
-    # baseline-only refit for comparison
-    units_b = {replay.dotted(s.key): s.unit for s in base_specs}
-    only = {replay.dotted(s.key): base.values[s.key] for s in base_specs}
-    only_se = {replay.dotted(s.key): float(base.fit.se[i]) for i, s in enumerate(base_specs)}
-    refit = dict(winner['baseline_params']) if winner else only
-    se_b = dict(winner['baseline_param_se']) if winner else only_se
-    nominal_vals = {replay.dotted(s.key): replay.value_of(s.key) for s in base_specs}
-    changed = [k for k in refit if abs(refit[k] - nominal_vals[k])
-               > max(3.0 * se_b[k], CHANGE_REL * abs(nominal_vals[k]))]
-    with_cause = f' (fitted together with {cause})' if winner else ''
-    baseline_refit = {
-        'params': refit, 'param_se': se_b, 'nominal': nominal_vals, 'units': units_b,
-        'fitted_with': cause, 'changed': changed, 'mismatch': bool(changed),
-        'baseline_only': {'params': only, 'param_se': only_se, 'nrmse_held_out': base.nrmse_held,
-                          'nrmse_train': base.nrmse_train, 'note': base_note,
-                          'n_sim': base.n_sim},
-        'nrmse_nominal': nominal.nrmse_held, 'nrmse_refit': base.nrmse_held,
-        'gain': gain(nominal.nrmse_held, base.nrmse_held), 'aic': ic_base['aic'],
-        'bic': ic_base['bic'],
-        'text': (f'baseline parameter mismatch{with_cause}: ' + ', '.join(
-            f'{k} {nominal_vals[k]:.5g} -> {refit[k]:.5g} +- {se_b[k]:.2g} {units_b[k]}'
-            for k in changed))
-        if changed else f'baseline parameters confirmed{with_cause} (no change beyond 3 '
-                        f'standard errors and {100 * CHANGE_REL:g} %)'}
-
-    error_table = []
-    for rn, rb, rf in zip(nominal.rows, base.rows, final.rows):
-        error_table.append({
-            'run': rn['run'], 'label': rn['label'], 'scenario': rn['scenario'],
-            'speed_kmh': rn['speed_kmh'], 'channel': rn['channel'], 'unit': rn['unit'],
-            'rmse_nominal': rn['rmse_held_out'], 'rmse_baseline': rb['rmse_held_out'],
-            'rmse_extended': rf['rmse_held_out'], 'nrmse_nominal': rn['nrmse_held_out'],
-            'nrmse_baseline': rb['nrmse_held_out'], 'nrmse_extended': rf['nrmse_held_out'],
-            'bias_baseline': rb['bias_held_out'], 'bias_extended': rf['bias_held_out']})
-
-    model_path = os.path.join(out_dir, 'model.yaml')
-    overrides = dict(refit)      # the final model's baseline values
-    if winner:
-        overrides.update(winner['params'])
-    write_pantograph_model(model_path, overrides, cause=cause, damper_case=replay.case,
-                           label=f'{len(mruns)} measured run(s) by panto diagnose (seed {seed})')
-
-    result: dict[str, Any] = {
-        'level': 'pantograph', 'cause': cause,
-        'params': dict(winner['params']) if winner else {},
-        'param_units': dict(winner['units']) if winner else {},
-        'nrmse_before': base.nrmse_held, 'nrmse_after': final.nrmse_held,
-        'gain': gain(base.nrmse_held, final.nrmse_held),
-        'nrmse_nominal': nominal.nrmse_held,
-        'gain_vs_nominal': gain(nominal.nrmse_held, final.nrmse_held),
-        'baseline_refit': baseline_refit, 'ranking': ranking,
-        'significance_rule': rule.as_dict(),
-        'split': {'method': 'fitting.block_split', 'every': HELD_OUT_EVERY, 'seed': seed,
-                  'n_train': int(sum(m.sum() for m in data.train)),
-                  'n_held_out': int(sum(m.sum() for m in data.held)),
-                  'n_held_out_blocks': data.n_blocks_held},
-        'error_table': error_table,
-        'runs': [{'run': r.index, 'label': r.label, 'scenario': r.scenario,
-                  'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
-                  'channels': sorted(r.channels)} for r in mruns],
-        'model_file': model_path, 'h': h,
-        'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
-                   'sim_time_s': replay.sim_time},
-    }
-    files = ['diagnosis.json', 'report.md', 'model.yaml']
-    if figures:
-        files += _figures(out_dir, data, nominal, base, final, cause)
-    result['files'] = files
-    result['timing']['wall_time_s'] = time.perf_counter() - t_start
-    with open(os.path.join(out_dir, 'report.md'), 'w', encoding='utf-8') as fh:
-        fh.write(_report(result, rule))
-    with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
-        json.dump(jsonable(result), fh, indent=2, allow_nan=True)
-    return result
-
+    from panto_ros.diagnosis.pantograph import diagnose_pantograph as level
+    return level(runs, out_dir, seed, params=params, h=h, figures=figures, rule=rule,
+                 candidates=candidates)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1448,7 +1272,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
 
 PARAM_UNITS = {'actuator.F_u': 'N', 'actuator.tau': 's', 'actuator.dead_time': 's',
                'actuator.aero_c2': 'N/(km/h)^2', 'actuator.hinge_friction': 'N m',
-               'actuator.friction_omega': 'rad/s'}
+               'actuator.friction_omega': 'rad/s', 'catenary.k0': 'N/m', 'catenary.a1': '1',
+               'catenary.a2': '1', 'catenary.a3': '1'}
 
 
 def _unit_of(key: str) -> str:
