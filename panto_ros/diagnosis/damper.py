@@ -42,6 +42,9 @@ MIN_SPEED = 0.005
 FORMS = ('form:constant', 'form:tanh', 'form:min', 'form:exponent', 'form:covering')
 UNITS = {'C0': 'N s/m', 'F_const': 'N', 'bcd_level': '-', 'C_lin': 'N s/m', 'v_t': 'm/s',
          'n_e': '-'}
+V_BAND_SIGMAS = 3.0
+"""Samples with |xdot| below this many standard deviations of the rate noise are not judged
+(errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
 MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
 
@@ -171,13 +174,22 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         raise DataError('the record does not exercise the damper: fewer than '
                         f'{MIN_REGIME_SAMPLES} samples faster than {MIN_SPEED} m/s')
     nominal = dict(zip(law.names, law.theta_nom))
-    ctx = _Ctx(sig, law, train, held, rate, nominal, base_free)
-    D, F = ctx.D, sig.F
 
     # -- noise ----------------------------------------------------------------------------------
     tick('noise')
     nz = noise.estimate(sig, prep)
     nzs = noise.input_noise(sig, prep, nz)
+    # errors in variables: within the rate-noise band around xdot = 0 the measured rate cannot
+    # tell the direction, and a relief valve's force steps there (a few mm/s); those samples
+    # are left out of every fit, score and floor (else their squared steps decide everything)
+    v_band = V_BAND_SIGMAS * float(np.std(nzs['v']))
+    judged = np.abs(sig.v) >= v_band
+    if int(np.sum(train & judged)) < MIN_REGIME_SAMPLES or int(np.sum(held & judged)) < MIN_REGIME_SAMPLES:
+        judged = np.ones_like(judged)
+    held_j = held & judged
+    ctx = _Ctx(sig, law, train & judged, held_j, rate, nominal, base_free)
+    ctx.held = held            # reported NRMSEs: over every held-out sample
+    D, F = ctx.D, sig.F
 
     # -- nominal replay and the refit in the nominal form --------------------------------------
     tick('baseline')
@@ -192,7 +204,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         return nz['force_N'] ** 2 + dF ** 2
 
     floor_local = floor_of(m_ref, F_ref)
-    floor_ms = float(np.mean(floor_local[held]))
+    floor_ms = float(np.mean(floor_local[held_j]))
 
     # -- forward selection over forms and effects ----------------------------------------------
     applicable, not_applicable = [], {}
@@ -234,10 +246,31 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     def floor_held(s: selection.Score) -> float:
         if s is ref:
             return floor_ms
-        return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held]))
+        return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held_j]))
+
+    def without(m: C.Model, name: str) -> C.Model:
+        if name.startswith('form:'):
+            kind = name[5:]
+            if kind == 'exponent':
+                return C.Model(m.family, False, m.effects, dict(m.values), m.cover)
+            if kind == 'covering':
+                return C.Model(m.family, m.n_free, m.effects, dict(m.values), False)
+            return C.Model('nominal', m.n_free, m.effects, dict(m.values), m.cover)
+        return C.Model(m.family, m.n_free, tuple(e for e in m.effects if e != name),
+                       dict(m.values), m.cover)
+
+    def fit_without(cur: selection.Score, name: str) -> selection.Score:
+        m, f = C.fit(without(cur.model, name), D, ctx.idx, base_free, nominal)
+        return ctx.score('-' + name, m, f, None, math.inf)
+
+    def fit_swap(cur: selection.Score, name: str, other: str) -> selection.Score | None:
+        red = selection.Score('-' + name, without(cur.model, name), cur.fit, cur.rss_train,
+                              cur.ms_held, cur.k, cur.z)
+        return fit_one(red, other)
 
     sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
-                            progress=lambda n: tick(f'fit {n}'))
+                            progress=lambda n: tick(f'fit {n}'), fit_without=fit_without,
+                            fit_swap=fit_swap)
     fin: selection.Score = sel['final']
     m_fin = fin.model
     F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
@@ -245,8 +278,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     # -- residual verdict ------------------------------------------------------------------------
     tick('verdict')
     floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
-    floor_fin_ms = float(np.mean(floor_fin[held]))
-    v_low = 3.0 * float(np.std(nzs['v']))
+    floor_fin_ms = float(np.mean(floor_fin[held_j]))
+    v_low = v_band
     if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
         v_low = max(v_low, 3.0 * m_fin.values['v_t'])
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low)
@@ -256,7 +289,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     eff_rows = [c for c in chosen if not c['name'].startswith('form:')]
     form_rows = [c for c in chosen if c['name'].startswith('form:')]
     remaining = max(fin.ms_held - floor_fin_ms, 0.0)
-    contrib = [(c['name'], c['held_drop_N2']) for c in eff_rows]
+    contrib = [(c['name'], c.get('contribution_N2', c['held_drop_N2'])) for c in eff_rows]
     if ver['unexplained']:
         contrib.append(('unexplained', remaining))
     contrib.sort(key=lambda p: -p[1])
@@ -344,8 +377,11 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         'ranking': ranking,
         'selection': [{'round': i + 1, 'name': c['name'], 'reason': c['reason'],
                        'held_drop_N2': c['held_drop_N2'],
+                       'contribution_N2': c.get('contribution_N2'),
+                       'retest': c.get('retest'),
                        'delta_bic_improvement': c['delta_bic_improvement']}
                       for i, c in enumerate(chosen)],
+        'dropped_on_retest': [{'name': c['name'], 'reason': c['dropped']} for c in sel['dropped']],
         'rounds': [[{'name': r['name'], 'accepted': r['accepted'], 'reason': r['reason'],
                      'held_drop_N2': r['held_drop_N2'], 'n_eff': r['n_eff']} for r in rows]
                    for rows in sel['rounds']],

@@ -14,10 +14,22 @@ A candidate (a baseline form or an effect) is *accepted* over the current model 
 3. the size parameter is at least ``MIN_Z`` standard errors from its no-effect value.
 
 Forward selection (:func:`forward`) adds, round after round, the accepted candidate with the
-largest held-out drop, refitting everything jointly, until none is accepted.  Two candidates
-that were both accepted in a round, with drops within ``AMBIGUOUS_RATIO``, of which the loser
-is no longer accepted once the winner is in, explain the same residual: they are reported as an
-*ambiguous* pair, with the excitation that would separate them.
+largest held-out drop, refitting everything jointly, until none is accepted.  After every
+round that leaves two or more picks, a **backward step** re-tests each earlier pick against
+the current model without it (the same test, the reduced model as reference): a pick that a
+later one made redundant (a spurious delay that stood in for a large series compliance) is
+dropped, weakest first.  The *contribution* of each final pick is the held-out mean-square
+rise when it alone is removed and the rest refitted (leave-one-out), which orders ``causes``.
+
+Two candidates explain the same residual -- an *ambiguous* pair, reported with the excitation
+that would separate them -- when either
+
+* both were accepted in a round, with drops within ``AMBIGUOUS_RATIO``, and the loser is no
+  longer accepted once the winner is in; or
+* (**swap check**, :func:`swap_ambiguity`) the final model with a pick *replaced* by another
+  candidate loses less than ``SWAP_SHARE`` of that pick's contribution on the held-out
+  samples and its training BIC is within ``SWAP_DBIC`` of the final model's: the data cannot
+  tell them apart, and no confident name is given.
 """
 from __future__ import annotations
 
@@ -33,6 +45,12 @@ MIN_FLOOR = 0.10
 MIN_Z = 3.0
 AMBIGUOUS_RATIO = 0.6
 MAX_ROUNDS = 5
+SWAP_SHARE = 0.15
+"""A swap that keeps >= 85 % of a pick's held-out contribution is as good as the pick."""
+SWAP_DBIC = 10.0
+"""... and whose training BIC is within this of the final model's (the acceptance bar)."""
+SWAP_MIN_FIRST = 0.5
+"""Swap partners tried: candidates whose first-round drop was >= this share of the pick's."""
 PROMISING_DBIC = -math.inf
 """A candidate is refitted in the next round only if its BIC improvement exceeded this
 (-inf: always; a large misfit can mask an effect completely in the first round)."""
@@ -106,10 +124,88 @@ def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, An
             'z_size': cand.z}
 
 
+def _pair(a: str, b: str, da: float, db: float, ba: float, bb: float, how: str) -> dict[str, Any]:
+    return {'pair': [a, b], 'held_drop_N2': [da, db], 'delta_bic_improvement': [ba, bb],
+            'check': how,
+            'separating_excitation': SEPARATING.get(frozenset({a, b}), DEFAULT_SEPARATING)}
+
+
+def backward(current: Score, chosen: list[dict[str, Any]],
+             fit_without: Callable[[Score, str], Score],
+             n_eff_of: Callable[[Score], float], floor_of: Callable[[Score], float],
+             protect: str | None = None) -> tuple[Score, list[dict[str, Any]], list[dict[str, Any]]]:
+    """Backward elimination: refit ``current`` without each pick (but ``protect``, the one
+    that just entered), test the full model against that reduced one; drop the weakest pick
+    that fails, repeat.  Returns the new current model, the kept picks (each with
+    ``contribution_N2``, its leave-one-out held-out drop) and the dropped ones."""
+    dropped: list[dict[str, Any]] = []
+    while True:
+        if len(chosen) < 2 and protect is not None:
+            return current, chosen, dropped
+        tests = []
+        for c in chosen:
+            if c['name'] == protect:
+                continue
+            red = fit_without(current, c['name'])
+            ne = current.fit.n_eff if current.fit is not None else n_eff_of(current)
+            t = test(red, current, ne, floor_of(red))
+            tests.append((c, red, t))
+            c['contribution_N2'] = red.ms_held - current.ms_held
+            c['retest'] = t['reason']
+        fails = [q for q in tests if not q[1].diverged and not q[2]['accepted']]
+        if not fails or len(chosen) < 2:
+            return current, chosen, dropped
+        c, red, t = min(fails, key=lambda q: q[2]['delta_bic_improvement'])
+        c['dropped'] = 'dropped on re-test: ' + t['reason']
+        dropped.append(c)
+        chosen = [q for q in chosen if q is not c]
+        current = red
+
+
+def swap_ambiguity(final: Score, chosen: list[dict[str, Any]], first: dict[str, dict[str, Any]],
+                   fit_swap: Callable[[Score, str, str], Score | None],
+                   n_eff_of: Callable[[Score], float],
+                   exclusive: Callable[[str, list[str]], bool]) -> list[dict[str, Any]]:
+    """The swap check of the module docstring; ``first`` maps names to first-round rows,
+    ``fit_swap(final, pick, other)`` refits the final model with ``pick`` replaced by
+    ``other`` (None: not possible)."""
+    out = []
+    names = [c['name'] for c in chosen]
+    for c in chosen:
+        if c['name'].startswith('form:'):
+            continue
+        contrib = c.get('contribution_N2', c['held_drop_N2'])
+        f0 = first.get(c['name'], {}).get('held_drop_N2', contrib)
+        if not contrib > 0.0:
+            continue
+        for o, row in first.items():
+            if o in names or row['score'].diverged or not row['held_drop_N2'] >= SWAP_MIN_FIRST * f0:
+                continue
+            rest = [n for n in names if n != c['name']]
+            if exclusive(o, rest):
+                continue
+            sw = fit_swap(final, c['name'], o)
+            if sw is None or sw.diverged:
+                continue
+            loss = sw.ms_held - final.ms_held
+            ne = final.fit.n_eff if final.fit is not None else n_eff_of(final)
+            dk = final.k - sw.k
+            dbic = (ne * math.log(sw.rss_train / final.rss_train)
+                    - dk * math.log(max(ne, 2.0))) if final.rss_train > 0 else math.inf
+            if loss <= SWAP_SHARE * contrib and dbic <= SWAP_DBIC:
+                out.append(_pair(c['name'], o, contrib, contrib - loss,
+                                 c['delta_bic_improvement'], c['delta_bic_improvement'] - dbic,
+                                 f'swap: {o} in place of {c["name"]} loses {100 * loss / contrib:.0f} % '
+                                 f'of its held-out contribution, BIC {dbic:+.1f}'))
+    return out
+
+
 def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], Score | None],
             n_eff_of: Callable[[Score], float], floor_of: Callable[[Score], float],
             exclusive: Callable[[str, list[str]], bool],
-            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[str], None] | None = None,
+            fit_without: Callable[[Score, str], Score] | None = None,
+            fit_swap: Callable[[Score, str, str], Score | None] | None = None) -> dict[str, Any]:
     """Forward selection over ``candidates`` (names); ``fit_one(current, name)`` fits the
     current model plus ``name`` (None: not applicable); ``exclusive(name, chosen)`` says whether
     ``name`` can no longer be added; ``floor_of(current)`` is the held-out noise floor [N^2] of
@@ -120,6 +216,7 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
     ambiguous: list[dict[str, Any]] = []
     current = ref
     pending: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    dropped: list[dict[str, Any]] = []
     promising = set(candidates)
     for _ in range(MAX_ROUNDS):
         n_eff = n_eff_of(current)
@@ -147,12 +244,11 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
         for win, other in pending:
             again = next((r for r in rows if r['name'] == other['name']), None)
             if again is not None and not again['accepted']:
-                ambiguous.append({'pair': [win['name'], other['name']],
-                                  'held_drop_N2': [win['held_drop_N2'], other['held_drop_N2']],
-                                  'delta_bic_improvement': [win['delta_bic_improvement'],
-                                                            other['delta_bic_improvement']],
-                                  'separating_excitation': SEPARATING.get(
-                                      frozenset({win['name'], other['name']}), DEFAULT_SEPARATING)})
+                ambiguous.append(_pair(win['name'], other['name'], win['held_drop_N2'],
+                                       other['held_drop_N2'], win['delta_bic_improvement'],
+                                       other['delta_bic_improvement'],
+                                       'both accepted in one round; the second no longer once '
+                                       'the first is in'))
         pending = []
         ok = [r for r in rows if r['accepted']]
         if not ok:
@@ -163,7 +259,24 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
                 pending.append((best, r))
         chosen.append(best)
         current = best['score']
-    return {'chosen': chosen, 'rounds': rounds, 'ambiguous': ambiguous, 'final': current}
+        if fit_without is not None and len(chosen) >= 2:
+            current, chosen, gone = backward(current, chosen, fit_without, n_eff_of, floor_of,
+                                             protect=best['name'])
+            dropped += gone
+            if gone:   # a dropped pick may come back later only if the data still ask for it
+                promising |= {g['name'] for g in gone}
+    if fit_without is not None and chosen:
+        current, chosen, gone = backward(current, chosen, fit_without, n_eff_of, floor_of)
+        dropped += gone
+    if fit_swap is not None and chosen and rounds:
+        first = {r['name']: r for r in rounds[0]}
+        seen = {frozenset(a['pair']) for a in ambiguous}
+        for a in swap_ambiguity(current, chosen, first, fit_swap, n_eff_of, exclusive):
+            if frozenset(a['pair']) not in seen:
+                ambiguous.append(a)
+                seen.add(frozenset(a['pair']))
+    return {'chosen': chosen, 'rounds': rounds, 'ambiguous': ambiguous, 'final': current,
+            'dropped': dropped}
 
 
 def held_ms(r: np.ndarray, held: np.ndarray) -> float:
