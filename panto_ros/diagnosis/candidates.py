@@ -223,6 +223,12 @@ def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
     return m
 
 
+def knee_starts(m: Model, D: Data, idx: np.ndarray, k: int) -> list[Model]:
+    """The ``k`` best starts of a knee family's transition velocity on :data:`forms.V_T_GRID`."""
+    rs = sorted(forms.V_T_GRID, key=lambda vt: _rss(m.copy(v_t=vt), D, idx))
+    return [m.copy(v_t=vt) for vt in rs[:k]]
+
+
 def fit(m: Model, D: Data, idx: np.ndarray, base_free: Sequence[str],
         nominal: dict[str, float], max_nfev: int = 60) -> tuple[Model, Fit]:
     """Least squares of every free parameter of ``m`` on the samples ``idx``."""

@@ -42,6 +42,8 @@ MIN_SPEED = 0.005
 FORMS = ('form:constant', 'form:tanh', 'form:min', 'form:exponent', 'form:covering')
 UNITS = {'C0': 'N s/m', 'F_const': 'N', 'bcd_level': '-', 'C_lin': 'N s/m', 'v_t': 'm/s',
          'n_e': '-'}
+FORM_STARTS = 3
+"""Knee-law fits start from this many best transition-velocity grid points (forms.V_T_GRID)."""
 V_BAND_SIGMAS = 3.0
 """Samples with |xdot| below this many standard deviations of the rate noise are not judged
 (errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
@@ -228,6 +230,17 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 m = C.starts(m, 'covering', D, ctx.idx)
             else:
                 m = m.with_(family=kind)
+                if kind in ('tanh', 'min') and (cur.model.family != kind or 'v_t' not in m.values):
+                    # the knee's objective has a minimum per knee position: fit from the
+                    # FORM_STARTS best grid points and keep the best training fit
+                    best = None
+                    for m0 in C.knee_starts(m, D, ctx.idx, FORM_STARTS):
+                        mf, ff = C.fit(m0, D, ctx.idx, base_free, nominal)
+                        rss = ff.rss
+                        if best is None or rss < best[0]:
+                            best = (rss, mf, ff)
+                    _, m, f = best
+                    return ctx.score(name, m, f, cur, _z(m, f, name))
                 m = C.starts(m, kind, D, ctx.idx)
         else:
             m = m.with_(effect=name)
@@ -272,6 +285,25 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                             progress=lambda n: tick(f'fit {n}'), fit_without=fit_without,
                             fit_swap=fit_swap)
     fin: selection.Score = sel['final']
+    # the compression family was chosen before the effects entered: re-test the other families
+    # on the final model (the effects refitted with each) and keep the best held-out one
+    fam_rows = [c for c in sel['chosen'] if c['name'] in FORMS[:3]]
+    if fam_rows:
+        for other in FORMS[:3]:
+            if other == fam_rows[0]['name']:
+                continue
+            tick(f're-test {other}')
+            red = selection.Score('-', without(fin.model, fam_rows[0]['name']), fin.fit,
+                                  fin.rss_train, fin.ms_held, fin.k, fin.z)
+            sw = fit_one(red, other)
+            if sw is not None and not sw.diverged and sw.ms_held < fin.ms_held \
+                    and sw.rss_train < fin.rss_train:
+                fam_rows[0]['family_retest'] = (f"{other} replaced {fam_rows[0]['name']} on the "
+                                                f"final model (held-out {sw.ms_held:.4g} < "
+                                                f"{fin.ms_held:.4g} N^2)")
+                fam_rows[0]['name'] = other
+                fin = sw
+        sel['final'] = fin
     m_fin = fin.model
     F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
 
@@ -282,7 +314,9 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     v_low = v_band
     if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
         v_low = max(v_low, 3.0 * m_fin.values['v_t'])
-    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low)
+    floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
+                    + C.predict(m_fin, D, None, nzs) - F_fin)
+    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']

@@ -2,7 +2,8 @@
 
 On the held-out samples the residual's mean square is compared with the noise floor
 (:mod:`.noise`) overall, per regime (direction x stroke zone x |xdot| band), per frequency band
-(Welch PSD against the floor's level, white to first order) and by correlation with x, xdot,
+(Welch PSD against the floor's own PSD: a synthetic perfect-model residual, coloured where the
+rate is a filtered derivative) and by correlation with x, xdot,
 xddot, sign(xdot) and xdot|xdot| (significant beyond ``Z_CORR`` / sqrt(n_eff)).  Structure
 remains -- verdict ``unexplained`` -- when the overall excess over the floor exceeds
 ``MIN_EXCESS`` of the floor AND one regime or band carries an excess above ``MIN_LOCAL``
@@ -58,26 +59,42 @@ def regimes(sig: Any, z0: float, held: np.ndarray, r: np.ndarray,
     return out
 
 
-def bands(r: np.ndarray, fs: float, floor_ms: float) -> list[dict[str, Any]]:
-    """Residual power per frequency band against a white floor of the same mean square."""
+def _trap(p: np.ndarray, f: np.ndarray) -> float:
+    return float(np.trapezoid(p, f) if hasattr(np, 'trapezoid') else np.trapz(p, f))
+
+
+def bands(r: np.ndarray, fs: float, floor_ms: float,
+          floor_series: np.ndarray | None = None) -> list[dict[str, Any]]:
+    """Residual power per frequency band against the floor: the Welch PSD of ``floor_series``
+    (a synthetic residual of a perfect model: force noise plus the model's response to the
+    input noise, gated like ``r``; coloured where xdot is a filtered derivative and a sharp
+    knee turns it into force) scaled to ``floor_ms``, or a white floor of that mean square."""
     from scipy.signal import welch
     nper = int(min(4096, max(256, r.size // 8)))
     f, p = welch(r, fs=fs, nperseg=nper)
+    pf = None
+    if floor_series is not None:
+        _, pf = welch(floor_series, fs=fs, nperseg=nper)
+        tot = _trap(pf, f)
+        pf = pf * (floor_ms / tot) if tot > 0 else None
     level = 2.0 * floor_ms / fs                    # one-sided white PSD of the floor [N^2/Hz]
     out = []
     for lo, hi in BANDS_HZ:
         m = (f >= lo) & (f < min(hi, fs / 2))
         if not m.any():
             continue
-        pw = float(np.trapezoid(p[m], f[m]) if hasattr(np, 'trapezoid') else np.trapz(p[m], f[m]))
-        fl = level * float(f[m][-1] - f[m][0] + (f[1] - f[0]))
+        pw = _trap(p[m], f[m])
+        if pf is not None:
+            fl = _trap(pf[m], f[m])
+        else:
+            fl = level * float(f[m][-1] - f[m][0] + (f[1] - f[0]))
         out.append({'band_hz': [lo, hi], 'power_N2': pw, 'floor_N2': fl,
                     'excess': pw / fl - 1.0 if fl > 0 else math.inf})
     return out
 
 
 def judge(sig: Any, z0: float, held_all: np.ndarray, r: np.ndarray, floor_local: np.ndarray,
-          v_low: float) -> dict[str, Any]:
+          v_low: float, floor_series: np.ndarray | None = None) -> dict[str, Any]:
     """The verdict on the residual ``r`` = measured - model (see the module docstring);
     samples slower than ``v_low`` [m/s] are left out (there the measured rate cannot resolve
     the direction, or a relief knee sharper than the noise: the residual says nothing)."""
@@ -89,7 +106,10 @@ def judge(sig: Any, z0: float, held_all: np.ndarray, r: np.ndarray, floor_local:
     fs = 1.0 / float(np.median(np.diff(sig.t)))
     # PSD of the held-out residual: zero the training samples (a gated copy keeps the time base)
     rb = np.where(held, r, 0.0) / math.sqrt(max(held.mean(), 1e-9))
-    bnd = bands(rb, fs, floor_ms)
+    fb = None
+    if floor_series is not None:
+        fb = np.where(held, floor_series, 0.0) / math.sqrt(max(held.mean(), 1e-9))
+    bnd = bands(rb, fs, floor_ms, fb)
     n_eff = effective_n(r[held])
     thr = Z_CORR / math.sqrt(max(n_eff, 2.0))
     cor = {}
