@@ -89,3 +89,50 @@ def test_clean_record_in_the_nominal_law_gives_none_and_no_structure():
     assert d['cause'] == 'none' and d['causes'] == []
     assert not d['unexplained']['unexplained']
     assert abs(d['verdict']['excess_over_floor']) < 0.3
+
+
+def test_sharp_relief_valve_with_noisy_rate_still_names_the_effect():
+    """A constant relief law (force steps at zero rate) with the rate differentiated from a noisy
+    stroke: the samples in the rate-noise band are not judged (errors in variables), so the
+    clean part of the record decides and the inertia is named, not `unexplained`."""
+    r = gen.generate({'fluid_inertia': 15.0}, seed=551, duration=DURATION, family='constant',
+                     v_t=0.001, excitation='random', with_xdot=False, noise=2.0)
+    d = _diagnose(r)
+    assert d['cause'] == 'fluid_inertia', (d['causes'], d['unexplained'])
+    assert d['sizes']['fluid_inertia']['value'] == pytest.approx(15.0, rel=0.25)
+    assert not d['unexplained']['unexplained']
+
+
+def test_large_series_compliance_is_not_preceded_by_a_spurious_delay():
+    r = gen.generate({'series_compliance': 6.0e5}, seed=561, duration=DURATION,
+                     excitation='multisine', with_xdot=True, noise=1.5)
+    d = _diagnose(r)
+    assert d['cause'] == 'series_compliance', (d['causes'], d['ambiguous'])
+    if 'sensor_delay' in d['causes']:   # only with the pair reported ambiguous
+        assert any(set(a['pair']) == {'sensor_delay', 'series_compliance'} for a in d['ambiguous'])
+
+
+def test_backward_step_drops_a_pick_that_a_later_one_made_redundant():
+    """Selection logic on constructed scores (truth: the numbers themselves): A enters first,
+    B second; the model {B} is as good as {A, B}, so A is dropped on re-test."""
+    from types import SimpleNamespace
+    from panto_ros.diagnosis import selection as S
+
+    def sc(name, rss, ms, k):
+        return S.Score(name, name, SimpleNamespace(n_eff=1000.0), rss, ms, k, 50.0)
+    scores = {'': sc('', 100.0, 100.0, 2), 'A': sc('A', 40.0, 40.0, 3), 'B': sc('B', 50.0, 50.0, 3),
+              'AB': sc('AB', 10.0, 10.0, 4)}
+
+    def fit_one(cur, name):
+        key = ''.join(sorted(cur.model + name))
+        return scores.get(key) or sc(key, 10.0, 10.0, 4)
+
+    def fit_without(cur, name):
+        key = cur.model.replace(name, '')
+        return sc(key, 10.0, 10.0, 3) if key == 'B' else scores[key]
+    out = S.forward(scores[''], ['A', 'B'], fit_one, lambda s: 1000.0, lambda s: 1.0,
+                    lambda n, c: False, fit_without=fit_without)
+    assert [r['name'] for r in out['rounds'][0] if r['accepted']] == ['A', 'B']
+    assert [c['name'] for c in out['chosen']] == ['B']
+    assert [c['name'] for c in out['dropped']] == ['A']
+    assert out['final'].rss_train == 10.0 and out['final'].k == 3
