@@ -42,6 +42,11 @@ MIN_SPEED = 0.005
 FORMS = ('form:constant', 'form:tanh', 'form:min', 'form:exponent', 'form:covering')
 UNITS = {'C0': 'N s/m', 'F_const': 'N', 'bcd_level': '-', 'C_lin': 'N s/m', 'v_t': 'm/s',
          'n_e': '-'}
+FORM_STARTS = 3
+"""Knee-law fits start from this many best transition-velocity grid points (forms.V_T_GRID)."""
+V_BAND_SIGMAS = 3.0
+"""Samples with |xdot| below this many standard deviations of the rate noise are not judged
+(errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
 MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
 
@@ -171,13 +176,22 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         raise DataError('the record does not exercise the damper: fewer than '
                         f'{MIN_REGIME_SAMPLES} samples faster than {MIN_SPEED} m/s')
     nominal = dict(zip(law.names, law.theta_nom))
-    ctx = _Ctx(sig, law, train, held, rate, nominal, base_free)
-    D, F = ctx.D, sig.F
 
     # -- noise ----------------------------------------------------------------------------------
     tick('noise')
     nz = noise.estimate(sig, prep)
     nzs = noise.input_noise(sig, prep, nz)
+    # errors in variables: within the rate-noise band around xdot = 0 the measured rate cannot
+    # tell the direction, and a relief valve's force steps there (a few mm/s); those samples
+    # are left out of every fit, score and floor (else their squared steps decide everything)
+    v_band = V_BAND_SIGMAS * float(np.std(nzs['v']))
+    judged = np.abs(sig.v) >= v_band
+    if int(np.sum(train & judged)) < MIN_REGIME_SAMPLES or int(np.sum(held & judged)) < MIN_REGIME_SAMPLES:
+        judged = np.ones_like(judged)
+    held_j = held & judged
+    ctx = _Ctx(sig, law, train & judged, held_j, rate, nominal, base_free)
+    ctx.held = held            # reported NRMSEs: over every held-out sample
+    D, F = ctx.D, sig.F
 
     # -- nominal replay and the refit in the nominal form --------------------------------------
     tick('baseline')
@@ -192,7 +206,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         return nz['force_N'] ** 2 + dF ** 2
 
     floor_local = floor_of(m_ref, F_ref)
-    floor_ms = float(np.mean(floor_local[held]))
+    floor_ms = float(np.mean(floor_local[held_j]))
 
     # -- forward selection over forms and effects ----------------------------------------------
     applicable, not_applicable = [], {}
@@ -216,6 +230,17 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 m = C.starts(m, 'covering', D, ctx.idx)
             else:
                 m = m.with_(family=kind)
+                if kind in ('tanh', 'min') and (cur.model.family != kind or 'v_t' not in m.values):
+                    # the knee's objective has a minimum per knee position: fit from the
+                    # FORM_STARTS best grid points and keep the best training fit
+                    best = None
+                    for m0 in C.knee_starts(m, D, ctx.idx, FORM_STARTS):
+                        mf, ff = C.fit(m0, D, ctx.idx, base_free, nominal)
+                        rss = ff.rss
+                        if best is None or rss < best[0]:
+                            best = (rss, mf, ff)
+                    _, m, f = best
+                    return ctx.score(name, m, f, cur, _z(m, f, name))
                 m = C.starts(m, kind, D, ctx.idx)
         else:
             m = m.with_(effect=name)
@@ -234,29 +259,71 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     def floor_held(s: selection.Score) -> float:
         if s is ref:
             return floor_ms
-        return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held]))
+        return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held_j]))
+
+    def without(m: C.Model, name: str) -> C.Model:
+        if name.startswith('form:'):
+            kind = name[5:]
+            if kind == 'exponent':
+                return C.Model(m.family, False, m.effects, dict(m.values), m.cover)
+            if kind == 'covering':
+                return C.Model(m.family, m.n_free, m.effects, dict(m.values), False)
+            return C.Model('nominal', m.n_free, m.effects, dict(m.values), m.cover)
+        return C.Model(m.family, m.n_free, tuple(e for e in m.effects if e != name),
+                       dict(m.values), m.cover)
+
+    def fit_without(cur: selection.Score, name: str) -> selection.Score:
+        m, f = C.fit(without(cur.model, name), D, ctx.idx, base_free, nominal)
+        return ctx.score('-' + name, m, f, None, math.inf)
+
+    def fit_swap(cur: selection.Score, name: str, other: str) -> selection.Score | None:
+        red = selection.Score('-' + name, without(cur.model, name), cur.fit, cur.rss_train,
+                              cur.ms_held, cur.k, cur.z)
+        return fit_one(red, other)
 
     sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
-                            progress=lambda n: tick(f'fit {n}'))
+                            progress=lambda n: tick(f'fit {n}'), fit_without=fit_without,
+                            fit_swap=fit_swap)
     fin: selection.Score = sel['final']
+    # the compression family was chosen before the effects entered: re-test the other families
+    # on the final model (the effects refitted with each) and keep the best held-out one
+    fam_rows = [c for c in sel['chosen'] if c['name'] in FORMS[:3]]
+    if fam_rows:
+        for other in FORMS[:3]:
+            if other == fam_rows[0]['name']:
+                continue
+            tick(f're-test {other}')
+            red = selection.Score('-', without(fin.model, fam_rows[0]['name']), fin.fit,
+                                  fin.rss_train, fin.ms_held, fin.k, fin.z)
+            sw = fit_one(red, other)
+            if sw is not None and not sw.diverged and sw.ms_held < fin.ms_held \
+                    and sw.rss_train < fin.rss_train:
+                fam_rows[0]['family_retest'] = (f"{other} replaced {fam_rows[0]['name']} on the "
+                                                f"final model (held-out {sw.ms_held:.4g} < "
+                                                f"{fin.ms_held:.4g} N^2)")
+                fam_rows[0]['name'] = other
+                fin = sw
+        sel['final'] = fin
     m_fin = fin.model
     F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
 
     # -- residual verdict ------------------------------------------------------------------------
     tick('verdict')
     floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
-    floor_fin_ms = float(np.mean(floor_fin[held]))
-    v_low = 3.0 * float(np.std(nzs['v']))
+    floor_fin_ms = float(np.mean(floor_fin[held_j]))
+    v_low = v_band
     if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
         v_low = max(v_low, 3.0 * m_fin.values['v_t'])
-    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low)
+    floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
+                    + C.predict(m_fin, D, None, nzs) - F_fin)
+    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']
     eff_rows = [c for c in chosen if not c['name'].startswith('form:')]
     form_rows = [c for c in chosen if c['name'].startswith('form:')]
     remaining = max(fin.ms_held - floor_fin_ms, 0.0)
-    contrib = [(c['name'], c['held_drop_N2']) for c in eff_rows]
+    contrib = [(c['name'], c.get('contribution_N2', c['held_drop_N2'])) for c in eff_rows]
     if ver['unexplained']:
         contrib.append(('unexplained', remaining))
     contrib.sort(key=lambda p: -p[1])
@@ -344,8 +411,11 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         'ranking': ranking,
         'selection': [{'round': i + 1, 'name': c['name'], 'reason': c['reason'],
                        'held_drop_N2': c['held_drop_N2'],
+                       'contribution_N2': c.get('contribution_N2'),
+                       'retest': c.get('retest'),
                        'delta_bic_improvement': c['delta_bic_improvement']}
                       for i, c in enumerate(chosen)],
+        'dropped_on_retest': [{'name': c['name'], 'reason': c['dropped']} for c in sel['dropped']],
         'rounds': [[{'name': r['name'], 'accepted': r['accepted'], 'reason': r['reason'],
                      'held_drop_N2': r['held_drop_N2'], 'n_eff': r['n_eff']} for r in rows]
                    for rows in sel['rounds']],
