@@ -21,12 +21,13 @@ from _ros2_helpers import (Collector, sim_node_topics, Proc, assert_clean, needs
                            ros_env, share_dir)
 
 # NOT YET RUN against the real ROS 2: in the session that wrote this file the source build of
-# ../shared/ros2 (2 loaded cores) had not yet built sensor_msgs / geometry_msgs /
-# diagnostic_msgs, ros2run, ros2launch and rosbag2 by the deadline, so none of these tests has
-# been run once. They stay off until someone has run them: PANTO_ROS2_GRAPH_TESTS=1 enables them.
+# First run against the real ROS 2 (2026-12-16, end of session): the ros2-run lockstep test
+# passes, the other five fail (realtime peers exit by SIGTERM under ros2 launch, output capture
+# 'I/O operation on closed file', the HIL bridge not found by ros2 param; README "State of the
+# real-ROS checks"). They stay off in CI until fixed: PANTO_ROS2_GRAPH_TESTS=1 enables them.
 _GRAPH_TESTS_ON = os.environ.get('PANTO_ROS2_GRAPH_TESTS', '') == '1'
 pytestmark = [needs_ros2, pytest.mark.skipif(
-    not _GRAPH_TESTS_ON, reason='not yet run against a real ROS 2 (PANTO_ROS2_GRAPH_TESTS=1 enables)')]
+    not _GRAPH_TESTS_ON, reason='five of these fail on the real ROS 2 (README; PANTO_ROS2_GRAPH_TESTS=1 enables)')]
 
 CONSOLE_SCRIPTS = ('sim_node', 'catenary_node', 'damper_node', 'damper_bridge_node',
                    'recorder_node', 'bench_emulator')
