@@ -28,7 +28,7 @@ from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
 from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
                                 require_cpus_for_loops)
-from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
+from panto_ros.ros_launch import bag_record_cmd, panto_node, sigterm_as_shutdown, truthy
 
 
 def _nodes(context):
@@ -74,6 +74,7 @@ def generate_launch_description():
         ('relax_watchdogs', 'auto'), ('realtime_timeout', '0.0'), ('record', 'false'),
         ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''))]
     return LaunchDescription(args + [
+        sigterm_as_shutdown(),
         ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),

@@ -23,7 +23,7 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from panto_ros.launcher import realtime_env
-from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
+from panto_ros.ros_launch import bag_record_cmd, panto_node, sigterm_as_shutdown, truthy
 
 
 def _nodes(context):
@@ -53,6 +53,7 @@ def generate_launch_description():
         ('record', 'false'), ('bag_path', 'panto_bag'),
         ('rt_priority', '0'), ('cpus', ''))]
     return LaunchDescription(args + [
+        sigterm_as_shutdown(),
         ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),

@@ -11,6 +11,7 @@ scope the last assignment wins) -- whether a packaged file is node-scoped (confi
 """
 from __future__ import annotations
 
+import signal
 from typing import Any
 
 #: One regex for ``ros2 bag record``: every panto topic and /clock. (rosbag2 Jazzy stops
@@ -30,6 +31,49 @@ def panto_node(executable: str, parameters: list[Any], env: dict[str, str], **kw
     from launch_ros.actions import Node
     return Node(package='panto_ros', executable=executable, name=executable, namespace='/',
                 parameters=parameters, output='screen', additional_env=env, **kwargs)
+
+
+def sigterm_as_shutdown() -> Any:
+    """A launch action that makes SIGTERM to ``ros2 launch`` a clean shutdown, as Ctrl-C is.
+
+    Jazzy's launch (3.4) registers a SIGTERM callback on its signal manager but installs no
+    Python handler for SIGTERM, so the signal kills ``ros2 launch`` at once (exit -15) and leaves
+    every node running (ros2/launch#666; measured here: the 1 kHz realtime loop kept going after
+    ``kill <launch pid>``); with a handler its callback logs at ERROR and cancels the launch
+    without stopping the nodes. This action installs a no-op Python handler (so the signal
+    reaches launch's wakeup socket) and replaces launch's callback by one that emits
+    ``Shutdown`` -- the event a node's end emits here: every process gets SIGINT, launch waits
+    for them (escalating after ``sigterm_timeout``) and exits 0. A second SIGTERM is ignored.
+    Where launch's internals differ (another version) it logs a warning and changes nothing.
+    """
+    from launch.actions import OpaqueFunction
+
+    def install(context: Any) -> None:
+        import logging
+
+        from launch.events import Shutdown
+        from launch.utilities.signal_management import AsyncSafeSignalManager
+        log = logging.getLogger('launch.panto_ros')
+        manager = getattr(AsyncSafeSignalManager, '_AsyncSafeSignalManager__current', None)
+        if manager is None or not hasattr(manager, 'handle'):
+            log.warning('SIGTERM left to launch (no signal manager found): nodes may outlive it')
+            return
+        done: list[int] = []
+
+        def on_sigterm(signum: int) -> None:
+            if done:
+                return
+            done.append(signum)
+            context.emit_event_sync(Shutdown(reason='SIGTERM', due_to_sigint=False))
+
+        try:
+            signal.signal(signal.SIGTERM, lambda _signum, _frame: None)
+        except ValueError:                  # not the main thread (an embedded LaunchService)
+            log.warning('SIGTERM left to launch (not in the main thread): nodes may outlive it')
+            return
+        manager.handle(signal.SIGTERM, on_sigterm)
+
+    return OpaqueFunction(function=install)
 
 
 def truthy(text: str) -> bool:

@@ -99,8 +99,16 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+#: Every :class:`Proc` not yet killed (:func:`kill_leftovers` ends them after each test).
+_LIVE: list['Proc'] = []
+
+
 class Proc:
-    """A child in its own session, output to a file (read with :meth:`output`)."""
+    """A child in its own session and process group, output to a file (read with :meth:`output`).
+
+    Everything the child starts (``ros2 launch``'s nodes, ``ros2 run``'s node) stays in that
+    group, so :meth:`kill` ends them all even when the direct child has already exited; the
+    :func:`no_leaked_processes` fixture calls it for every Proc of a test."""
 
     def __init__(self, argv: list[str], env: dict[str, str], log_dir: Path, name: str) -> None:
         self.name = name
@@ -109,9 +117,12 @@ class Proc:
         self.popen = subprocess.Popen(argv, env=env, stdout=self._fh, stderr=subprocess.STDOUT,
                                       cwd=str(log_dir), start_new_session=True,
                                       preexec_fn=_default_sigint)
+        self.pgid = self.popen.pid          # start_new_session: the child leads its group
+        _LIVE.append(self)
 
     def output(self) -> str:
-        self._fh.flush()
+        if not self._fh.closed:
+            self._fh.flush()
         return self.log.read_text(encoding='utf-8', errors='replace')
 
     def wait_for_output(self, pattern: str, timeout_s: float) -> re.Match | None:
@@ -126,19 +137,60 @@ class Proc:
     def signal(self, signum: int) -> None:
         """Send ``signum`` to the child's process group (as a terminal's Ctrl-C does)."""
         if self.popen.poll() is None:
-            os.killpg(self.popen.pid, signum)
+            os.killpg(self.pgid, signum)
 
     def wait(self, timeout_s: float) -> int:
         try:
             return self.popen.wait(timeout_s)
         finally:
-            self._fh.flush()
+            if not self._fh.closed:
+                self._fh.flush()
+
+    def group_alive(self) -> bool:
+        """Whether any process of the child's group still exists."""
+        try:
+            os.killpg(self.pgid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
 
     def kill(self) -> None:
-        if self.popen.poll() is None:
-            os.killpg(self.popen.pid, signal.SIGKILL)
+        """SIGKILL the whole process group (also after the direct child exited) and reap."""
+        try:
+            os.killpg(self.pgid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        try:
             self.popen.wait(10)
-        self._fh.close()
+        except subprocess.TimeoutExpired:
+            pass
+        deadline = time.monotonic() + 10
+        while self.group_alive() and time.monotonic() < deadline:   # grandchildren (re-parented)
+            time.sleep(0.05)
+        if not self._fh.closed:
+            self._fh.close()
+        if self in _LIVE:
+            _LIVE.remove(self)
+
+
+def kill_leftovers() -> list[str]:
+    """Kill every :class:`Proc` still registered; return the names of those whose group was
+    still alive (a test that leaves a process running is a leak)."""
+    leaked = []
+    for proc in list(_LIVE):
+        if proc.group_alive():
+            leaked.append(proc.name)
+        proc.kill()
+    return leaked
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_processes():
+    """Finalizer of every real-ROS test: no child process group survives the test."""
+    yield
+    kill_leftovers()
 
 
 def assert_clean(text: str, what: str) -> None:

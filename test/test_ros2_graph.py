@@ -17,7 +17,8 @@ import time
 import numpy as np
 import pytest
 
-from _ros2_helpers import (Collector, sim_node_topics, Proc, assert_clean, needs_ros2, python_node, ros2_run,
+from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, no_leaked_processes, python_node,  # noqa: F401
+                           ros2_run, sim_node_topics,
                            ros_env, share_dir)
 
 # NOT YET RUN against the real ROS 2: in the session that wrote this file the source build of
@@ -38,12 +39,15 @@ SIM_GRAPH_TOPICS = ('/clock', '/panto/catenary/stiffness', '/panto/contact/force
 RMW_LINE = r'backend rclpy, RMW rmw_cyclonedds_cpp'
 
 
-def _reference(scenario: str, case: int, speed_kmh: float | None, duration: float):
-    """Contact force of the embedded runner (``panto run``) by ns stamp."""
+def _reference(scenario: str, case: int, speed_kmh: float | None, duration: float,
+               model: str | None = None):
+    """Contact force of the embedded runner (``panto run --coupling sampled``, sim_node's
+    zero-order hold) by ns stamp; ``model`` the damper model's name (default the case's)."""
     from panto_ros.model.params import load_params
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
-    ref = run(build(scenario, load_params(case=case), speed_kmh=speed_kmh, duration=duration))
+    ref = run(build(scenario, load_params(case=case), speed_kmh=speed_kmh, duration=duration),
+              model, coupling='sampled', case=case)
     return dict(zip(np.rint(ref['t'] * 1e9).astype(np.int64).tolist(), ref['F_c'].tolist()))
 
 
@@ -167,7 +171,7 @@ def test_sim_launch_arguments_take_effect_and_record_true_bags_every_topic(tmp_p
         collector.close()
     played = collector.got['/panto/contact/force']
     assert len(played) == counts['/panto/contact/force'], (len(played), info.stdout)
-    ref = _reference('operating', 3, 160.0, 0.4)
+    ref = _reference('operating', 3, 160.0, 0.4, 'linear')
     assert all(abs(msg.wrench.force.z - ref[stamp]) < 1e-9 * abs(ref[stamp]) for stamp, msg in played
                if stamp in ref) and len([s for s, _ in played if s in ref]) == len(played)
     # (model:=linear reaches damper_node: the linear damper differs from the default simplified one)

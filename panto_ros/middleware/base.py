@@ -824,10 +824,22 @@ def _install_signal_handlers(node: Node) -> None:
     for signum in previous:
         signal.signal(signum, handler)
 
+    def late(signum: int, frame: object) -> None:
+        # after a signal-requested shutdown: a repeat within FORCE_INTERRUPT_AFTER_S is the same
+        # stop (ros2 launch's SIGINT after the terminal's), later ones go to the old handler
+        if time.monotonic() - first[0] <= FORCE_INTERRUPT_AFTER_S:
+            return
+        for num, old in previous.items():
+            signal.signal(num, old if old is not None else signal.SIG_DFL)
+        signal.raise_signal(signum)
+
     def restore() -> None:
         if threading.current_thread() is threading.main_thread():
             for signum, old in previous.items():
-                signal.signal(signum, old if old is not None else signal.SIG_DFL)
+                # stopped by a signal: the process is ending, and a second SIGINT (under
+                # ros2 launch one arrives right after the first) must not turn the clean end
+                # into a KeyboardInterrupt (exit 130) or a SIGTERM into death by signal
+                signal.signal(signum, late if first else (old if old is not None else signal.SIG_DFL))
 
     node._shutdown_hooks.append(restore)
 
