@@ -2,7 +2,8 @@
 
     ros2 launch panto_ros hil.launch.py can_interface:=socketcan can_channel:=can0 [record:=true]
         [duration:=10.0] [scenario:=operating] [case:=2] [compensation:=true]
-        [relax_watchdogs:=auto|true|false] [rt_priority:=30 cpus:=0,1]
+        [relax_watchdogs:=auto|true|false] [watchdog_s:=S] [realtime_timeout:=S] [view:=true]
+        [rt_priority:=30 cpus:=0,1]
 
 With ``can_interface:=virtual`` (default) the bench emulator runs inside the bridge process on a
 python-can virtual channel (``emulator_delay`` [s] its transport delay), the same wiring as
@@ -13,8 +14,13 @@ gives an emulated bench on a shared host the slack of ``panto launch hil``
 (:data:`panto_ros.launcher.EMULATED_HIL_WATCHDOGS`, and sim_node's damper-force watchdog
 :data:`~panto_ros.launcher.SIM_REALTIME_TIMEOUT_HIL_S`) and keeps config/bench.yaml's 10/20 ms
 for a real bench; ``true``/``false`` force it. ``realtime_timeout`` [s] (> 0) sets sim_node's
-watchdog explicitly. ``rt_priority``/``cpus``: the realtime deployment, as in sim.launch.py.
-The launch ends when sim_node ends.
+watchdog explicitly; ``watchdog_s`` [s] (> 0) every bench watchdog that ``relax_watchdogs`` relaxes
+(the keys of :data:`~panto_ros.launcher.EMULATED_HIL_WATCHDOGS`: the bridge's feedback and cycle
+watchdogs, its target timeout, the emulator's command timeout) -- for a slow or shared host, where
+a 1 kHz emulated bench sharing one CPU with sim_node can see 50 ms gaps. ``rt_priority``/``cpus``:
+the realtime deployment, as in sim.launch.py. ``view:=true`` (``view_port``, default 8765) also
+runs the live viewer, as in sim.launch.py. The launch ends when sim_node ends; SIGTERM to
+``ros2 launch`` stops it as Ctrl-C does (:func:`panto_ros.ros_launch.sigterm_as_shutdown`).
 """
 import argparse
 import os
@@ -28,7 +34,8 @@ from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
 from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
                                 require_cpus_for_loops)
-from panto_ros.ros_launch import bag_record_cmd, panto_node, sigterm_as_shutdown, truthy
+from panto_ros.ros_launch import (bag_record_cmd, panto_node, sigterm_as_shutdown, truthy,
+                                   view_process)
 
 
 def _nodes(context):
@@ -56,9 +63,12 @@ def _nodes(context):
     if relax:
         bridge.update(EMULATED_HIL_WATCHDOGS)
         sim['realtime_timeout_s'] = SIM_REALTIME_TIMEOUT_HIL_S
+    if float(arg('watchdog_s')) > 0:
+        bridge.update(dict.fromkeys(EMULATED_HIL_WATCHDOGS, float(arg('watchdog_s'))))
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
-    return [
+    view = [view_process(int(arg('view_port')), rt, cpus)] if truthy(arg('view')) else []
+    return view + [
         panto_node('catenary_node', [sim_params, dict(common, scenario=sim['scenario'])],
                    realtime_env('catenary_node', rt, cpus)),
         panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus)),
@@ -71,8 +81,9 @@ def generate_launch_description():
     args = [DeclareLaunchArgument(n, default_value=d) for n, d in (
         ('scenario', 'operating'), ('case', '2'), ('duration', '-1.0'), ('can_interface', 'virtual'),
         ('can_channel', 'can0'), ('emulator_delay', '0.0'), ('compensation', 'false'),
-        ('relax_watchdogs', 'auto'), ('realtime_timeout', '0.0'), ('record', 'false'),
-        ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''))]
+        ('relax_watchdogs', 'auto'), ('watchdog_s', '0.0'), ('realtime_timeout', '0.0'),
+        ('record', 'false'), ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''),
+        ('view', 'false'), ('view_port', '8765'))]
     return LaunchDescription(args + [
         sigterm_as_shutdown(),
         ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),

@@ -2,7 +2,7 @@
 
     ros2 launch panto_ros sim.launch.py [scenario:=operating] [case:=2] [mode:=lockstep]
         [speed_kmh:=200.0] [duration:=5.0] [model:=simplified] [realtime_timeout:=0.1]
-        [record:=true bag_path:=DIR]
+        [record:=true bag_path:=DIR] [view:=true view_port:=8765]
         [rt_priority:=30 cpus:=0]
 
 The same graph as ``panto launch sim`` (which starts these processes without ROS 2).
@@ -13,7 +13,11 @@ node-scoped, :func:`panto_ros.ros_launch.panto_node`). The launch ends when sim_
 recorder's subscription before its first step. ``realtime_timeout`` [s] (> 0): sim_node's
 damper-force watchdog (``panto launch --realtime-timeout``). ``rt_priority``/``cpus``: the realtime deployment
 of ``panto launch --rt-priority/--cpus``, with the same per-node priorities
-(:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off.
+(:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off. ``view:=true`` also runs the live
+viewer (``panto view --port view_port``: page and Foxglove WebSocket on 127.0.0.1; 0 = a free
+port, logged), as ``panto launch --view`` does: its own process, normal scheduling, off the CPUs
+given to the loops. SIGTERM to ``ros2 launch`` stops the graph as Ctrl-C does
+(:func:`panto_ros.ros_launch.sigterm_as_shutdown`; Jazzy's launch alone dies and leaves the nodes).
 """
 import os
 
@@ -23,7 +27,8 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from panto_ros.launcher import realtime_env
-from panto_ros.ros_launch import bag_record_cmd, panto_node, sigterm_as_shutdown, truthy
+from panto_ros.ros_launch import (bag_record_cmd, panto_node, sigterm_as_shutdown, truthy,
+                                   view_process)
 
 
 def _nodes(context):
@@ -37,7 +42,8 @@ def _nodes(context):
            'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
-    return [
+    view = [view_process(int(arg('view_port')), rt, cpus)] if truthy(arg('view')) else []
+    return view + [
         panto_node('catenary_node', [params, dict(common, **scen)], realtime_env('catenary_node', rt, cpus)),
         panto_node('damper_node', [params, dict(common, model=arg('model'))],
                    realtime_env('damper_node', rt, cpus)),
@@ -51,7 +57,7 @@ def generate_launch_description():
         ('scenario', 'operating'), ('case', '2'), ('mode', 'lockstep'), ('speed_kmh', '-1.0'),
         ('duration', '-1.0'), ('model', 'simplified'), ('realtime_timeout', '0.0'),
         ('record', 'false'), ('bag_path', 'panto_bag'),
-        ('rt_priority', '0'), ('cpus', ''))]
+        ('rt_priority', '0'), ('cpus', ''), ('view', 'false'), ('view_port', '8765'))]
     return LaunchDescription(args + [
         sigterm_as_shutdown(),
         ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),

@@ -181,15 +181,25 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         wait_for_subscribers=1, safe_hold_s=2.0, progress_file=os.path.join(out, PROGRESS_FILE),
         **watchdog))))
     if getattr(args, 'view', None) is not None:     # the live view: its own process, normal scheduler
-        procs.insert(1, Proc('view', [sys.executable, '-m', 'panto_ros.view', '--port', str(args.view)]))
+        procs.insert(1, Proc('view', view_command(args.view)))
     cpus = getattr(args, 'cpus', '')
     for p in procs:
-        p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
-        if p.name == 'view':                      # off the loops' CPUs (panto_ros.view.server)
-            from panto_ros.view.server import cpus_apart
-            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
+        p.env = view_env(getattr(args, 'rt_priority', 0), cpus) if p.name == 'view' else \
+            realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
     require_cpus_for_loops(cpus, loops)
     return procs
+
+
+def view_command(port: int) -> list[str]:
+    """The live viewer's command (``panto view --port PORT``; 0: a free port, logged)."""
+    return [sys.executable, '-m', 'panto_ros.view', '--port', str(int(port))]
+
+
+def view_env(rt_priority: int, cpus: str) -> dict[str, str]:
+    """The viewer's environment: normal scheduling, off the loops' CPUs ``cpus``
+    (:func:`panto_ros.view.server.cpus_apart`)."""
+    from panto_ros.view.server import cpus_apart
+    return realtime_env('view', rt_priority, cpus_apart(cpus))
 
 
 def hil_lockstep_timeout() -> float:

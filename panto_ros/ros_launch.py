@@ -76,6 +76,17 @@ def sigterm_as_shutdown() -> Any:
     return OpaqueFunction(function=install)
 
 
+def view_process(port: int, rt_priority: int, cpus: str) -> Any:
+    """``view:=true``: the live viewer (``panto view``, :mod:`panto_ros.view`) as a launch
+    process, as ``panto launch --view`` starts it (its own process, normal scheduling, pinned
+    off the loops' CPUs ``cpus``); it ends with the launch."""
+    from launch.actions import ExecuteProcess
+
+    from panto_ros.launcher import view_command, view_env
+    return ExecuteProcess(cmd=view_command(port), name='panto_view', output='screen',
+                          additional_env=view_env(rt_priority, cpus))
+
+
 def truthy(text: str) -> bool:
     """A launch argument's boolean value (``true``/``1``/``yes``/``on``, any case)."""
     return str(text).strip().lower() in ('true', '1', 'yes', 'on')

@@ -52,7 +52,8 @@ def _nodes(monkeypatch, path: str, **values: str) -> list[_Recorded]:
     entities = runpy.run_path(os.path.join(ROOT, 'launch', path))['generate_launch_description']()
     defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
                 if type(e).__name__ == 'DeclareLaunchArgument'}
-    opaque = [e for e in entities if type(e).__name__ == 'OpaqueFunction']
+    opaque = [e for e in entities if type(e).__name__ == 'OpaqueFunction'
+              and e.kwargs['function'].__name__ == '_nodes']
     assert len(opaque) == 1
     return opaque[0].kwargs['function'](dict(defaults, **values))
 
@@ -118,3 +119,24 @@ def test_launch_files_give_every_node_a_namespace_so_overrides_are_node_scoped(m
         for n in _nodes(monkeypatch, path):
             assert n.kwargs['namespace'] == '/' and n.kwargs['name'] == n.kwargs['executable']
             assert isinstance(n.kwargs['parameters'][-1], dict)
+
+
+@pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
+def test_launch_file_view_true_adds_the_viewer_off_the_loops_cpus(monkeypatch, path) -> None:
+    """``view:=true``: ``panto view`` as its own process, as ``panto launch --view`` starts it."""
+    from panto_ros.launcher import view_command, view_env
+    entities = _nodes(monkeypatch, path, view='true', view_port='0', cpus='1-3',
+                      can_interface='socketcan')
+    views = [e for e in entities if type(e).__name__ == 'ExecuteProcess']
+    assert len(views) == 1
+    assert views[0].kwargs['cmd'] == view_command(0)
+    assert views[0].kwargs['cmd'][1:3] == ['-m', 'panto_ros.view']
+    assert views[0].kwargs['additional_env'] == view_env(0, '1-3')
+    assert not any(type(e).__name__ == 'ExecuteProcess' for e in _nodes(monkeypatch, path))
+
+
+def test_hil_launch_file_watchdog_s_sets_every_relaxed_watchdog(monkeypatch) -> None:
+    from panto_ros.launcher import EMULATED_HIL_WATCHDOGS
+    nodes = {n.kwargs['name']: n for n in _nodes(monkeypatch, 'hil.launch.py', watchdog_s='0.5')}
+    bridge = nodes['damper_bridge_node'].kwargs['parameters'][-1]
+    assert {key: bridge[key] for key in EMULATED_HIL_WATCHDOGS} == dict.fromkeys(EMULATED_HIL_WATCHDOGS, 0.5)

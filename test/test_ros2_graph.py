@@ -203,28 +203,34 @@ def test_sim_launch_realtime_stops_cleanly_on_a_signal(tmp_path, signum) -> None
 
 def test_hil_launch_runs_realtime_with_the_relaxed_watchdogs_of_panto_launch(tmp_path) -> None:
     """``hil.launch.py`` with the emulated bench: sim_node in realtime mode (the packaged file
-    used to win and ran lockstep), the watchdog relaxation of ``panto launch hil`` applied
-    (read back with ``ros2 param get``), and SIGINT ends it cleanly."""
+    used to win and ran lockstep), the launch arguments reach the bridge over config/bench.yaml's
+    node-scoped block (read back with ``ros2 param get``; which values ``relax_watchdogs`` gives
+    is test_launch_files.py's), and SIGINT ends it
+    cleanly. Generous explicit watchdogs: this test is about the launch arguments and the
+    shutdown, not about 1 kHz timing on a loaded host (there an emulated bench sharing one CPU
+    with sim_node saw 52 ms cycle gaps and safe-stopped, and the bridge was gone)."""
     from panto_ros.launcher import EMULATED_HIL_WATCHDOGS
+
+    def param(node: str, name: str) -> str:
+        res = subprocess.run(['ros2', 'param', 'get', '--no-daemon', node, name], env=ros_env(),
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0, res.stdout + res.stderr
+        return res.stdout.strip()
+
     launch = Proc(['ros2', 'launch', 'panto_ros', 'hil.launch.py', 'duration:=0.0', 'case:=1',
-                   'realtime_timeout:=2.0'],
-                  ros_env(), tmp_path, 'launch')
+                   'watchdog_s:=1.0', 'realtime_timeout:=2.0'], ros_env(), tmp_path, 'launch')
     try:
         assert launch.wait_for_output(r'sim_node running: operating, case 1, realtime', 120), \
             launch.output()
-
-        def param(node: str, name: str) -> str:
-            res = subprocess.run(['ros2', 'param', 'get', '--no-daemon', node, name], env=ros_env(),
-                                 capture_output=True, text=True, timeout=60)
-            assert res.returncode == 0, res.stdout + res.stderr
-            return res.stdout.strip()
-
         assert param('/sim_node', 'mode').endswith('realtime')
-        assert param('/sim_node', 'realtime_timeout_s').endswith('2.0')    # the explicit argument
-        name = 'watchdog.feedback_timeout_s'
-        assert param('/damper_bridge_node', name).endswith(str(EMULATED_HIL_WATCHDOGS[name]))
+        assert param('/sim_node', 'realtime_timeout_s').endswith('2.0')    # over the relaxation
+        for name in EMULATED_HIL_WATCHDOGS:         # watchdog_s:=1.0 over bench.yaml's values
+            assert param('/damper_bridge_node', name).endswith('1.0'), name
         launch.signal(signal.SIGINT)
         assert launch.wait(60) == 0, launch.output()
     finally:
         launch.kill()
-    assert_clean(launch.output(), 'ros2 launch hil.launch.py')
+    out = launch.output()
+    assert_clean(out, 'ros2 launch hil.launch.py')
+    for node in ('catenary_node', 'damper_bridge_node', 'sim_node'):
+        assert re.search(rf'\[INFO\] \[{node}-\d+\]: process has finished cleanly', out), out
