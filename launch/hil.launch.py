@@ -34,8 +34,8 @@ from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
 from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
                                 require_cpus_for_loops)
-from panto_ros.ros_launch import (bag_record_cmd, panto_node, sigterm_as_shutdown, truthy,
-                                   view_process)
+from panto_ros.ros_launch import (BAG_QOS_FILE, bag_record_cmd, panto_node, sigterm_as_shutdown,
+                                   truthy, view_process)
 
 
 def _nodes(context):
@@ -86,7 +86,8 @@ def generate_launch_description():
         ('view', 'false'), ('view_port', '8765'))]
     return LaunchDescription(args + [
         sigterm_as_shutdown(),
-        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
+        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path'), os.path.join(
+                           get_package_share_directory('panto_ros'), BAG_QOS_FILE)),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),
     ])

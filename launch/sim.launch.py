@@ -27,8 +27,8 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from panto_ros.launcher import realtime_env
-from panto_ros.ros_launch import (bag_record_cmd, panto_node, sigterm_as_shutdown, truthy,
-                                   view_process)
+from panto_ros.ros_launch import (BAG_QOS_FILE, bag_record_cmd, panto_node, sigterm_as_shutdown,
+                                   truthy, view_process)
 
 
 def _nodes(context):
@@ -60,7 +60,8 @@ def generate_launch_description():
         ('rt_priority', '0'), ('cpus', ''), ('view', 'false'), ('view_port', '8765'))]
     return LaunchDescription(args + [
         sigterm_as_shutdown(),
-        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
+        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path'), os.path.join(
+                           get_package_share_directory('panto_ros'), BAG_QOS_FILE)),
                        condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),
     ])

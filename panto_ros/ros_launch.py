@@ -18,11 +18,37 @@ from typing import Any
 #: discovering once it has as many subscriptions as topics were *listed*, so topics and
 #: ``--regex`` must not be mixed: ``/clock --regex '/panto/.*'`` recorded one topic.)
 BAG_TOPIC_REGEX = '^/clock$|^/panto/.*'
+#: The packaged subscription QoS of ``ros2 bag record`` (share/panto_ros/config/...).
+BAG_QOS_FILE = 'config/bag_qos.yaml'
 
 
-def bag_record_cmd(bag_path: Any) -> list[Any]:
-    """``ros2 bag record`` of :data:`BAG_TOPIC_REGEX` into ``bag_path`` (MCAP, Jazzy's default)."""
-    return ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX]
+def bag_qos_overrides() -> dict[str, dict[str, str]]:
+    """``--qos-profile-overrides-path`` content: every topic of the topic table with its
+    publishers' reliability and durability and KEEP_ALL history.
+
+    Without it rosbag2 subscribes KEEP_LAST 10 (its default depth), and a recorder that lags
+    10 steps behind a 1 kHz topic loses samples from its reader queue -- on a loaded host it
+    did. A reliable KEEP_ALL reader loses nothing: its queue has room, so it acknowledges, and
+    Cyclone DDS keeps every unacknowledged sample in the writer (blocking the writer when that
+    history is full) -- in lockstep the graph waits for the recorder. config/bag_qos.yaml is
+    this function's output (test_launch_files.py checks it); override files do not count as
+    listed topics, so discovery keeps going.
+    """
+    from panto_ros.middleware.base import resolve_qos
+    from panto_ros.middleware.topics import TOPICS
+    out = {}
+    for spec in TOPICS:
+        q = resolve_qos(spec.qos)
+        out[spec.name] = {'history': 'keep_all', 'reliability': q.reliability_name,
+                          'durability': q.durability_name}
+    return out
+
+
+def bag_record_cmd(bag_path: Any, qos_file: Any) -> list[Any]:
+    """``ros2 bag record`` of :data:`BAG_TOPIC_REGEX` into ``bag_path`` (MCAP, Jazzy's default)
+    with the subscription QoS of ``qos_file`` (:func:`bag_qos_overrides`)."""
+    return ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX,
+            '--qos-profile-overrides-path', qos_file]
 
 
 def panto_node(executable: str, parameters: list[Any], env: dict[str, str], **kwargs: Any) -> Any:

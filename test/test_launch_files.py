@@ -140,3 +140,31 @@ def test_hil_launch_file_watchdog_s_sets_every_relaxed_watchdog(monkeypatch) -> 
     nodes = {n.kwargs['name']: n for n in _nodes(monkeypatch, 'hil.launch.py', watchdog_s='0.5')}
     bridge = nodes['damper_bridge_node'].kwargs['parameters'][-1]
     assert {key: bridge[key] for key in EMULATED_HIL_WATCHDOGS} == dict.fromkeys(EMULATED_HIL_WATCHDOGS, 0.5)
+
+
+def test_packaged_bag_qos_file_is_the_topic_tables_keep_all_profile() -> None:
+    """config/bag_qos.yaml (``ros2 bag record --qos-profile-overrides-path``) covers every topic
+    of the table with KEEP_ALL (rosbag2's own default, KEEP_LAST 10, loses samples when it lags)."""
+    import yaml
+
+    from panto_ros.middleware.topics import TOPICS
+    from panto_ros.ros_launch import BAG_QOS_FILE, bag_qos_overrides
+    with open(os.path.join(ROOT, BAG_QOS_FILE), encoding='utf-8') as fh:
+        packaged = yaml.safe_load(fh)
+    assert packaged == bag_qos_overrides()
+    assert set(packaged) == {t.name for t in TOPICS}
+    assert all(q['history'] == 'keep_all' for q in packaged.values())
+
+
+@pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
+def test_record_runs_ros2_bag_record_with_one_regex_and_the_qos_file(monkeypatch, path) -> None:
+    _stand_in(monkeypatch)
+    entities = runpy.run_path(os.path.join(ROOT, 'launch', path))['generate_launch_description']()
+    (rec,) = [e for e in entities if type(e).__name__ == 'ExecuteProcess']
+    cmd = rec.kwargs['cmd']
+    assert cmd[:3] == ['ros2', 'bag', 'record'] and '--regex' in cmd
+    # no topic listed beside the regex (rosbag2 would stop discovering after that many)
+    listed = [c for i, c in enumerate(cmd) if isinstance(c, str) and c.startswith('/')
+              and cmd[i - 1] not in ('--qos-profile-overrides-path',)]
+    assert listed == []
+    assert cmd[cmd.index('--qos-profile-overrides-path') + 1] == '/share/panto_ros/config/bag_qos.yaml'
