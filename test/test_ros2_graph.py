@@ -234,3 +234,119 @@ def test_hil_launch_runs_realtime_with_the_relaxed_watchdogs_of_panto_launch(tmp
     assert_clean(out, 'ros2 launch hil.launch.py')
     for node in ('catenary_node', 'damper_bridge_node', 'sim_node'):
         assert re.search(rf'\[INFO\] \[{node}-\d+\]: process has finished cleanly', out), out
+
+
+def _bag_stamps(bag) -> dict[str, list[int]]:
+    """``{topic: [header stamp ns, ...]}`` of a bag, read with rosbag2_py (rosbag2's own reader,
+    not the project's) and rclpy's deserializer."""
+    import importlib
+
+    import rosbag2_py
+    from rclpy.serialization import deserialize_message
+    reader = rosbag2_py.SequentialReader()
+    reader.open(rosbag2_py.StorageOptions(uri=str(bag), storage_id='mcap'),
+                rosbag2_py.ConverterOptions('', ''))
+    types = {t.name: t.type for t in reader.get_all_topics_and_types()}
+    classes = {}
+    for name, ros_type in types.items():
+        pkg, _, short = ros_type.split('/')
+        classes[name] = getattr(importlib.import_module(f'{pkg}.msg'), short)
+    out: dict[str, list[int]] = {name: [] for name in types}
+    while reader.has_next():
+        topic, raw, _t = reader.read_next()
+        msg = deserialize_message(raw, classes[topic])
+        stamp = msg.clock if topic == '/clock' else getattr(msg, 'header', None)
+        stamp = stamp if topic == '/clock' else (stamp.stamp if stamp is not None else None)
+        if stamp is not None:
+            out[topic].append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    return out
+
+
+def _bag_info_counts(bag) -> dict[str, int]:
+    info = subprocess.run(['ros2', 'bag', 'info', str(bag)], env=ros_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 0, info.stdout + info.stderr
+    return {m.group(1): int(m.group(2)) for m in
+            re.finditer(r'Topic: (\S+) \| Type: \S+ \| Count: (\d+)', info.stdout)}
+
+
+#: The 1 kHz topics of the sim graph: one message per step each.
+STEP_TOPICS = tuple(t for t in SIM_GRAPH_TOPICS if t != '/panto/sim/status')
+
+
+def test_ros2_bag_record_beside_a_lockstep_graph_on_a_loaded_host_keeps_every_step(tmp_path) -> None:
+    """``ros2 bag record`` as the graph's recorder (one regex, the packaged KEEP_ALL QoS file) and
+    two CPU-burning processes on this test's CPUs while a 1 s lockstep graph runs: sim_node waits
+    for the recorder (wait_for_subscribers:=1), and the bag holds every step of every 1 kHz topic
+    -- each stamp of the embedded runner's time grid, counted by ``ros2 bag info`` and read back
+    with rosbag2_py. (Before: KEEP_LAST 10 subscriptions and listed topics lost steps.)"""
+    from panto_ros.ros_launch import BAG_QOS_FILE, BAG_TOPIC_REGEX
+    import sys
+    bag = tmp_path / 'bag'
+    duration = 1.0
+    rec = Proc(['ros2', 'bag', 'record', '-s', 'mcap', '-o', str(bag), '--regex', BAG_TOPIC_REGEX,
+                '--qos-profile-overrides-path', str(share_dir() / BAG_QOS_FILE)],
+               ros_env(), tmp_path, 'record')
+    burners = [Proc([sys.executable, '-c', 'while True: pass'], ros_env(), tmp_path, f'burn{i}')
+               for i in range(2)]
+    assert rec.wait_for_output(r'Listening for topics', 60), rec.output()
+    procs = [Proc(ros2_run('catenary_node'), ros_env(), tmp_path, 'catenary'),
+             Proc(ros2_run('damper_node'), ros_env(), tmp_path, 'damper'),
+             Proc(ros2_run('sim_node', '-p', f'duration:={duration}', '-p', 'wait_for_subscribers:=1'),
+                  ros_env(), tmp_path, 'sim')]
+    assert procs[2].wait(240) == 0, procs[2].output()
+    for p in burners:
+        p.kill()
+    for p in procs[:2] + [rec]:
+        p.signal(signal.SIGINT)
+    for p in procs + [rec]:
+        assert p.wait(60) == 0, p.output()
+        assert_clean(p.output(), p.name)
+    ref = sorted(_reference('operating', 2, None, duration))
+    counts = _bag_info_counts(bag)
+    stamps = _bag_stamps(bag)
+    for topic in STEP_TOPICS:
+        assert counts.get(topic) == len(ref), (topic, counts)
+        assert sorted(stamps[topic]) == ref, f'{topic}: {len(stamps[topic])} of {len(ref)} steps'
+    assert counts.get('/panto/sim/status', 0) > 0, counts
+
+
+def test_view_true_on_the_sim_launch_serves_the_live_topics(tmp_path) -> None:
+    """``sim.launch.py view:=true``: the launch starts ``panto view`` (on the rclpy backend here);
+    a Foxglove-protocol client (test_view.py's, written from the spec) gets the channels and
+    contact-force frames that decode to the embedded runner's values at their stamps; the page
+    is served; the viewer ends cleanly with the launch."""
+    import urllib.request
+
+    from test_view import FoxgloveClient, store_from_schema
+    duration = 4.0
+    launch = Proc(['ros2', 'launch', 'panto_ros', 'sim.launch.py', 'view:=true', 'view_port:=0',
+                   f'duration:={duration}'], ros_env(), tmp_path, 'launch')
+    client = None
+    try:
+        found = launch.wait_for_output(r'panto view: page http://127\.0\.0\.1:(\d+)/', 120)
+        assert found, launch.output()
+        port = int(found.group(1))
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}')
+        client.start()
+        with urllib.request.urlopen(f'http://127.0.0.1:{port}/', timeout=10) as page:
+            assert page.status == 200 and b'<html' in page.read().lower()
+        assert launch.wait(240) == 0, launch.output()
+    finally:
+        if client is not None:
+            client.close()
+        launch.kill()
+    out = launch.output()
+    assert_clean(out, 'ros2 launch sim.launch.py view:=true')
+    assert re.search(r'\[INFO\] \[panto_view-\d+\]: process has finished cleanly', out), out
+    by_topic = {c['topic']: c for c in client.channels.values()}
+    cf = by_topic['/panto/contact/force']
+    assert cf['schemaName'] == 'geometry_msgs/msg/WrenchStamped' and cf['encoding'] == 'cdr'
+    store = store_from_schema(cf['schemaName'], cf['schema'])
+    frames = [store.deserialize_cdr(payload, cf['schemaName']) for topic, _, payload in client.frames
+              if topic == '/panto/contact/force']
+    assert len(frames) >= 5, f'{len(frames)} contact-force frames'
+    ref = _reference('operating', 2, None, duration)
+    for msg in frames:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        assert abs(msg.wrench.force.z - ref[stamp]) <= 1e-9 * abs(ref[stamp]), stamp
