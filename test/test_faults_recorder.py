@@ -295,6 +295,77 @@ def test_late_bag_keeps_its_sim_time_and_says_what_is_missing(tmp_path: Path, ca
     assert any('starts at t = 0.25 s' in n for n in run['notes'])
 
 
+def _run_bag(path: Path, res, first_ns: int = 0) -> Path:
+    """A bag of an embedded run's /panto/head/state and /panto/contact/force (sim-time stamps,
+    as sim_node publishes them), without the samples stamped before ``first_ns``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    JS, WS = STORE.types['sensor_msgs/msg/JointState'], STORE.types['geometry_msgs/msg/WrenchStamped']
+    H, Time = STORE.types['std_msgs/msg/Header'], STORE.types['builtin_interfaces/msg/Time']
+    W, V3 = STORE.types['geometry_msgs/msg/Wrench'], STORE.types['geometry_msgs/msg/Vector3']
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ch = w.add_connection(topics.HEAD_STATE.name, JS.__msgtype__, typestore=STORE)
+        cf = w.add_connection(topics.CONTACT_FORCE.name, WS.__msgtype__, typestore=STORE)
+        for t, F, y in zip(res['t'], res['F_c'], res['y_h']):
+            ns = int(round(t * 1e9))
+            if ns < first_ns:
+                continue
+            hdr = H(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='')
+            w.write(ch, 10**9 + ns, STORE.serialize_cdr(JS(
+                header=hdr, name=['y_h'], position=np.array([y]), velocity=np.array([0.0]),
+                effort=np.array([0.0])), JS.__msgtype__))
+            w.write(cf, 10**9 + ns, STORE.serialize_cdr(WS(
+                header=hdr, wrench=W(force=V3(x=0.0, y=0.0, z=F), torque=V3(x=0.0, y=0.0, z=0.0))),
+                WS.__msgtype__))
+    return path
+
+
+def test_panto_diagnose_on_a_bag_whose_first_40_ms_are_cut_matches_the_uncut_run(
+        tmp_path: Path, caplog) -> None:
+    """The issue's failure: a ``ros2 bag record`` that joined 40 ms late gave NRMSE 0.74 against
+    the simulation (0.00 for the uncut bag of the same run), without a word. Truth: the uncut bag
+    of the same embedded run -- the cut one is read on the same sim-time stamps with the same
+    values, the nominal model replays it as exactly, and ``panto diagnose`` names the late start
+    on its console, in diagnosis.json and in report.md. The shift the old reader made (first
+    sample = t 0) is shown to be what the NRMSE catches."""
+    import json
+
+    from panto_ros.analysis import diagnose_pantograph as dp
+    from panto_ros.analysis.recording import read_pantograph_runs
+    from panto_ros.model.params import load_params
+    from panto_ros.sim.runner import run
+    from panto_ros.sim.scenarios import build
+    res = run(build('operating', load_params(), duration=1.2))
+    full, cut = (read_pantograph_runs(_run_bag(tmp_path / name, res, first), scenario='operating',
+                                      speed_kmh=200.0)[0]
+                 for name, first in (('full', 0), ('cut', 40_000_000)))
+    assert cut['t'][0] == pytest.approx(0.040, abs=1e-12) and full['t'][0] == 0.0
+    np.testing.assert_array_equal(cut['t'], full['t'][40:])
+    for ch in ('contact_force', 'collector_height'):
+        np.testing.assert_array_equal(cut[ch], full[ch][40:])
+    assert any('starts at t = 0.04 s' in n for n in cut['notes']) and not full['notes']
+    params = load_params()
+
+    def nominal_nrmse(r) -> float:
+        runs = dp.validate_runs([r])
+        return dp._fit_model(dp.Replay(runs, params), dp._make_data(runs, 0), 'nominal', [], {},
+                             {}).nrmse_held
+    assert nominal_nrmse(full) < 1e-9 and nominal_nrmse(cut) < 1e-9
+    shifted = dict(cut, t=cut['t'] - cut['t'][0])          # what the reader used to do
+    assert nominal_nrmse(shifted) > 0.05
+    out = tmp_path / 'diag'
+    caplog.clear()
+    with caplog.at_level('WARNING'):                # the console's WARNING lines
+        code = cli.main(['diagnose', str(tmp_path / 'cut'), '--level', 'pantograph', '--scenario',
+                         'operating', '--speed', '200', '--out', str(out), '--no-figures',
+                         '--no-progress'])
+    assert code == 0
+    assert 'contact force starts at t = 0.04 s' in caplog.text
+    diag = json.loads((out / 'diagnosis.json').read_text())
+    assert diag['nrmse_nominal'] < 1e-9
+    assert any('starts at t = 0.04 s' in n for n in diag['runs'][0]['notes'])
+    assert 'contact force starts at t = 0.04 s' in (out / 'report.md').read_text()
+
+
 def test_gaps_and_missing_topics_are_named(tmp_path: Path, caplog) -> None:
     from panto_ros.analysis.diagnose_pantograph import validate_runs
     from panto_ros.analysis.recording import read_pantograph_runs

@@ -254,6 +254,9 @@ class MeasuredRun:
         Time since the scenario's command [s].
     channels : dict of str to ndarray, shape (n,)
         Measured ``contact_force`` [N] and/or ``collector_height`` [m].
+    notes : tuple of str
+        What the reader found missing or odd (a late start, gaps, a topic without messages;
+        :mod:`panto_ros.analysis.recording`), carried into diagnosis.json and report.md.
     """
 
     index: int
@@ -262,6 +265,7 @@ class MeasuredRun:
     t: np.ndarray
     channels: dict[str, np.ndarray]
     label: str = ''
+    notes: tuple[str, ...] = ()
 
     @property
     def duration(self) -> float:
@@ -367,7 +371,7 @@ def validate_runs(runs: Sequence[Mapping[str, Any]]) -> list[MeasuredRun]:
         same = [r for r in out if r.label.split(' #')[0] == label]
         if same:
             label = f'{label} #{len(same) + 1}'
-        out.append(MeasuredRun(i, sc, v, t, chans, label))
+        out.append(MeasuredRun(i, sc, v, t, chans, label, tuple(run.get('notes') or ())))
     return out
 
 

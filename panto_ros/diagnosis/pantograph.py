@@ -415,7 +415,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         'error_table': error_table,
         'runs': [{'run': r.index, 'label': r.label, 'scenario': r.scenario,
                   'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
-                  'channels': sorted(r.channels)} for r in mruns],
+                  'channels': sorted(r.channels), 'notes': list(r.notes)} for r in mruns],
         'model_file': model_path, 'h': h,
         'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
                    'sim_time_s': replay.sim_time},
@@ -446,6 +446,8 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
     cat = res['baseline_refit']['catenary']
     if cat.get('checked'):
         head.append(f'Catenary test: {cat["test"]["reason"]}.')
+    for r in res['runs']:           # what the recording lacks (late start, gaps, topics)
+        head.extend(f'Data, {r["label"]}: {note}' for note in r.get('notes', ()))
     head.append(f'Noise floor (held-out NRMSE^2, mean over runs and channels): '
                 f'{res["noise"]["nrmse2_floor"]:.3g}; final excess '
                 f'{res["verdict"]["excess_nrmse2"]:.3g}.')
