@@ -14,10 +14,11 @@ gives an emulated bench on a shared host the slack of ``panto launch hil``
 (:data:`panto_ros.launcher.EMULATED_HIL_WATCHDOGS`, and sim_node's damper-force watchdog
 :data:`~panto_ros.launcher.SIM_REALTIME_TIMEOUT_HIL_S`) and keeps config/bench.yaml's 10/20 ms
 for a real bench; ``true``/``false`` force it. ``realtime_timeout`` [s] (> 0) sets sim_node's
-watchdog explicitly; ``watchdog_s`` [s] (> 0) every bench watchdog that ``relax_watchdogs`` relaxes
-(the keys of :data:`~panto_ros.launcher.EMULATED_HIL_WATCHDOGS`: the bridge's feedback and cycle
+watchdog explicitly; ``watchdog_s`` [s] (> 0, at most 1) every time watchdog of the bench
+(:data:`~panto_ros.launcher.BENCH_WATCHDOG_KEYS`: the bridge's feedback, cycle and heartbeat
 watchdogs, its target timeout, the emulator's command timeout) -- for a slow or shared host, where
-a 1 kHz emulated bench sharing one CPU with sim_node can see 50 ms gaps. ``rt_priority``/``cpus``:
+a 1 kHz emulated bench sharing one CPU with sim_node saw 50 ms cycle gaps and 0.5 s without a
+heartbeat. ``rt_priority``/``cpus``:
 the realtime deployment, as in sim.launch.py. ``view:=true`` (``view_port``, default 8765) also
 runs the live viewer, as in sim.launch.py. The launch ends when sim_node ends; SIGTERM to
 ``ros2 launch`` stops it as Ctrl-C does (:func:`panto_ros.ros_launch.sigterm_as_shutdown`).
@@ -32,7 +33,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
-from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
+from panto_ros.launcher import (BENCH_WATCHDOG_KEYS, EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
                                 require_cpus_for_loops)
 from panto_ros.ros_launch import (BAG_QOS_FILE, bag_record_cmd, panto_node, sigterm_as_shutdown,
                                    truthy, view_process)
@@ -64,7 +65,7 @@ def _nodes(context):
         bridge.update(EMULATED_HIL_WATCHDOGS)
         sim['realtime_timeout_s'] = SIM_REALTIME_TIMEOUT_HIL_S
     if float(arg('watchdog_s')) > 0:
-        bridge.update(dict.fromkeys(EMULATED_HIL_WATCHDOGS, float(arg('watchdog_s'))))
+        bridge.update(dict.fromkeys(BENCH_WATCHDOG_KEYS, float(arg('watchdog_s'))))
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
     view = [view_process(int(arg('view_port')), rt, cpus)] if truthy(arg('view')) else []

@@ -43,6 +43,9 @@ READY_TIMEOUT_S = 30.0
 EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
+#: The bench's time watchdogs that ``hil.launch.py watchdog_s:=S`` sets to S (a slow or shared
+#: host): the relaxed ones and the bench heartbeat's (0.5 s in config/bench.yaml).
+BENCH_WATCHDOG_KEYS = (*EMULATED_HIL_WATCHDOGS, 'watchdog.heartbeat_timeout_s')
 #: Lockstep HIL: sim_node re-sends an unanswered request after this long [s], well inside the
 #: bridge's target timeout (0.1 s emulated), so a ramping bridge keeps a fresh target.
 HIL_RESEND_S = 0.02

@@ -139,6 +139,27 @@ class Proc:
         if self.popen.poll() is None:
             os.killpg(self.pgid, signum)
 
+    def child_pids(self) -> list[int]:
+        """The direct children of the child (``ros2 run``'s node process), from /proc."""
+        kids = []
+        for entry in os.listdir('/proc'):
+            if entry.isdigit():
+                try:
+                    with open(f'/proc/{entry}/stat', encoding='ascii', errors='replace') as fh:
+                        ppid = int(fh.read().rsplit(')', 1)[1].split()[1])
+                except (OSError, ValueError, IndexError):
+                    continue
+                if ppid == self.popen.pid:
+                    kids.append(int(entry))
+        return kids
+
+    def signal_node(self, signum: int) -> None:
+        """Send ``signum`` to the node that ``ros2 run`` started (its only child), as ``kill``
+        or a service manager would; ``ros2 run`` then returns the node's exit code. (A SIGTERM
+        to ``ros2 run`` itself kills it at once and leaves the node running: ros2cli#895.)"""
+        (pid,) = self.child_pids()
+        os.kill(pid, signum)
+
     def wait(self, timeout_s: float) -> int:
         try:
             return self.popen.wait(timeout_s)

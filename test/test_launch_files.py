@@ -136,10 +136,11 @@ def test_launch_file_view_true_adds_the_viewer_off_the_loops_cpus(monkeypatch, p
 
 
 def test_hil_launch_file_watchdog_s_sets_every_relaxed_watchdog(monkeypatch) -> None:
-    from panto_ros.launcher import EMULATED_HIL_WATCHDOGS
+    from panto_ros.launcher import BENCH_WATCHDOG_KEYS, EMULATED_HIL_WATCHDOGS
     nodes = {n.kwargs['name']: n for n in _nodes(monkeypatch, 'hil.launch.py', watchdog_s='0.5')}
     bridge = nodes['damper_bridge_node'].kwargs['parameters'][-1]
-    assert {key: bridge[key] for key in EMULATED_HIL_WATCHDOGS} == dict.fromkeys(EMULATED_HIL_WATCHDOGS, 0.5)
+    assert set(EMULATED_HIL_WATCHDOGS) < set(BENCH_WATCHDOG_KEYS)
+    assert {key: bridge[key] for key in BENCH_WATCHDOG_KEYS} == dict.fromkeys(BENCH_WATCHDOG_KEYS, 0.5)
 
 
 def test_packaged_bag_qos_file_is_the_topic_tables_keep_all_profile() -> None:

@@ -3,8 +3,10 @@
 Skipped (with the reason) where no ROS 2 is sourced; ``.ci/run`` runs it on the source-built
 Jazzy of ../shared/ros2. Truths: the embedded runner (``panto run``'s code path, in this process)
 for the lockstep results; a plain rclpy subscriber in this process (not the backend under test)
-for what the graph publishes; ``ros2 bag info`` / ``ros2 bag play`` (rosbag2's own reader) for
-the bags; the processes' exit codes and output for the shutdown.
+for what the graph publishes; ``ros2 bag info`` / ``ros2 bag play`` and rosbag2_py (rosbag2's own
+readers) for the bags; test_view.py's Foxglove client (written from the protocol spec) for the
+viewer; the processes' exit codes and output for the shutdown. Every child runs in its own process
+group, which a finalizer kills (``no_leaked_processes``), also when a test fails.
 """
 from __future__ import annotations
 
@@ -17,18 +19,11 @@ import time
 import numpy as np
 import pytest
 
-from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, no_leaked_processes, python_node,  # noqa: F401
-                           ros2_run, sim_node_topics,
-                           ros_env, share_dir)
+from _ros2_helpers import no_leaked_processes  # noqa: F401  (autouse: kills each test's groups)
+from _ros2_helpers import (Collector, Proc, assert_clean, needs_ros2, python_node, ros2_run, ros_env,
+                           share_dir, sim_node_topics)
 
-# NOT YET RUN against the real ROS 2: in the session that wrote this file the source build of
-# First run against the real ROS 2 (2026-12-16, end of session): the ros2-run lockstep test
-# passes, the other five fail (realtime peers exit by SIGTERM under ros2 launch, output capture
-# 'I/O operation on closed file', the HIL bridge not found by ros2 param; README "State of the
-# real-ROS checks"). They stay off in CI until fixed: PANTO_ROS2_GRAPH_TESTS=1 enables them.
-_GRAPH_TESTS_ON = os.environ.get('PANTO_ROS2_GRAPH_TESTS', '') == '1'
-pytestmark = [needs_ros2, pytest.mark.skipif(
-    not _GRAPH_TESTS_ON, reason='five of these fail on the real ROS 2 (README; PANTO_ROS2_GRAPH_TESTS=1 enables)')]
+pytestmark = needs_ros2
 
 CONSOLE_SCRIPTS = ('sim_node', 'catenary_node', 'damper_node', 'damper_bridge_node',
                    'recorder_node', 'bench_emulator')
@@ -89,8 +84,8 @@ def test_ros2_run_lockstep_graph_equals_panto_run_and_p_beats_the_params_file(tm
         assert sim.wait(120) == 0, sim.output()
         assert re.search(r'sim_node running: operating, case 1, lockstep, 1000 Hz, 0\.3 s', sim.output())
         assert procs[0].wait_for_output(r'v = 160\.0 km/h', 10), procs[0].output()
-        procs[0].signal(signal.SIGINT)
-        procs[1].signal(signal.SIGTERM)
+        procs[0].signal(signal.SIGINT)        # a terminal's Ctrl-C: ros2 run and the node
+        procs[1].signal_node(signal.SIGTERM)  # kill <node pid> (ros2 run returns its code)
         for p in procs:
             assert p.wait(30) == 0, p.output()
             assert re.search(RMW_LINE, p.output()), p.output()
@@ -209,23 +204,37 @@ def test_hil_launch_runs_realtime_with_the_relaxed_watchdogs_of_panto_launch(tmp
     cleanly. Generous explicit watchdogs: this test is about the launch arguments and the
     shutdown, not about 1 kHz timing on a loaded host (there an emulated bench sharing one CPU
     with sim_node saw 52 ms cycle gaps and safe-stopped, and the bridge was gone)."""
-    from panto_ros.launcher import EMULATED_HIL_WATCHDOGS
+    import yaml
 
-    def param(node: str, name: str) -> str:
-        res = subprocess.run(['ros2', 'param', 'get', '--no-daemon', node, name], env=ros_env(),
+    from panto_ros.launcher import BENCH_WATCHDOG_KEYS
+
+    def params(node: str) -> dict:
+        """All parameters of a running node (one ``ros2 param dump``: each ros2 CLI start costs
+        a second of CPU beside the 1 kHz loops)."""
+        res = subprocess.run(['ros2', 'param', 'dump', '--no-daemon', node], env=ros_env(),
                              capture_output=True, text=True, timeout=60)
         assert res.returncode == 0, res.stdout + res.stderr
-        return res.stdout.strip()
+        return yaml.safe_load(res.stdout)[node]['ros__parameters']
+
+    def flat(tree: dict, prefix: str = '') -> dict:
+        out = {}
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                out.update(flat(value, f'{prefix}{key}.'))
+            else:
+                out[f'{prefix}{key}'] = value
+        return out
 
     launch = Proc(['ros2', 'launch', 'panto_ros', 'hil.launch.py', 'duration:=0.0', 'case:=1',
                    'watchdog_s:=1.0', 'realtime_timeout:=2.0'], ros_env(), tmp_path, 'launch')
     try:
         assert launch.wait_for_output(r'sim_node running: operating, case 1, realtime', 120), \
             launch.output()
-        assert param('/sim_node', 'mode').endswith('realtime')
-        assert param('/sim_node', 'realtime_timeout_s').endswith('2.0')    # over the relaxation
-        for name in EMULATED_HIL_WATCHDOGS:         # watchdog_s:=1.0 over bench.yaml's values
-            assert param('/damper_bridge_node', name).endswith('1.0'), name
+        sim = flat(params('/sim_node'))
+        assert sim['mode'] == 'realtime' and sim['realtime_timeout_s'] == 2.0    # over the relaxation
+        bridge = flat(params('/damper_bridge_node'))
+        # watchdog_s:=1.0 over config/bench.yaml's node-scoped values (10 ms, 0.5 s, ...)
+        assert {k: bridge[k] for k in BENCH_WATCHDOG_KEYS} == dict.fromkeys(BENCH_WATCHDOG_KEYS, 1.0)
         launch.signal(signal.SIGINT)
         assert launch.wait(60) == 0, launch.output()
     finally:
