@@ -10,7 +10,6 @@ group, which a finalizer kills (``no_leaked_processes``), also when a test fails
 """
 from __future__ import annotations
 
-import os
 import re
 import signal
 import subprocess
