@@ -327,7 +327,7 @@ def test_view_true_on_the_sim_launch_serves_the_live_topics(tmp_path) -> None:
     import urllib.request
 
     from test_view import FoxgloveClient, store_from_schema
-    duration = 4.0
+    duration = 2.0
     launch = Proc(['ros2', 'launch', 'panto_ros', 'sim.launch.py', 'view:=true', 'view_port:=0',
                    f'duration:={duration}'], ros_env(), tmp_path, 'launch')
     client = None
