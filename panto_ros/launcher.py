@@ -184,17 +184,21 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         wait_for_subscribers=1, safe_hold_s=2.0, progress_file=os.path.join(out, PROGRESS_FILE),
         **watchdog))))
     if getattr(args, 'view', None) is not None:     # the live view: its own process, normal scheduler
-        procs.insert(1, Proc('view', view_command(args.view)))
+        procs.insert(1, Proc('view', [sys.executable, '-m', 'panto_ros.view', '--port', str(args.view)]))
     cpus = getattr(args, 'cpus', '')
     for p in procs:
-        p.env = view_env(getattr(args, 'rt_priority', 0), cpus) if p.name == 'view' else \
-            realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+        p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
+        if p.name == 'view':                      # off the loops' CPUs (panto_ros.view.server)
+            from panto_ros.view.server import cpus_apart
+            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
     require_cpus_for_loops(cpus, loops)
     return procs
 
 
 def view_command(port: int) -> list[str]:
-    """The live viewer's command (``panto view --port PORT``; 0: a free port, logged)."""
+    """The live viewer's command (``panto view --port PORT``; 0: a free port, logged) for
+    ``view:=true`` on the ROS 2 launch files (:func:`panto_ros.ros_launch.view_process`); the same
+    as :func:`build_graph` starts for ``panto launch --view``."""
     return [sys.executable, '-m', 'panto_ros.view', '--port', str(int(port))]
 
 
