@@ -39,7 +39,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, '..')
 sys.path[:0] = [HERE, ROOT]
 from _host import StealMeter  # noqa: E402
-from panto_ros.launcher import realtime_env  # noqa: E402
+from panto_ros.launcher import realtime_env, view_cpus  # noqa: E402
 
 
 #: The issue's goals: mean period 1.000 ms (to three decimals), p99 |period - 1 ms| and round trip p99.
@@ -67,9 +67,13 @@ def main() -> None:
     ap.add_argument('--duration', type=float, default=60.0)
     ap.add_argument('--backend', choices=('dds', 'rclpy'), default='dds',
                     help='middleware backend of all three nodes (rclpy: needs a sourced ROS 2)')
+    ap.add_argument('--peer-backend', choices=('dds', 'rclpy'), default=None,
+                    help="backend of catenary_node and damper_node (default: --backend's); a mixed graph "
+                         'tells which side of the round trip costs what')
     ap.add_argument('--rt-priority', type=int, default=30,
                     help="sim_node's SCHED_FIFO priority P (damper P-10, catenary normal); 0 = off")
-    ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list); '' = all")
+    ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list), or LOOP/OTHERS "
+                    "('0/1': sim_node on 0, catenary and damper on 1); '' = all")
     ap.add_argument('-p', '--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                     help='extra sim_node parameter (repeatable), e.g. spin_s:=0.0')
     ap.add_argument('--view', action='store_true',
@@ -95,7 +99,9 @@ def main() -> None:
                PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
     for var in ('PANTO_RT_PRIORITY', 'PANTO_CPUS'):
         env.pop(var, None)
-    role_env = lambda role: dict(env, **realtime_env(role, args.rt_priority, args.cpus))  # noqa: E731
+    peer_backend = args.peer_backend or args.backend
+    role_env = lambda role: dict(env, **realtime_env(role, args.rt_priority, args.cpus),  # noqa: E731
+                                 **({} if role == 'sim_node' else {'PANTO_BACKEND': peer_backend}))
     log = os.path.join(tempfile.mkdtemp(prefix='panto_timing_'), 'timing.json')
     node = lambda m, *p: [sys.executable, '-m', m, '--ros-args'] + [x for kv in p for x in ('-p', kv)]  # noqa: E731
     peers = [subprocess.Popen(node('panto_ros.nodes.catenary_node'), env=role_env('catenary_node')),
@@ -103,8 +109,7 @@ def main() -> None:
     viewer = None
     if args.with_view:  # panto view (the launcher's role env) with a Foxglove and a page client
         from _view_load import ViewLoad
-        from panto_ros.view.server import cpus_apart
-        viewer = ViewLoad(dict(env, **realtime_env('view', args.rt_priority, cpus_apart(args.cpus))))
+        viewer = ViewLoad(dict(env, **realtime_env('view', args.rt_priority, view_cpus(args.cpus))))
         peers.append(viewer)
     steal = StealMeter().start()
     load_start = os.getloadavg()[0]
@@ -129,7 +134,7 @@ def main() -> None:
     per, rtt = data['periods'], data['rtt']
     mean = sum(per) / len(per)
     out = {
-        'benchmark': 'loop_timing', 'backend': args.backend, 'duration_s': args.duration,
+        'benchmark': 'loop_timing', 'backend': args.backend, 'peer_backend': peer_backend, 'duration_s': args.duration,
         'rt_priority': args.rt_priority,
         'cpus': args.cpus, **applied, 'sim_node_exit': code,
         'ticks': data['summary']['ticks'], 'achieved_rate_hz': 1.0 / mean,

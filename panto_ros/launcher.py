@@ -59,19 +59,70 @@ PROGRESS_FILE = '.sim_progress'
 RT_PRIORITY_OFFSETS = {'sim_node': 0, 'damper_node': -10, 'damper_bridge_node': -10}
 
 
+#: Roles whose process runs the 1 kHz simulation loop: the CPUs before the '/' of a split
+#: placement (``cpus='0/1'``) are theirs; every other role gets the CPUs after it.
+LOOP_ROLES = ('sim_node',)
+
+
+def split_cpus(cpus: str) -> tuple[str, str]:
+    """A placement ``'L'`` (every node on cpu-list L) or ``'L/P'`` (sim_node's loop on L, the other
+    nodes on P) as ``(loop_cpus, other_cpus)``; '' = no pinning.
+
+    The split form exists for the rclpy backend: its three nodes need about 1.0 ms of CPU per
+    1 ms cycle on this VM (measured: sim_node 0.59, damper_node 0.24, catenary_node 0.12 ms), more
+    than one vCPU's realtime budget (the kernel's ``sched_rt_runtime_us``, 95 %), so on one CPU the
+    loop was throttled for 10-50 ms about once a second. The DDS backend (0.53 + 0.20 + 0.13 ms)
+    fits on one CPU, where keeping every hand-off on one vCPU is cheaper.
+
+    Raises
+    ------
+    ParameterError
+        Not a cpu-list, or more than one '/'.
+    """
+    parts = cpus.split('/') if cpus else ['']
+    if len(parts) > 2 or (len(parts) == 2 and not all(p.strip() for p in parts)):
+        raise ParameterError('cpus', cpus, "must be a cpu-list ('0', '0-1') or LOOP/OTHERS ('0/1')")
+    for part in parts:
+        if part.strip():
+            try:
+                parse_cpu_list(part)
+            except ValueError as err:
+                raise ParameterError('cpus', cpus, str(err)) from None
+    loop = parts[0].strip()
+    return loop, (parts[1].strip() if len(parts) == 2 else loop)
+
+
+def all_cpus(cpus: str) -> str:
+    """Every CPU a placement (``'L'`` or ``'L/P'``) uses, as one cpu-list ('' = none)."""
+    loop, other = split_cpus(cpus)
+    used = (parse_cpu_list(loop) if loop else set()) | (parse_cpu_list(other) if other else set())
+    return ','.join(map(str, sorted(used)))
+
+
+def view_cpus(cpus: str) -> str:
+    """The CPUs of ``panto view`` for a placement: every CPU of this machine the nodes do not use
+    (:func:`panto_ros.view.server.cpus_apart`), or -- when they use all of them, as ``'0/1'`` on
+    two CPUs -- the other nodes' CPUs, never the loop's ('' = no pinning)."""
+    from panto_ros.view.server import cpus_apart
+    apart = cpus_apart(all_cpus(cpus))
+    loop, other = split_cpus(cpus)
+    return apart or (other if other != loop else '')
+
+
 def realtime_env(role: str, rt_priority: int = 0, cpus: str = '') -> dict[str, str]:
     """Environment overrides that put one node process of ``role`` into the realtime deployment.
 
     ``rt_priority`` P (1..99; 0 = leave the scheduling alone): ``PANTO_RT_PRIORITY`` of the role
     is P plus its :data:`RT_PRIORITY_OFFSETS` entry (at least 1), or 0 (normal scheduling) for a
-    role not listed there. ``cpus`` (a cpu-list such as ``'0'``; empty = leave alone):
+    role not listed there. ``cpus`` (empty = leave alone): a cpu-list such as ``'0'`` is
     ``PANTO_CPUS`` of every role -- on a 2-vCPU VM the whole graph on one vCPU keeps every
-    hand-off on one CPU (no cross-CPU wake-up of a halted vCPU, see the README).
+    hand-off on one CPU (no cross-CPU wake-up of a halted vCPU, see the README); ``'0/1'`` puts
+    the :data:`LOOP_ROLES` on CPU 0 and every other role on CPU 1 (see :func:`split_cpus`).
 
     Raises
     ------
     ParameterError
-        ``rt_priority`` out of 0..99 or ``cpus`` not a cpu-list.
+        ``rt_priority`` out of 0..99 or ``cpus`` not a placement.
     """
     env: dict[str, str] = {}
     if not 0 <= int(rt_priority) <= 99:
@@ -79,12 +130,10 @@ def realtime_env(role: str, rt_priority: int = 0, cpus: str = '') -> dict[str, s
     if rt_priority:
         offset = RT_PRIORITY_OFFSETS.get(role)
         env[RT_PRIORITY_ENV] = '0' if offset is None else str(max(1, int(rt_priority) + offset))
-    if cpus:
-        try:
-            parse_cpu_list(cpus)
-        except ValueError as err:
-            raise ParameterError('cpus', cpus, str(err)) from None
-        env[CPUS_ENV] = cpus
+    loop, other = split_cpus(cpus)
+    mine = loop if role in LOOP_ROLES else other
+    if mine:
+        env[CPUS_ENV] = mine
     return env
 
 
@@ -130,7 +179,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='realtime deployment: SCHED_FIFO priority P of sim_node (damper/bridge P-10, '
                         'catenary and recorder normal); 0 = off')
     p.add_argument('--cpus', default='', help="realtime deployment: CPUs of every node process "
-                   "(a cpu-list, e.g. '0'); empty = all")
+                   "(a cpu-list, e.g. '0'), or LOOP/OTHERS ('0/1': sim_node on 0, the other nodes "
+                   "on 1; for the rclpy backend, see README); empty = all")
     p.add_argument('--view', nargs='?', type=int, const=8765, default=None, metavar='PORT',
                    help='also run panto view (live page + Foxglove WebSocket on 127.0.0.1:PORT, 8765)')
     from panto_ros.bench.launch import add_hil_arguments   # --can-trace, --inject-* (bench's)
@@ -185,9 +235,8 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     cpus = getattr(args, 'cpus', '')
     for p in procs:
         p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus)
-        if p.name == 'view':                      # off the loops' CPUs (panto_ros.view.server)
-            from panto_ros.view.server import cpus_apart
-            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
+        if p.name == 'view':                      # off the loops' CPUs (view_cpus)
+            p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), view_cpus(cpus))
     require_cpus_for_loops(cpus, loops)
     return procs
 
@@ -213,7 +262,7 @@ def require_cpus_for_loops(cpus: str, loops: list[str]) -> None:
     one CPU fill it; measured: sim_node, bridge and emulator on one vCPU under --rt-priority 30
     -> a 54 ms bridge cycle overrun and a safe stop within 5 s.
     """
-    if cpus and len(parse_cpu_list(cpus)) < len(loops):
+    if cpus and len(parse_cpu_list(all_cpus(cpus))) < len(loops):
         raise ParameterError('cpus', cpus, f'{len(loops)} 1 kHz loops ({", ".join(loops)}) need '
                                            f'at least {len(loops)} CPUs')
 

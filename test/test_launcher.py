@@ -70,7 +70,29 @@ def test_hil_bridge_is_ranked_like_the_virtual_damper(tmp_path) -> None:
     assert env['sim_node']['PANTO_RT_PRIORITY'] == '5'
 
 
-@pytest.mark.parametrize('option, value', [('--cpus', '0-'), ('--cpus', '1-0'), ('--rt-priority', '100')])
+def test_split_placement_puts_the_loop_on_its_own_cpus_and_the_peers_on_the_others(tmp_path) -> None:
+    env = _env(launcher.build_graph(_args('sim', '--mode', 'realtime', '--rt-priority', '30',
+                                          '--cpus', '0/1'), str(tmp_path)))
+    assert env['sim_node']['PANTO_CPUS'] == '0'
+    assert {env[n]['PANTO_CPUS'] for n in ('catenary_node', 'damper_node', 'recorder_node')} == {'1'}
+    assert env['sim_node']['PANTO_RT_PRIORITY'] == '30' and env['damper_node']['PANTO_RT_PRIORITY'] == '20'
+
+
+def test_split_placement_counts_every_cpu_it_uses_for_the_hil_loops(tmp_path) -> None:
+    procs = launcher.build_graph(_args('hil', '--cpus', '0/1-2', '--rt-priority', '30'), str(tmp_path))
+    assert {p.name: p.env['PANTO_CPUS'] for p in procs}['sim_node'] == '0'
+    assert launcher.all_cpus('0/1-2') == '0,1,2'
+
+
+def test_viewer_joins_the_peers_when_a_split_placement_uses_every_cpu(monkeypatch) -> None:
+    monkeypatch.setattr('os.sched_getaffinity', lambda pid: {0, 1})     # a 2-CPU machine
+    assert launcher.view_cpus('0') == '1'          # a CPU the nodes do not use
+    assert launcher.view_cpus('0/1') == '1'        # none free: the peers' CPU, never the loop's
+    assert launcher.view_cpus('0-1') == ''         # every CPU shared by the nodes: unpinned
+
+
+@pytest.mark.parametrize('option, value', [('--cpus', '0-'), ('--cpus', '1-0'), ('--rt-priority', '100'),
+                                           ('--cpus', '0/'), ('--cpus', '0/1/2'), ('--cpus', '0/x')])
 def test_bad_realtime_option_is_refused_naming_it(tmp_path, option: str, value: str) -> None:
     with pytest.raises(launcher.ParameterError, match=option.lstrip('-').replace('-', '_')):
         launcher.build_graph(_args('sim', option, value), str(tmp_path))

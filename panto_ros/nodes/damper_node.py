@@ -71,6 +71,8 @@ def body(args: Sequence[str] | None) -> int:
         pub = node.create_publisher(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name,
                                     qos=topics.DAMPER_FORCE.qos)
 
+        out = wrench_z(Wrench, 0, 0.0, frame_id='damper')     # refilled for every answer (1 kHz)
+
         def on_kinematics(msg: Any) -> None:
             try:
                 i = list(msg.name).index('x')
@@ -84,7 +86,7 @@ def body(args: Sequence[str] | None) -> int:
             except ValueError as err:
                 node.logger.error(f'{err}: no force published')
                 return
-            pub.publish(wrench_z(Wrench, t_ns, F, frame_id='damper'))
+            pub.publish(wrench_z(Wrench, t_ns, F, into=out))
 
         node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
                                  on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)

@@ -40,8 +40,9 @@ from typing import Any, Callable, Sequence
 
 from panto_ros.errors import ModelError, ParameterError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
-from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, joint_state, model_params,
-                                    speed_or_none, stamp_ns, wrench_z)
+from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, model_params,
+                                    named_joint_state, refill_joint_state, speed_or_none, stamp_ns,
+                                    wrench_z)
 from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
 from panto_ros.sim.scenarios import build
@@ -122,6 +123,12 @@ def _run(node: Any) -> int:
         topics.DAMPER_KINEMATICS, topics.FRAMEWORK_STATE, topics.HEAD_STATE, topics.CONTACT_FORCE,
         topics.SIM_STATUS, topics.SIM_TIMING, topics.CLOCK)}
     publish_clock = bool(node.get_parameter('publish_clock'))
+    # the 1 kHz messages, built once and refilled every step (building one costs more than
+    # filling it on rclpy; both backends copy a message when it is published)
+    reuse = {'kinematics': named_joint_state(T['js'], ['s', 'x']),
+             'framework': named_joint_state(T['js'], ['alpha', 'y_e']),
+             'head': named_joint_state(T['js'], ['y_h']),
+             'contact': wrench_z(T['w'], 0, 0.0, frame_id='collector'), 'clock': T['clock']()}
 
     forces: dict[int, float] = {}
     stiffness: dict[int, float] = {}
@@ -172,7 +179,7 @@ def _run(node: Any) -> int:
 
     def publish_clock_at(t_ns: int) -> None:
         if publish_clock:
-            c = T['clock']()
+            c = reuse['clock']
             set_stamp(c.clock, t_ns)
             pubs[topics.CLOCK.name].publish(c)
 
@@ -183,7 +190,7 @@ def _run(node: Any) -> int:
         s, s_dot, x, x_dot = stepper.damper_kinematics()
         if frozen:
             s_dot = x_dot = 0.0
-        msg = joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot])
+        msg = refill_joint_state(reuse['kinematics'], t_ns, [s, x], [s_dot, x_dot])
         with lock:
             latest['request_ns'] = t_ns
             sent_wall[t_ns] = time.perf_counter()
@@ -203,9 +210,9 @@ def _run(node: Any) -> int:
         (t, alpha, w, a, y_e, v_e, a_e, y_h, v_h, a_h, F_c, F_d, k_c, s, s_dot) = row
         t_ns = stamp_ns(t)
         pubs[topics.FRAMEWORK_STATE.name].publish(
-            joint_state(T['js'], t_ns, ['alpha', 'y_e'], [alpha, y_e], [w, v_e], [a, a_e]))
-        pubs[topics.HEAD_STATE.name].publish(joint_state(T['js'], t_ns, ['y_h'], [y_h], [v_h], [a_h]))
-        pubs[topics.CONTACT_FORCE.name].publish(wrench_z(T['w'], t_ns, F_c, frame_id='collector'))
+            refill_joint_state(reuse['framework'], t_ns, [alpha, y_e], [w, v_e], [a, a_e]))
+        pubs[topics.HEAD_STATE.name].publish(refill_joint_state(reuse['head'], t_ns, [y_h], [v_h], [a_h]))
+        pubs[topics.CONTACT_FORCE.name].publish(wrench_z(T['w'], t_ns, F_c, into=reuse['contact']))
 
     def publish_status() -> None:
         level = 2 if status['state'] == SimState.SAFE else 0
