@@ -415,14 +415,25 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             due.append(publish_timing)
         return True
 
+    due_cost = [0.0]        # running estimate of the slack work's duration [s] (EWMA, <= h/2)
+
     def run_due() -> None:
+        t0 = time.perf_counter()
         for job in due:
             job()
         due.clear()
+        due_cost[0] = min(0.5 * h, 0.8 * due_cost[0] + 0.2 * (time.perf_counter() - t0))
 
     def idle(timeout_s: float) -> None:
-        inputs.spin_once(timeout_s)
-        if due and (timeout_s == 0.0 or answered()):
+        # With work due, wait for the answer only until the work still fits before the spin
+        # window: run at the start of the spin (the old rule), 4-5 publishes on rclpy (~0.2 ms)
+        # pushed the next tick late (measured with sim_node alone on a CPU: period error p99
+        # 0.64 ms).
+        wait = max(0.0, timeout_s - due_cost[0]) if due else timeout_s
+        t0 = time.perf_counter()
+        inputs.spin_once(wait)
+        if due and (timeout_s == 0.0 or answered()
+                    or (wait < timeout_s and time.perf_counter() - t0 >= wait)):
             run_due()
 
     loop = PeriodicLoop(h, tick, idle=idle, spin_s=float(node.get_parameter('spin_s')))
