@@ -181,22 +181,31 @@ class _RclpyThreadExecutor(ThreadExecutor):
         return self._serve(timeout_s)
 
     def _serve(self, timeout_s: float) -> int:
-        rclpy_impl = self._owner._rclpy_impl
+        """Wait up to ``timeout_s`` for the subscriptions, then take and run what arrived.
+
+        A zero timeout takes from every subscription directly, without the wait set: the 1 kHz
+        loop polls like that 5-10 times a cycle while it spins before a deadline, and building
+        and waiting on the wait set cost ~25 us a poll in Python and rcl (measured in sim_node's
+        loop: 235 us of CPU per cycle), an empty ``take_message`` ~1-2 us.
+        """
         try:
-            wait_set = self._wait_set
-            if wait_set is None:
-                wait_set = self._wait_set = rclpy_impl.WaitSet(
-                    len(self._subs), len(self._guards), 0, 0, 0, 0, self._owner._context.handle)
-            wait_set.clear_entities()
-            for sub, _ in self._subs:
-                wait_set.add_subscription(sub.handle)
-            for guard in self._guards:
-                wait_set.add_guard_condition(guard.handle)
-            wait_set.wait(max(0, int(timeout_s * 1e9)))
+            if timeout_s <= 0.0:
+                ready: Any = range(len(self._subs))
+            else:
+                wait_set = self._wait_set
+                if wait_set is None:
+                    wait_set = self._wait_set = self._owner._rclpy_impl.WaitSet(
+                        len(self._subs), len(self._guards), 0, 0, 0, 0, self._owner._context.handle)
+                wait_set.clear_entities()
+                for sub, _ in self._subs:
+                    wait_set.add_subscription(sub.handle)
+                for guard in self._guards:
+                    wait_set.add_guard_condition(guard.handle)
+                wait_set.wait(max(0, int(timeout_s * 1e9)))
+                ready = [i for i in range(len(self._subs)) if wait_set.is_ready('subscription', i)]
             taken = []
-            for i, (sub, deliver) in enumerate(self._subs):
-                if not wait_set.is_ready('subscription', i):
-                    continue
+            for i in ready:
+                sub, deliver = self._subs[i]
                 handle = sub.handle
                 for _ in range(self.MAX_TAKE):
                     msg_info = handle.take_message(sub.msg_type, sub.raw)
