@@ -356,3 +356,19 @@ def test_benchmark_sim_damper_sim_round_trip_latency() -> None:
     stats = summarize(measure_round_trips(count=2000, warmup=200))
     print(f"\nround trip p50 {stats['p50'] * 1e3:.3f} ms, p99 {stats['p99'] * 1e3:.3f} ms")
     assert stats['p50'] < 1e-3
+
+
+def test_publish_cdr_delivers_the_message_the_bytes_encode(node) -> None:
+    from panto_ros.middleware.cdr import JointStateEncoder
+    pub = node.create_publisher('sensor_msgs/msg/JointState', '/test/cdr')
+    got: list = []
+    node.create_subscription('sensor_msgs/msg/JointState', '/test/cdr', got.append)
+    assert node.wait_for(lambda: pub.matched_count() >= 1, 5.0)
+    pub.publish_cdr(JointStateEncoder(['s', 'x'], 2, 2).encode(3_000_000_001, [0.25, -0.5], [1.5, 2.0]))
+    assert node.wait_for(lambda: bool(got), 5.0)
+    msg = got[0]
+    assert list(msg.name) == ['s', 'x'] and list(msg.position) == [0.25, -0.5]
+    assert list(msg.velocity) == [1.5, 2.0] and list(msg.effort) == []
+    assert stamp_to_ns(msg.header.stamp) == 3_000_000_001
+    with pytest.raises(TypeError):
+        pub.publish_cdr(bytearray(b'\x00\x01\x00\x00'))

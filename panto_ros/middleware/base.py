@@ -208,6 +208,21 @@ class Publisher(abc.ABC):
             The middleware refused the sample.
         """
 
+    def publish_cdr(self, data: bytes) -> None:
+        """Publish one message already serialized: plain CDR with its 4-byte encapsulation
+        header (what :mod:`panto_ros.middleware.cdr` encodes and a rosbag2 MCAP stores).
+
+        The bytes are sent as they are: they must be a message of the publisher's type.
+
+        Raises
+        ------
+        TypeError
+            ``data`` is not bytes.
+        MiddlewareError
+            The middleware refused the sample.
+        """
+        raise NotImplementedError(f'{type(self).__name__} cannot publish serialized messages')
+
     @abc.abstractmethod
     def matched_count(self) -> int:
         """Return the number of subscriptions currently matched with this publisher."""

@@ -61,6 +61,8 @@ try:  # the raw (serialized) take of the binding; falls back to re-serializing
     from cyclonedds._clayer import ddspy_take as _ddspy_take
 except ImportError:  # pragma: no cover
     _ddspy_take = None
+# the raw write (what DataWriter.write calls after serializing): publish_cdr
+from cyclonedds._clayer import ddspy_write as _ddspy_write  # noqa: E402
 
 from panto_ros.middleware import msgs as _msgs
 
@@ -231,6 +233,17 @@ class _DdsPublisher(Publisher):
             writer.write(msg)
         except DDSException as err:
             raise MiddlewareError(f'write on {self.topic} failed: {err}') from err
+
+    def publish_cdr(self, data: bytes) -> None:
+        if not isinstance(data, bytes):
+            raise TypeError(f'{self.topic}: publish_cdr takes bytes, got {type(data).__name__}')
+        writer = self._writer
+        if writer is None:
+            raise MiddlewareError(f'publisher on {self.topic} is shut down')
+        # what DataWriter.write does after serializing (pad to 4, ddspy_write)
+        ret = _ddspy_write(writer._ref, data.ljust((len(data) + 3) & ~3, b'\0'))
+        if ret < 0:
+            raise MiddlewareError(f'write on {self.topic} failed: {DDSException(ret)}')
 
     def matched_count(self) -> int:
         writer = self._writer

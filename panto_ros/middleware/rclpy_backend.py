@@ -100,6 +100,11 @@ class _RclpyPublisher(Publisher):
     def publish(self, msg: Any) -> None:
         self._publisher.publish(msg)  # raises TypeError for a wrong type, as documented
 
+    def publish_cdr(self, data: bytes) -> None:
+        if not isinstance(data, bytes):
+            raise TypeError(f'{self.topic}: publish_cdr takes bytes, got {type(data).__name__}')
+        self._publisher.publish(data)   # rclpy: bytes -> publish_raw (rmw's serialized message)
+
     def matched_count(self) -> int:
         return int(self._publisher.get_subscription_count())
 

@@ -11,8 +11,8 @@ import sys
 from typing import Any, Sequence
 
 from panto_ros.middleware import create_node, run_main, stamp_to_ns, topics
-from panto_ros.nodes.common import (MODEL_PARAMETERS, model_params, named_joint_state, refill_joint_state,
-                                    speed_or_none)
+from panto_ros.middleware.cdr import JointStateEncoder
+from panto_ros.nodes.common import MODEL_PARAMETERS, model_params, speed_or_none
 from panto_ros.sim.realtime import freeze_startup_objects
 from panto_ros.sim.scenarios import build
 
@@ -30,16 +30,15 @@ def body(args: Sequence[str] | None) -> int:
     try:
         setup = build(node.get_parameter('scenario'), model_params(node), speed_kmh=speed_or_none(node))
         cat = setup.catenary
-        JS = node.msg_type(topics.CATENARY_STIFFNESS.type)
         pub = node.create_publisher(topics.CATENARY_STIFFNESS.type, topics.CATENARY_STIFFNESS.name,
                                     qos=topics.CATENARY_STIFFNESS.qos)
 
-        out = named_joint_state(JS, ['k_c', 'x_track'])      # refilled at every /clock (1 kHz)
+        enc = JointStateEncoder(['k_c', 'x_track'], 2)      # one struct.pack per /clock (1 kHz)
 
         def on_clock(msg: Any) -> None:
             t_ns = stamp_to_ns(msg.clock)
             t = t_ns * 1e-9
-            pub.publish(refill_joint_state(out, t_ns, [cat.k_c(t), cat.x0 + cat.v * t]))
+            pub.publish_cdr(enc.encode(t_ns, (cat.k_c(t), cat.x0 + cat.v * t)))
 
         node.create_subscription(topics.CLOCK.type, topics.CLOCK.name, on_clock, qos=topics.CLOCK.qos)
         node.logger.info(f'catenary_node ready: v = {cat.v * 3.6:.1f} km/h, L_c = {cat.p.L_c} m')

@@ -45,35 +45,20 @@ def stamp_ns(t: float) -> int:
 def joint_state(cls: type, t_ns: int, names: list[str], position: Iterable[float],
                 velocity: Iterable[float] = (), effort: Iterable[float] = ()) -> Any:
     """A filled sensor_msgs/JointState."""
-    return refill_joint_state(named_joint_state(cls, names), t_ns, position, velocity, effort)
-
-
-def named_joint_state(cls: type, names: Iterable[str]) -> Any:
-    """A sensor_msgs/JointState with only its joint names set: built once and refilled every
-    cycle by :func:`refill_joint_state` on a 1 kHz path (both backends copy a message when it is
-    published, so reusing it is safe; building one costs more than filling it on rclpy)."""
     msg = cls()
-    msg.name = list(names)
-    return msg
-
-
-def refill_joint_state(msg: Any, t_ns: int, position: Iterable[float],
-                       velocity: Iterable[float] = (), effort: Iterable[float] = ()) -> Any:
-    """Set the stamp [ns] and the position/velocity/effort of a JointState; returns it."""
     set_stamp(msg.header.stamp, t_ns)
+    msg.name = list(names)
     msg.position = [float(v) for v in position]
     msg.velocity = [float(v) for v in velocity]
     msg.effort = [float(v) for v in effort]
     return msg
 
 
-def wrench_z(cls: type, t_ns: int, fz: float, frame_id: str = '', into: Any = None) -> Any:
-    """A geometry_msgs/WrenchStamped with only force.z set [N]; ``into``: a WrenchStamped built
-    by an earlier call, refilled instead of building a new one (see :func:`named_joint_state`)."""
-    msg = cls() if into is None else into
+def wrench_z(cls: type, t_ns: int, fz: float, frame_id: str = '') -> Any:
+    """A geometry_msgs/WrenchStamped with only force.z set [N]."""
+    msg = cls()
     set_stamp(msg.header.stamp, t_ns)
-    if into is None:
-        msg.header.frame_id = frame_id
+    msg.header.frame_id = frame_id
     msg.wrench.force.z = float(fz)
     return msg
 

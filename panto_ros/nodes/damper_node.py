@@ -19,7 +19,8 @@ from typing import Any, Sequence
 from panto_ros.errors import ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.model.damper import make_damper
-from panto_ros.nodes.common import MODEL_PARAMETERS, header_ns, model_params, wrench_z
+from panto_ros.middleware.cdr import WrenchStampedEncoder
+from panto_ros.nodes.common import MODEL_PARAMETERS, header_ns, model_params
 from panto_ros.sim.realtime import freeze_startup_objects
 
 PARAMETERS = {
@@ -67,11 +68,10 @@ def body(args: Sequence[str] | None) -> int:
                                  spec, str(err)) from err
         logic = VirtualDamper(model)
         temperature = float(node.get_parameter('temperature_c'))
-        Wrench = node.msg_type(topics.DAMPER_FORCE.type)
         pub = node.create_publisher(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name,
                                     qos=topics.DAMPER_FORCE.qos)
 
-        out = wrench_z(Wrench, 0, 0.0, frame_id='damper')     # refilled for every answer (1 kHz)
+        enc = WrenchStampedEncoder('damper')     # one struct.pack per answer (1 kHz)
 
         def on_kinematics(msg: Any) -> None:
             try:
@@ -86,7 +86,7 @@ def body(args: Sequence[str] | None) -> int:
             except ValueError as err:
                 node.logger.error(f'{err}: no force published')
                 return
-            pub.publish(wrench_z(Wrench, t_ns, F, into=out))
+            pub.publish_cdr(enc.encode(t_ns, F))
 
         node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
                                  on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)

@@ -39,10 +39,10 @@ import time
 from typing import Any, Callable, Sequence
 
 from panto_ros.errors import ModelError, ParameterError
-from panto_ros.middleware import create_node, run_main, set_stamp, topics
+from panto_ros.middleware import create_node, run_main, topics
+from panto_ros.middleware.cdr import ClockEncoder, JointStateEncoder, WrenchStampedEncoder
 from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, model_params,
-                                    named_joint_state, refill_joint_state, speed_or_none, stamp_ns,
-                                    wrench_z)
+                                    speed_or_none, stamp_ns)
 from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
 from panto_ros.sim.scenarios import build
@@ -117,18 +117,16 @@ def _run(node: Any) -> int:
         raise ParameterError('method', node.get_parameter('method'), str(err)) from None
     n_steps = int(round(setup.duration / h))
 
-    T = {k: node.msg_type(t.type) for k, t in (('js', topics.FRAMEWORK_STATE), ('w', topics.CONTACT_FORCE),
-                                                 ('clock', topics.CLOCK))}
     pubs = {t.name: node.create_publisher(t.type, t.name, qos=t.qos) for t in (
         topics.DAMPER_KINEMATICS, topics.FRAMEWORK_STATE, topics.HEAD_STATE, topics.CONTACT_FORCE,
         topics.SIM_STATUS, topics.SIM_TIMING, topics.CLOCK)}
     publish_clock = bool(node.get_parameter('publish_clock'))
-    # the 1 kHz messages, built once and refilled every step (building one costs more than
-    # filling it on rclpy; both backends copy a message when it is published)
-    reuse = {'kinematics': named_joint_state(T['js'], ['s', 'x']),
-             'framework': named_joint_state(T['js'], ['alpha', 'y_e']),
-             'head': named_joint_state(T['js'], ['y_h']),
-             'contact': wrench_z(T['w'], 0, 0.0, frame_id='collector'), 'clock': T['clock']()}
+    # the 1 kHz messages as fixed-layout CDR (middleware/cdr.py): one struct.pack each instead of
+    # building a message object (44 us of CPU a publish on rclpy, measured; ~8 us as bytes)
+    enc = {'kinematics': JointStateEncoder(['s', 'x'], 2, 2),
+           'framework': JointStateEncoder(['alpha', 'y_e'], 2, 2, 2),
+           'head': JointStateEncoder(['y_h'], 1, 1, 1),
+           'contact': WrenchStampedEncoder('collector'), 'clock': ClockEncoder()}
 
     forces: dict[int, float] = {}
     stiffness: dict[int, float] = {}
@@ -179,9 +177,7 @@ def _run(node: Any) -> int:
 
     def publish_clock_at(t_ns: int) -> None:
         if publish_clock:
-            c = reuse['clock']
-            set_stamp(c.clock, t_ns)
-            pubs[topics.CLOCK.name].publish(c)
+            pubs[topics.CLOCK.name].publish_cdr(enc['clock'].encode(t_ns))
 
     def publish_request(t: float, frozen: bool = False, clock: bool = True) -> int:
         """Damper kinematics for sim time t (the damper's input for the next step), then the
@@ -190,14 +186,14 @@ def _run(node: Any) -> int:
         s, s_dot, x, x_dot = stepper.damper_kinematics()
         if frozen:
             s_dot = x_dot = 0.0
-        msg = refill_joint_state(reuse['kinematics'], t_ns, [s, x], [s_dot, x_dot])
+        data = enc['kinematics'].encode(t_ns, (s, x), (s_dot, x_dot))
         with lock:
             latest['request_ns'] = t_ns
             sent_wall[t_ns] = time.perf_counter()
             if len(sent_wall) > 4096:
                 for key in sorted(sent_wall)[:2048]:
                     del sent_wall[key]
-        pubs[topics.DAMPER_KINEMATICS.name].publish(msg)
+        pubs[topics.DAMPER_KINEMATICS.name].publish_cdr(data)
         if clock:
             publish_clock_at(t_ns)
         return t_ns
@@ -209,10 +205,10 @@ def _run(node: Any) -> int:
     def publish_outputs(row: tuple) -> None:
         (t, alpha, w, a, y_e, v_e, a_e, y_h, v_h, a_h, F_c, F_d, k_c, s, s_dot) = row
         t_ns = stamp_ns(t)
-        pubs[topics.FRAMEWORK_STATE.name].publish(
-            refill_joint_state(reuse['framework'], t_ns, [alpha, y_e], [w, v_e], [a, a_e]))
-        pubs[topics.HEAD_STATE.name].publish(refill_joint_state(reuse['head'], t_ns, [y_h], [v_h], [a_h]))
-        pubs[topics.CONTACT_FORCE.name].publish(wrench_z(T['w'], t_ns, F_c, into=reuse['contact']))
+        pubs[topics.FRAMEWORK_STATE.name].publish_cdr(
+            enc['framework'].encode(t_ns, (alpha, y_e), (w, v_e), (a, a_e)))
+        pubs[topics.HEAD_STATE.name].publish_cdr(enc['head'].encode(t_ns, (y_h,), (v_h,), (a_h,)))
+        pubs[topics.CONTACT_FORCE.name].publish_cdr(enc['contact'].encode(t_ns, F_c))
 
     def publish_status() -> None:
         level = 2 if status['state'] == SimState.SAFE else 0
