@@ -51,9 +51,10 @@ def pct(v, q):
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float('nan')
 
 
-def _scheduling_of(pid: int) -> dict[str, object]:
-    """The scheduling policy and CPUs sim_node's process actually got (read once it runs)."""
-    time.sleep(1.0)
+def _scheduling_of(pid: int, after_s: float) -> dict[str, object]:
+    """The scheduling policy and CPUs sim_node's process actually got, read ``after_s`` after its
+    start (it applies them only once its imports are done: 1 s was too early on a loaded host)."""
+    time.sleep(after_s)
     try:
         policy = os.sched_getscheduler(pid)
         names = {os.SCHED_OTHER: 'SCHED_OTHER', os.SCHED_FIFO: 'SCHED_FIFO'}
@@ -117,7 +118,7 @@ def main() -> None:
                                 f'timing_log:={log}', 'realtime_timeout_s:=0.5', *args.sim_param),
                            env=role_env('sim_node'))
     try:
-        applied = _scheduling_of(sim.pid)
+        applied = _scheduling_of(sim.pid, min(5.0, 0.5 * args.duration))
         code = sim.wait(args.duration + 120)
     finally:
         steal.stop()
