@@ -23,6 +23,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
+  <exec_depend>sros2</exec_depend>
   <!-- cantools (bench protocol) and rosbags (recorder, analysis) come from PyPI:
        `pip install cantools rosbags` (README); no rosdep key was verified for them, and an
        unknown key would break `rosdep install`. -->

@@ -29,6 +29,7 @@ SUBCOMMANDS = {
     'synth': ('panto_ros.analysis.synth', 'generate measured-like data with a hidden effect'),
     'view': ('panto_ros.view.server', 'live view of the topics: Foxglove WebSocket + web page (read-only)'),
     'bag': ('panto_ros.analysis.bagtools', 'check a rosbag2 MCAP bag, or recover one after a crash'),
+    'security': ('panto_ros.security', 'DDS Security keystore of the HIL graph (init | enclave | list)'),
 }
 
 

@@ -103,6 +103,8 @@ def _node_cmd(module: str, params: dict[str, object]) -> list[str]:
     for k, v in params.items():
         if isinstance(v, bool):
             v = 'true' if v else 'false'
+        elif v == '':
+            v = "''"                    # rcl refuses an empty '-p NAME:=' (YAML: the empty string)
         argv += ['-p', f'{k}:={v}']
     return argv
 
@@ -138,6 +140,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from panto_ros.outdir import add_overwrite_argument
     add_overwrite_argument(p)
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--secure', default='', metavar='KEYSTORE',
+                   help='DDS Security: every node authenticated with its enclave /panto/<node> of '
+                        'KEYSTORE (panto security init), access control enforced; rclpy backend only')
 
 
 def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
@@ -189,7 +194,33 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
             from panto_ros.view.server import cpus_apart
             p.env = realtime_env(p.name, getattr(args, 'rt_priority', 0), cpus_apart(cpus))
     require_cpus_for_loops(cpus, loops)
+    if getattr(args, 'secure', ''):
+        secure_graph(procs, args.secure)
     return procs
+
+
+def secure_graph(procs: list[Proc], keystore: str) -> None:
+    """Run every process as its enclave ``/panto/<name>`` of ``keystore``, security enforced.
+
+    Raises
+    ------
+    PantoError
+        The nodes would run on the DDS backend (no security there), or an enclave is missing.
+    """
+    from panto_ros.middleware.base import select_backend
+    from panto_ros import security
+    if select_backend() != 'rclpy':
+        raise ParameterError('--secure', keystore, 'DDS Security needs the rclpy backend (a sourced '
+                             'ROS 2 Jazzy with rmw_cyclonedds_cpp); the DDS backend has no security '
+                             'plugins (README "Security of a HIL setup")')
+    for p in procs:
+        enclave = security.node_enclave(p.name)
+        security.check_enclave(keystore, enclave)
+        p.env.update(security.ros_security_env(keystore))
+        if '--ros-args' in p.argv:
+            p.argv += ['--enclave', enclave]
+        else:                                     # panto view: rcl's override variable
+            p.env['ROS_SECURITY_ENCLAVE_OVERRIDE'] = enclave
 
 
 def hil_lockstep_timeout() -> float:

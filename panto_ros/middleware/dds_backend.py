@@ -91,6 +91,27 @@ _LOG_LEVELS = {'debug': logging.DEBUG, 'info': logging.INFO, 'warn': logging.WAR
                'unset': logging.INFO}
 
 
+def refuse_security() -> None:
+    """Refuse to start when DDS Security is asked for (``ROS_SECURITY_ENABLE=true``).
+
+    This backend cannot apply it: the PyPI ``cyclonedds`` wheel (11.x) ships no security
+    plugins, and the 0.10.2 binding built on Debian's security-enabled Cyclone lacks APIs this
+    backend uses (README, "Security of a HIL setup"). A node asked to be secured must never run
+    unsecured, so it stops with this error instead.
+
+    Raises
+    ------
+    MiddlewareError
+        ``ROS_SECURITY_ENABLE`` is ``true``.
+    """
+    if os.environ.get('ROS_SECURITY_ENABLE', '').strip().lower() == 'true':
+        raise MiddlewareError(
+            'ROS_SECURITY_ENABLE=true: DDS Security is not available on the DDS backend (the '
+            'PyPI cyclonedds wheel has no security plugins); run the secured graph on the rclpy '
+            'backend (a sourced ROS 2 Jazzy with rmw_cyclonedds_cpp on Cyclone DDS with its '
+            'security plugins), see README "Security of a HIL setup"')
+
+
 def ros_topic_to_dds(topic: str) -> str:
     """Return the DDS topic name of a fully qualified ROS topic: ``/a/b`` -> ``rt/a/b``.
 
@@ -438,6 +459,7 @@ class DdsNode(Node):
     def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue]) -> None:
         super().__init__(ros_args, parameters)
         self._logger = _Logger(ros_args.node_name, ros_args.log_level)
+        refuse_security()
         loopback.ensure_loopback_before_participant()
         try:
             self._participant = DomainParticipant(domain_id_from_env())

@@ -36,6 +36,11 @@ from typing import Any, Callable
 from cyclonedds.idl import IdlStruct
 import cyclonedds.idl.types as types
 
+#: ROS ``byte`` (IDL octet): ``types.byte`` from cyclonedds 0.11 on; 0.10.x (the binding built on
+#: Debian's security-enabled Cyclone, README "Security of a HIL setup") has only ``uint8``, the
+#: same one unsigned byte on the wire.
+_BYTE: Any = getattr(types, 'byte', types.uint8)
+
 try:  # the binding's endianness enum (private module; only compared against)
     from cyclonedds.idl._support import Endianness
     _LITTLE: Any = Endianness.Little
@@ -175,7 +180,7 @@ class DiagnosticStatus(IdlStruct, typename='diagnostic_msgs.msg.dds_.DiagnosticS
     ERROR = 2
     STALE = 3
 
-    level: types.byte = 0
+    level: _BYTE = 0
     name: str = ''
     message: str = ''
     hardware_id: str = ''
