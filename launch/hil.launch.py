@@ -2,7 +2,7 @@
 
     ros2 launch panto_ros hil.launch.py can_interface:=socketcan can_channel:=can0 [record:=true]
         [duration:=10.0] [scenario:=operating] [case:=2] [compensation:=true]
-        [relax_watchdogs:=auto|true|false] [rt_priority:=30 cpus:=0,1]
+        [relax_watchdogs:=auto|true|false] [rt_priority:=30 cpus:=0,1] [secure:=KEYSTORE]
 
 With ``can_interface:=virtual`` (default) the bench emulator runs inside the bridge process on a
 python-can virtual channel (``emulator_delay`` [s] its transport delay), the same wiring as
@@ -14,6 +14,8 @@ gives an emulated bench on a shared host the slack of ``panto launch hil``
 :data:`~panto_ros.launcher.SIM_REALTIME_TIMEOUT_HIL_S`) and keeps config/bench.yaml's 10/20 ms
 for a real bench; ``true``/``false`` force it. ``realtime_timeout`` [s] (> 0) sets sim_node's
 watchdog explicitly. ``rt_priority``/``cpus``: the realtime deployment, as in sim.launch.py.
+``secure:=KEYSTORE`` (``panto security init``): every node, and ``ros2 bag record``, runs as its
+enclave ``/panto/<node>`` with DDS Security enforced (:func:`panto_ros.ros_launch.secure_args`).
 The launch ends when sim_node ends.
 """
 import argparse
@@ -21,14 +23,13 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
 from panto_ros.launcher import (EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
                                 require_cpus_for_loops)
-from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
+from panto_ros.ros_launch import panto_node, recorder, truthy
 
 
 def _nodes(context):
@@ -58,12 +59,13 @@ def _nodes(context):
         sim['realtime_timeout_s'] = SIM_REALTIME_TIMEOUT_HIL_S
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
-    return [
+    secure = arg('secure')
+    return ([recorder(arg('bag_path'), secure)] if truthy(arg('record')) else []) + [
         panto_node('catenary_node', [sim_params, dict(common, scenario=sim['scenario'])],
-                   realtime_env('catenary_node', rt, cpus)),
-        panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus)),
+                   realtime_env('catenary_node', rt, cpus), secure),
+        panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus), secure),
         panto_node('sim_node', [sim_params, dict(common, **sim)], realtime_env('sim_node', rt, cpus),
-                   on_exit=Shutdown(reason='sim_node ended')),
+                   secure, on_exit=Shutdown(reason='sim_node ended')),
     ]
 
 
@@ -72,9 +74,7 @@ def generate_launch_description():
         ('scenario', 'operating'), ('case', '2'), ('duration', '-1.0'), ('can_interface', 'virtual'),
         ('can_channel', 'can0'), ('emulator_delay', '0.0'), ('compensation', 'false'),
         ('relax_watchdogs', 'auto'), ('realtime_timeout', '0.0'), ('record', 'false'),
-        ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''))]
+        ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''), ('secure', ''))]
     return LaunchDescription(args + [
-        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
-                       condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),
     ])

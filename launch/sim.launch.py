@@ -3,7 +3,7 @@
     ros2 launch panto_ros sim.launch.py [scenario:=operating] [case:=2] [mode:=lockstep]
         [speed_kmh:=200.0] [duration:=5.0] [model:=simplified] [realtime_timeout:=0.1]
         [record:=true bag_path:=DIR]
-        [rt_priority:=30 cpus:=0]
+        [rt_priority:=30 cpus:=0] [secure:=KEYSTORE]
 
 The same graph as ``panto launch sim`` (which starts these processes without ROS 2).
 Parameters come from config/sim.yaml; every launch argument overrides it (the nodes get them
@@ -13,17 +13,18 @@ node-scoped, :func:`panto_ros.ros_launch.panto_node`). The launch ends when sim_
 recorder's subscription before its first step. ``realtime_timeout`` [s] (> 0): sim_node's
 damper-force watchdog (``panto launch --realtime-timeout``). ``rt_priority``/``cpus``: the realtime deployment
 of ``panto launch --rt-priority/--cpus``, with the same per-node priorities
-(:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off.
+(:func:`panto_ros.launcher.realtime_env`); 0 and '' leave it off. ``secure:=KEYSTORE``: DDS
+Security, each node as its enclave ``/panto/<node>`` (a sim keystore needs a ``/panto/damper_node``
+enclave: ``panto security enclave KEYSTORE /panto/damper_node``).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from panto_ros.launcher import realtime_env
-from panto_ros.ros_launch import bag_record_cmd, panto_node, truthy
+from panto_ros.ros_launch import panto_node, recorder, truthy
 
 
 def _nodes(context):
@@ -37,12 +38,14 @@ def _nodes(context):
            'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
-    return [
-        panto_node('catenary_node', [params, dict(common, **scen)], realtime_env('catenary_node', rt, cpus)),
+    secure = arg('secure')
+    return ([recorder(arg('bag_path'), secure)] if truthy(arg('record')) else []) + [
+        panto_node('catenary_node', [params, dict(common, **scen)], realtime_env('catenary_node', rt, cpus),
+                   secure),
         panto_node('damper_node', [params, dict(common, model=arg('model'))],
-                   realtime_env('damper_node', rt, cpus)),
+                   realtime_env('damper_node', rt, cpus), secure),
         panto_node('sim_node', [params, dict(common, **scen, **sim)], realtime_env('sim_node', rt, cpus),
-                   on_exit=Shutdown(reason='sim_node ended')),
+                   secure, on_exit=Shutdown(reason='sim_node ended')),
     ]
 
 
@@ -51,9 +54,7 @@ def generate_launch_description():
         ('scenario', 'operating'), ('case', '2'), ('mode', 'lockstep'), ('speed_kmh', '-1.0'),
         ('duration', '-1.0'), ('model', 'simplified'), ('realtime_timeout', '0.0'),
         ('record', 'false'), ('bag_path', 'panto_bag'),
-        ('rt_priority', '0'), ('cpus', ''))]
+        ('rt_priority', '0'), ('cpus', ''), ('secure', ''))]
     return LaunchDescription(args + [
-        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path')),
-                       condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),
     ])

@@ -19,17 +19,44 @@ from typing import Any
 BAG_TOPIC_REGEX = '^/clock$|^/panto/.*'
 
 
-def bag_record_cmd(bag_path: Any) -> list[Any]:
-    """``ros2 bag record`` of :data:`BAG_TOPIC_REGEX` into ``bag_path`` (MCAP, Jazzy's default)."""
-    return ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX]
+def bag_record_cmd(bag_path: Any, secure: str = '') -> list[Any]:
+    """``ros2 bag record`` of :data:`BAG_TOPIC_REGEX` into ``bag_path`` (MCAP, Jazzy's default);
+    with ``secure`` (a keystore) as the recorder's enclave (:func:`secure_args`)."""
+    cmd = ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX]
+    return cmd + (['--ros-args'] + secure_args(secure, 'recorder_node')[1] if secure else [])
 
 
-def panto_node(executable: str, parameters: list[Any], env: dict[str, str], **kwargs: Any) -> Any:
+def secure_args(keystore: str, name: str) -> tuple[dict[str, str], list[str]]:
+    """``secure:=KEYSTORE`` of the launch files: (environment, ROS arguments) of node ``name``.
+
+    Its enclave ``/panto/<name>`` must exist (:func:`panto_ros.security.check_enclave`); ``''``
+    gives nothing (security off).
+    """
+    if not keystore:
+        return {}, []
+    from panto_ros import security
+    enclave = security.node_enclave(name)
+    security.check_enclave(keystore, enclave)
+    return security.ros_security_env(keystore), ['--enclave', enclave]
+
+
+def panto_node(executable: str, parameters: list[Any], env: dict[str, str], secure: str = '',
+               **kwargs: Any) -> Any:
     """A ``launch_ros.actions.Node`` of this package named ``executable`` in namespace ``/``
-    (so its dict parameters are node-scoped and beat the packaged files, see the module doc)."""
+    (so its dict parameters are node-scoped and beat the packaged files, see the module doc);
+    ``secure``: a keystore, the node runs as its enclave (:func:`secure_args`)."""
     from launch_ros.actions import Node
+    sec_env, ros_arguments = secure_args(secure, executable)
     return Node(package='panto_ros', executable=executable, name=executable, namespace='/',
-                parameters=parameters, output='screen', additional_env=env, **kwargs)
+                parameters=parameters, output='screen', additional_env=dict(env, **sec_env),
+                ros_arguments=ros_arguments, **kwargs)
+
+
+def recorder(bag_path: str, secure: str = '') -> Any:
+    """``ros2 bag record`` as a launch action (``record:=true``), secured like the nodes."""
+    from launch.actions import ExecuteProcess
+    return ExecuteProcess(cmd=bag_record_cmd(bag_path, secure), output='screen',
+                          additional_env=secure_args(secure, 'recorder_node')[0])
 
 
 def truthy(text: str) -> bool:

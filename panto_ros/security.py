@@ -38,7 +38,9 @@ import argparse
 import datetime
 import os
 import pathlib
+import re
 import stat
+import tempfile
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 from xml.sax.saxutils import escape
@@ -49,7 +51,7 @@ __all__ = [
     'SecurityError', 'Role', 'ROLES', 'HIL_ENCLAVES', 'ENCLAVE_PREFIX', 'DOMAIN_RANGE',
     'create_keystore', 'create_enclave', 'governance_xml', 'permissions_xml', 'enclave_dir',
     'check_enclave', 'list_enclaves', 'node_enclave', 'ros_security_env', 'SECURITY_ENV',
-    'cyclone_security_xml', 'add_arguments', 'main',
+    'cyclone_security_xml', 'security_enabled', 'RejectionLog', 'add_arguments', 'main',
 ]
 
 _KS_PUBLIC, _KS_PRIVATE, _KS_ENCLAVES = 'public', 'private', 'enclaves'
@@ -414,6 +416,105 @@ def cyclone_security_xml(keystore: str | os.PathLike, enclave: str) -> str:
             f'<Permissions>{uri("permissions.p7s")}</Permissions></AccessControl>'
             '<Cryptographic>' + lib.format('crypto', 'crypto') + '</Cryptographic>'
             '</Security>')
+
+
+def security_enabled() -> bool:
+    """Is this process asked to run secured (``ROS_SECURITY_ENABLE=true``, as rcl reads it)?"""
+    return os.environ.get('ROS_SECURITY_ENABLE', '').strip().lower() == 'true'
+
+
+#: What Cyclone's discovery trace says when DDS Security refuses a remote entity (0.10.2).
+_REJECTIONS = (
+    (re.compile(r'Non secure remote (?:writer|reader) ([0-9a-f]+:[0-9a-f]+:[0-9a-f]+):'),
+     'unauthenticated participant'),
+    (re.compile(r'Could not get remote participant ([0-9a-f]+:[0-9a-f]+:[0-9a-f]+):\S+ '
+                r'permissions from plugin: (.{0,160})'), 'invalid permissions'),
+    (re.compile(r'remote participant ([0-9a-f]+:[0-9a-f]+:[0-9a-f]+):\S+ .*(?:not allowed|'
+                r'denied)'), 'refused'),
+    (re.compile(r'(?:remote|proxy) (?:writer|reader) ([0-9a-f]+:[0-9a-f]+:[0-9a-f]+):\S+ .*'
+                r'not allowed'), 'endpoint not allowed'),
+)
+
+
+class RejectionLog:
+    """The remote participants DDS Security refused, read from Cyclone's discovery trace.
+
+    The security plugins refuse silently (nothing reaches the node's API: an unauthenticated or
+    unpermitted writer is never matched), so a secured node that must *report* who tried -- the
+    bench bridge -- has Cyclone write its ``discovery`` trace to a file
+    (:data:`panto_ros.middleware.loopback.TRACE_ENV`, set by :meth:`for_this_process` before
+    the middleware starts) and reads the new lines of it in its status timer (:meth:`poll`).
+
+    Parameters
+    ----------
+    path : str
+        The trace file.
+    """
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._offset = 0
+        self._partial = b''
+        self.rejected: dict[str, str] = {}      # participant GUID prefix -> why
+        self.owned = False                      # a temporary file of ours: removed by close()
+
+    @classmethod
+    def for_this_process(cls, run_dir: str = '') -> 'RejectionLog | None':
+        """When security is enabled: trace into ``run_dir`` (or a temporary file) and read it.
+
+        Call before the node is created. Returns None when security is off.
+        """
+        if not security_enabled():
+            return None
+        from panto_ros.middleware import loopback
+        path = os.environ.get(loopback.TRACE_ENV, '')
+        if not path:
+            fd, path = tempfile.mkstemp(prefix='panto_dds_discovery_', suffix='.log',
+                                        dir=run_dir or None)
+            os.close(fd)
+            os.environ[loopback.TRACE_ENV] = path
+            log = cls(path)
+            log.owned = True
+            return log
+        return cls(path)
+
+    def close(self) -> None:
+        """Remove the trace file if :meth:`for_this_process` made it."""
+        if self.owned:
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+
+    def poll(self) -> list[tuple[str, str]]:
+        """Read what was appended since the last call; return the newly refused participants."""
+        try:
+            with open(self.path, 'rb') as fh:
+                fh.seek(self._offset)
+                chunk = fh.read(1 << 20)
+        except OSError:
+            return []
+        self._offset += len(chunk)
+        lines = (self._partial + chunk).split(b'\n')
+        self._partial = lines.pop()
+        new: list[tuple[str, str]] = []
+        for raw in lines:
+            line = raw.decode('utf-8', 'replace')
+            for pattern, why in _REJECTIONS:
+                m = pattern.search(line)
+                if m and m.group(1) not in self.rejected:
+                    detail = f'{why}: {m.group(2).strip()}' if m.lastindex and m.lastindex > 1 \
+                        else why
+                    self.rejected[m.group(1)] = detail
+                    new.append((m.group(1), detail))
+                    break
+        return new
+
+    def status(self) -> dict[str, object]:
+        """Keys ``security.rejected`` (count) and ``security.rejected_participants``."""
+        return {'security.enforced': True, 'security.rejected': len(self.rejected),
+                'security.rejected_participants': ','.join(
+                    f'{g} ({why})' for g, why in self.rejected.items())}
 
 
 # -- panto security ------------------------------------------------------------------------------

@@ -91,8 +91,10 @@ def test_pairing_rule() -> None:
 class Publisher:
     """A participant of its own publishing the damper kinematics x at ~200 Hz in a thread."""
 
-    def __init__(self, name: str, x: float) -> None:
-        self.node = create_node(name, args=[], install_signal_handlers=False)
+    def __init__(self, name: str, x: float, args: tuple[str, ...] = (),
+                 backend: str | None = None) -> None:
+        self.node = create_node(name, args=list(args), backend=backend,
+                                install_signal_handlers=False)
         self.pub = self.node.create_publisher(topics.DAMPER_KINEMATICS.type,
                                               topics.DAMPER_KINEMATICS.name,
                                               qos=topics.DAMPER_KINEMATICS.qos)
@@ -128,8 +130,9 @@ class Publisher:
 class Monitor:
     """Subscribes /panto/bench/status and /panto/bench/fault; keeps every status as a dict."""
 
-    def __init__(self) -> None:
-        self.node = create_node('bench_monitor', args=[], install_signal_handlers=False)
+    def __init__(self, args: tuple[str, ...] = (), backend: str | None = None) -> None:
+        self.node = create_node('bench_monitor', args=list(args), backend=backend,
+                                install_signal_handlers=False)
         self.status: list[dict[str, str]] = []
         self.faults: list[str] = []
         self.node.create_subscription(topics.BENCH_STATUS.type, topics.BENCH_STATUS.name,

@@ -19,6 +19,9 @@ Environment
 -----------
 PANTO_DDS_ALLOW_NETWORK
     ``1`` to keep the user's ``CYCLONEDDS_URI`` (network allowed).  Anything else: loopback.
+PANTO_DDS_DISCOVERY_TRACE
+    A file: Cyclone writes its ``discovery`` trace there (what DDS Security refused, which the
+    secured bridge reports: :class:`panto_ros.security.RejectionLog`). Unset: no trace.
 PANTO_DDS_MAX_PARTICIPANTS
     ``MaxAutoParticipantIndex`` (default 64).  Jazzy's LOCALHOST profile uses 32; this project
     doubles it because a HIL graph (sim, damper/bridge, catenary, emulator, recorder, ``ros2``
@@ -30,11 +33,12 @@ from __future__ import annotations
 import logging
 import os
 import xml.etree.ElementTree as ET
+from xml.sax.saxutils import escape
 
 from panto_ros.errors import MiddlewareError
 
 __all__ = [
-    'ALLOW_NETWORK_ENV', 'MAX_PARTICIPANTS_ENV', 'DEFAULT_MAX_PARTICIPANTS',
+    'ALLOW_NETWORK_ENV', 'MAX_PARTICIPANTS_ENV', 'DEFAULT_MAX_PARTICIPANTS', 'TRACE_ENV',
     'loopback_config_xml', 'is_loopback_config', 'network_allowed', 'apply_loopback_config',
     'ensure_loopback_before_participant',
 ]
@@ -45,6 +49,8 @@ _LOG = logging.getLogger(__name__)
 ALLOW_NETWORK_ENV = 'PANTO_DDS_ALLOW_NETWORK'
 #: Environment variable overriding MaxAutoParticipantIndex.
 MAX_PARTICIPANTS_ENV = 'PANTO_DDS_MAX_PARTICIPANTS'
+#: Environment variable naming a file for Cyclone's discovery trace (none when unset).
+TRACE_ENV = 'PANTO_DDS_DISCOVERY_TRACE'
 #: MaxAutoParticipantIndex (Jazzy's LOCALHOST profile: 32; see the module docstring).
 DEFAULT_MAX_PARTICIPANTS = 64
 #: Upper bound of MaxAutoParticipantIndex: Cyclone's port mapping allows 120 indices per domain.
@@ -53,7 +59,8 @@ _MAX_PARTICIPANTS_LIMIT = 120
 _NS = 'https://cdds.io/config'
 
 
-def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str:
+def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS,
+                        trace_file: str = '') -> str:
     """Return the loopback-only Cyclone DDS configuration.
 
     Parameters
@@ -61,6 +68,8 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str
     max_participants : int, optional
         ``MaxAutoParticipantIndex``: how many participants (processes) of one domain can run on
         this machine at once.
+    trace_file : str, optional
+        Cyclone's ``discovery`` trace goes to this file ('' = no trace).
 
     Returns
     -------
@@ -82,6 +91,8 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str
         '<Discovery><ParticipantIndex>auto</ParticipantIndex>'
         f'<MaxAutoParticipantIndex>{int(max_participants)}</MaxAutoParticipantIndex>'
         '<Peers><Peer address="127.0.0.1"/></Peers></Discovery>'
+        + (f'<Tracing><Category>discovery</Category><OutputFile>{escape(trace_file)}</OutputFile>'
+           '</Tracing>' if trace_file else '') +
         '</Domain></CycloneDDS>'
     )
 
@@ -189,7 +200,7 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
         return uri
     if max_participants is None:
         max_participants = _max_participants_from_env()
-    xml = loopback_config_xml(max_participants)
+    xml = loopback_config_xml(max_participants, os.environ.get(TRACE_ENV, ''))
     previous = os.environ.get('CYCLONEDDS_URI')
     if previous is not None and previous != xml:
         _LOG.info('replacing CYCLONEDDS_URI with the loopback-only configuration '

@@ -20,6 +20,10 @@ Safety on this path:
 * only one writer of the kinematics commands the bench (:mod:`panto_ros.bench.pairing`,
   ``pairing.*``): samples of any other are dropped and counted (status ``pairing.*``), a second
   writer latches ``rogue_kinematics_writer``;
+* secured (``ROS_SECURITY_ENABLE=true``, rclpy backend): whom DDS Security refused -- an
+  unauthenticated participant, one with invalid permissions -- is logged (WARN) and counted on the
+  status (``security.rejected``, ``security.rejected_participants``), read from Cyclone's
+  discovery trace (:class:`panto_ros.security.RejectionLog`); such writers never reach pairing;
 * a latched fault is held (SAFE_STOP commands) for ``fault_exit_s`` and the node then exits with
   code 3, its last log line naming the fault, so a launcher sees it (negative: stay up).
 
@@ -51,6 +55,7 @@ from panto_ros.bench.params import Spec, unflatten
 from panto_ros.errors import BenchOperationError, BenchTimeoutError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
 from panto_ros.nodes.common import diagnostic, header_ns, wrench_z
+from panto_ros.security import RejectionLog
 from panto_ros.sim.realtime import PeriodicLoop
 
 NODE_PARAMETERS = {
@@ -76,6 +81,8 @@ def declared_parameters() -> dict[str, Any]:
 
 
 def body(args: Sequence[str] | None) -> int:
+    # secured: Cyclone's discovery trace says whom DDS Security refused (reported on the status)
+    rejections = RejectionLog.for_this_process()
     node = create_node('damper_bridge_node', args=args, parameters=declared_parameters())
     emu = bridge = loop = None
     stop = threading.Event()
@@ -237,6 +244,10 @@ def body(args: Sequence[str] | None) -> int:
             flat_status.update({f'can.{k}': v for k, v in (st.get('can') or {}).items()})
             flat_status.update({f'fault.{k}': v for k, v in (st.get('fault_detail') or {}).items()})
             flat_status.update(pairing.status())
+            if rejections is not None:
+                for guid, why in rejections.poll():
+                    node.logger.warning(f'DDS Security refused participant {guid} ({why})')
+                flat_status.update(rejections.status())
             pubs[topics.BENCH_STATUS.name].publish(diagnostic(
                 node, now_ns, 'panto/bench', level, faults or st['state'], flat_status))
             Temp = node.msg_type(topics.BENCH_TEMPERATURE.type)
@@ -278,6 +289,8 @@ def body(args: Sequence[str] | None) -> int:
         if emu is not None:
             emu.close()
         node.shutdown()
+        if rejections is not None:
+            rejections.close()
     return exit_code[0]
 
 
