@@ -209,10 +209,11 @@ def secure_graph(procs: list[Proc], keystore: str) -> None:
     """
     from panto_ros.middleware.base import select_backend
     from panto_ros import security
-    if select_backend() != 'rclpy':
+    if select_backend() != 'rclpy' and not security.dds_binding_can_secure():
         raise ParameterError('--secure', keystore, 'DDS Security needs the rclpy backend (a sourced '
-                             'ROS 2 Jazzy with rmw_cyclonedds_cpp); the DDS backend has no security '
-                             'plugins (README "Security of a HIL setup")')
+                             'ROS 2 Jazzy with rmw_cyclonedds_cpp) or the cyclonedds 0.10.2 binding '
+                             'built on Debian\'s Cyclone DDS; the PyPI cyclonedds wheel has no '
+                             'security plugins (README "Security of a HIL setup")')
     for p in procs:
         enclave = security.node_enclave(p.name)
         security.check_enclave(keystore, enclave)

@@ -51,7 +51,8 @@ __all__ = [
     'SecurityError', 'Role', 'ROLES', 'HIL_ENCLAVES', 'ENCLAVE_PREFIX', 'DOMAIN_RANGE',
     'create_keystore', 'create_enclave', 'governance_xml', 'permissions_xml', 'enclave_dir',
     'check_enclave', 'list_enclaves', 'node_enclave', 'ros_security_env', 'SECURITY_ENV',
-    'cyclone_security_xml', 'security_enabled', 'RejectionLog', 'add_arguments', 'main',
+    'cyclone_security_xml', 'security_enabled', 'dds_binding_can_secure', 'RejectionLog',
+    'add_arguments', 'main',
 ]
 
 _KS_PUBLIC, _KS_PRIVATE, _KS_ENCLAVES = 'public', 'private', 'enclaves'
@@ -416,6 +417,18 @@ def cyclone_security_xml(keystore: str | os.PathLike, enclave: str) -> str:
             f'<Permissions>{uri("permissions.p7s")}</Permissions></AccessControl>'
             '<Cryptographic>' + lib.format('crypto', 'crypto') + '</Cryptographic>'
             '</Security>')
+
+
+def dds_binding_can_secure() -> bool:
+    """Can the DDS backend's Cyclone binding run a secured participant?
+
+    Not the PyPI wheel 0.11 and later (measured with 11.0.1: its C library refuses the
+    ``<Security>`` element, "unknown element"); the 0.10.x binding built on a Cyclone DDS with
+    the security plugins (Debian's ``libddsc0debian``) can. A 0.10.x binding without them fails
+    when the participant is created, with a clear error (:mod:`panto_ros.middleware.dds_backend`).
+    """
+    from panto_ros.middleware.dds_compat import binding_version
+    return (0, 0) < binding_version() < (0, 11)
 
 
 def security_enabled() -> bool:

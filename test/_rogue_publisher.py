@@ -2,7 +2,8 @@
 
     python3 test/_rogue_publisher.py SECONDS X [--ros-args --enclave NAME]
 
-Publishes x = X [m] at ~200 Hz for SECONDS through panto_ros's rclpy backend, in the domain and
+Publishes x = X [m] at ~200 Hz for SECONDS through panto_ros's middleware (``PANTO_BACKEND``:
+rclpy or dds), in the domain and
 security environment it was given (it imports no test helper, which would pick a domain of its
 own), and prints ``ROGUE sent N matched M`` -- or ``ROGUE WRITER REFUSED: ...`` and exits 4
 when its own middleware refuses the writer.
@@ -19,7 +20,7 @@ def main(argv: list[str]) -> int:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
     from panto_ros.middleware import create_node, topics
     from panto_ros.nodes.common import joint_state
-    node = create_node('rogue', args=argv[2:], backend='rclpy', install_signal_handlers=False)
+    node = create_node('rogue', args=argv[2:], install_signal_handlers=False)
     try:
         pub = node.create_publisher(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
                                     qos=topics.DAMPER_KINEMATICS.qos)

@@ -92,8 +92,9 @@ def secured_env(keystores):
             os.environ[k] = v
 
 
-def _rogue(tmp_path: Path, name: str, env_extra: dict[str, str], enclave: str = '') -> Proc:
-    env = ros_env('rclpy')
+def _rogue(tmp_path: Path, name: str, env_extra: dict[str, str], enclave: str = '',
+           env_of=None) -> Proc:
+    env = (env_of or (lambda: ros_env('rclpy')))()
     for k in ('ROS_SECURITY_ENABLE', 'ROS_SECURITY_STRATEGY', 'ROS_SECURITY_KEYSTORE'):
         env.pop(k, None)
     env.update(env_extra)
@@ -103,10 +104,16 @@ def _rogue(tmp_path: Path, name: str, env_extra: dict[str, str], enclave: str = 
 
 
 def test_secured_bench_moves_only_on_its_simulator(tmp_path, secured_env) -> None:
+    rogue_scenario(tmp_path, *secured_env, 'rclpy', lambda **extra: ros_env('rclpy', **extra))
+
+
+def rogue_scenario(tmp_path: Path, keystore: Path, attacker: Path, backend: str, env_of) -> None:
+    """The scenario of the module docstring on ``backend``; ``env_of(**extra)``: a child's
+    environment on that backend (the test process's nodes use ``backend`` too)."""
     from panto_ros import security
     from test_bench_node import BRIDGE_ARGS, Monitor, Publisher
-    keystore, attacker = secured_env
     sec_env = security.ros_security_env(keystore)
+    child = lambda: env_of()                 # noqa: E731
     # a test of access control, not of timing: the rogues' start-up and handshakes load the
     # one CPU this test shares, so the bench's watchdogs get 0.5 s (the rule stays: any latched
     # fault fails the test)
@@ -114,13 +121,13 @@ def test_secured_bench_moves_only_on_its_simulator(tmp_path, secured_env) -> Non
                          'emulator.watchdog.command_timeout_s', 'target_timeout_s')
              for a in ('-p', f'{k}:=0.5')]
     bridge = Proc([sys.executable, *BRIDGE_ARGS, *slack, '-p', 'fault_exit_s:=1.0', '--enclave',
-                   '/panto/damper_bridge_node'], ros_env('rclpy', **sec_env, PANTO_DDS_DISCOVERY_TRACE=str(
+                   '/panto/damper_bridge_node'], env_of(**sec_env, PANTO_DDS_DISCOVERY_TRACE=str(
                        tmp_path / 'bridge_discovery.log')), tmp_path, 'bridge')
     legit = mon = None
     outputs: dict[str, str] = {}
     try:
-        legit = Publisher('sim_node', 0.0, ('--ros-args', '--enclave', '/panto/sim_node'), 'rclpy')
-        mon = Monitor(('--ros-args', '--enclave', '/panto/sim_node'), 'rclpy')
+        legit = Publisher('sim_node', 0.0, ('--ros-args', '--enclave', '/panto/sim_node'), backend)
+        mon = Monitor(('--ros-args', '--enclave', '/panto/sim_node'), backend)
         legit.start()
         assert mon.wait(lambda: mon.last('state') == 'active', 60.0), (mon.status[-3:],
                                                                          bridge.output())
@@ -133,11 +140,11 @@ def test_secured_bench_moves_only_on_its_simulator(tmp_path, secured_env) -> Non
         rate_before = (int(mon.last('pairing.accepted')) - acc_before) / (time.monotonic()
                                                                           - t_before)
         rogues = {
-            'no_certificate': lambda: _rogue(tmp_path, 'no_certificate', {}),
+            'no_certificate': lambda: _rogue(tmp_path, 'no_certificate', {}, '', child),
             'no_write_permission': lambda: _rogue(tmp_path, 'no_write_permission', sec_env,
-                                                  '/panto/rogue'),
+                                                  '/panto/rogue', child),
             'forged_permissions': lambda: _rogue(tmp_path, 'forged_permissions', dict(
-                sec_env, ROS_SECURITY_KEYSTORE=str(attacker)), '/panto/rogue'),
+                sec_env, ROS_SECURITY_KEYSTORE=str(attacker)), '/panto/rogue', child),
         }
         t_rogue, acc_rogue = time.monotonic(), int(mon.last('pairing.accepted', '0'))
         codes = {}
@@ -154,7 +161,7 @@ def test_secured_bench_moves_only_on_its_simulator(tmp_path, secured_env) -> Non
         # control: the same rogue with the simulator's stolen key is authenticated and permitted
         # (proves the rogues ran on the bench's domain) -- and pairing still catches it
         n_insider = len(mon.status)
-        insider = _rogue(tmp_path, 'stolen_sim_key', sec_env, '/panto/sim_node')
+        insider = _rogue(tmp_path, 'stolen_sim_key', sec_env, '/panto/sim_node', child)
         codes['stolen_sim_key'] = insider.wait(60.0)
         outputs['stolen_sim_key'] = insider.output()
         mon.wait(lambda: any('rogue_kinematics_writer' in f for f in mon.faults), 10.0)

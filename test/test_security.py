@@ -165,15 +165,21 @@ def test_refusals_name_what_is_wrong(tmp_path: Path, keystore: Path) -> None:
 
 @pytest.mark.dds
 def test_dds_backend_refuses_to_run_secured(tmp_path: Path, keystore: Path) -> None:
-    """A node asked for security must never run unsecured; panto launch refuses up front."""
+    """A node asked for security must never run unsecured; panto launch refuses up front.
+
+    With the PyPI wheel (no security plugins); the 0.10.2 binding that can is test_security_dds.py's.
+    """
     pytest.importorskip('cyclonedds')
+    if security.dds_binding_can_secure():
+        pytest.skip('this cyclonedds binding can secure a participant (test_security_dds.py)')
     env = helpers.child_env(ROS_SECURITY_ENABLE='true', ROS_SECURITY_STRATEGY='Enforce',
                             ROS_SECURITY_KEYSTORE=str(keystore))
     r = subprocess.run([sys.executable, '-m', 'panto_ros.nodes.catenary_node', '--ros-args',
                         '--enclave', '/panto/catenary_node'], capture_output=True, text=True,
                        env=env, timeout=60)
     assert r.returncode == 1, r.stdout + r.stderr       # run_main: a middleware error
-    assert 'not available on the DDS backend' in r.stderr and 'rclpy' in r.stderr
+    assert 'cannot create the secured DDS participant' in r.stderr, r.stderr
+    assert 'not available in this Cyclone DDS binding' in r.stderr and 'rclpy' in r.stderr
     out = tmp_path / 'run'
     r = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--duration', '1',
                         '--out', str(out), '--secure', str(keystore), '--no-progress'],

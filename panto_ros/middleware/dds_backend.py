@@ -36,6 +36,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from panto_ros.errors import MiddlewareError
+from panto_ros.middleware import dds_compat as _compat
 from panto_ros.middleware import loopback
 from panto_ros.middleware.base import (
     MessageInfo, Node, NodeLogger, Publisher, QosProfile, Subscription, ThreadExecutor, Timer,
@@ -61,6 +62,8 @@ try:  # the raw (serialized) take of the binding; falls back to re-serializing
     from cyclonedds._clayer import ddspy_take as _ddspy_take
 except ImportError:  # pragma: no cover
     _ddspy_take = None
+#: ddspy_take(reader, mask, N) from binding 0.11 on; 0.10.x has ddspy_take(reader, N).
+_TAKE_HAS_MASK = _compat.binding_version() >= (0, 11)
 
 from panto_ros.middleware import msgs as _msgs
 
@@ -91,25 +94,36 @@ _LOG_LEVELS = {'debug': logging.DEBUG, 'info': logging.INFO, 'warn': logging.WAR
                'unset': logging.INFO}
 
 
-def refuse_security() -> None:
-    """Refuse to start when DDS Security is asked for (``ROS_SECURITY_ENABLE=true``).
+def security_config(ros_args: RosArgs) -> str:
+    """The ``<Security>`` element of this participant when ``ROS_SECURITY_ENABLE=true`` ('' else).
 
-    This backend cannot apply it: the PyPI ``cyclonedds`` wheel (11.x) ships no security
-    plugins, and the 0.10.2 binding built on Debian's security-enabled Cyclone lacks APIs this
-    backend uses (README, "Security of a HIL setup"). A node asked to be secured must never run
-    unsecured, so it stops with this error instead.
+    As rcl: ``ROS_SECURITY_KEYSTORE``, the enclave from ``--enclave`` (or
+    ``ROS_SECURITY_ENCLAVE_OVERRIDE``, default ``/``); always enforced (a missing enclave is an
+    error, never an unsecured start, whatever ``ROS_SECURITY_STRATEGY`` says).
 
     Raises
     ------
     MiddlewareError
-        ``ROS_SECURITY_ENABLE`` is ``true``.
+        No keystore, or the enclave is missing or unusable.
     """
-    if os.environ.get('ROS_SECURITY_ENABLE', '').strip().lower() == 'true':
-        raise MiddlewareError(
-            'ROS_SECURITY_ENABLE=true: DDS Security is not available on the DDS backend (the '
-            'PyPI cyclonedds wheel has no security plugins); run the secured graph on the rclpy '
-            'backend (a sourced ROS 2 Jazzy with rmw_cyclonedds_cpp on Cyclone DDS with its '
-            'security plugins), see README "Security of a HIL setup"')
+    from panto_ros import security
+    if not security.security_enabled():
+        return ''
+    keystore = os.environ.get('ROS_SECURITY_KEYSTORE', '')
+    enclave = os.environ.get('ROS_SECURITY_ENCLAVE_OVERRIDE', '') or ros_args.enclave or '/'
+    if not keystore:
+        raise MiddlewareError('ROS_SECURITY_ENABLE=true but ROS_SECURITY_KEYSTORE is not set')
+    try:
+        return security.cyclone_security_xml(keystore, enclave)
+    except security.SecurityError as err:
+        raise MiddlewareError(f'DDS Security: {err}') from None
+
+
+#: What a secured participant that cannot be created is told (the PyPI wheel: no plugins).
+NO_SECURITY_HINT = (
+    'DDS Security is not available in this Cyclone DDS binding (the PyPI cyclonedds wheel has no '
+    'security plugins): run the secured graph on the rclpy backend, or install the cyclonedds '
+    '0.10.2 binding built on Debian\'s libddsc0debian (README "Security of a HIL setup")')
 
 
 def ros_topic_to_dds(topic: str) -> str:
@@ -257,7 +271,7 @@ class _DdsPublisher(Publisher):
         writer = self._writer
         if writer is None:
             return 0
-        return int(writer.get_publication_matched_status().current_count)
+        return _compat.publication_matched_count(writer)
 
     def wait_for_acked(self, timeout_s: float) -> bool:
         return self._wait_for_acks(max(0, int(timeout_s * 1e9)))
@@ -299,23 +313,22 @@ class _DdsSubscription(Subscription):
         reader = self._reader
         if reader is None:
             return 0
-        return int(reader.get_subscription_matched_status().current_count)
+        return _compat.subscription_matched_count(reader)
 
     def publisher_ids(self) -> list[str] | None:
         reader = self._reader
         if reader is None:
             return []
-        return [self._writer_id(h) for h in reader.get_matched_publications()]
+        return [self._writer_id(h) for h in _compat.matched_publications(reader)]
 
     def _writer_id(self, handle: int) -> str:
         """GUID (32 hex digits) of the matched writer with instance handle ``handle``."""
         known = self._writer_ids.get(handle)
         if known is None and self._reader is not None:
             try:
-                data = self._reader.get_matched_publication_data(handle)
+                known = _compat.matched_publication_guid(self._reader, handle)
             except DDSException:
-                data = None
-            known = data.key.hex if data is not None else ''
+                known = ''
             if known:
                 self._writer_ids[handle] = known
         return known or ''
@@ -327,7 +340,8 @@ class _DdsSubscription(Subscription):
     def _take(self, received_ns: int, out: list) -> None:
         """Append (source_ts, received_ns, payload, self) for every valid available sample."""
         if self._raw and _ddspy_take is not None:
-            result = _ddspy_take(self._reader._ref, _ANY_STATE, _TAKE_BATCH)
+            result = (_ddspy_take(self._reader._ref, _ANY_STATE, _TAKE_BATCH) if _TAKE_HAS_MASK
+                      else _ddspy_take(self._reader._ref, _TAKE_BATCH))     # binding 0.10.x
             if isinstance(result, int):
                 raise MiddlewareError(f'take on {self.topic} failed (code {result})')
             for data, info in result:
@@ -459,15 +473,19 @@ class DdsNode(Node):
     def __init__(self, ros_args: RosArgs, parameters: Mapping[str, ParamValue]) -> None:
         super().__init__(ros_args, parameters)
         self._logger = _Logger(ros_args.node_name, ros_args.log_level)
-        refuse_security()
-        loopback.ensure_loopback_before_participant()
+        secured = security_config(ros_args)
+        loopback.ensure_loopback_before_participant(secured)
         try:
             self._participant = DomainParticipant(domain_id_from_env())
             self._waitset = WaitSet(self._participant)
             self._guard = GuardCondition(self._participant)
             self._waitset.attach(self._guard)
         except DDSException as err:
+            if secured:
+                raise MiddlewareError(f'cannot create the secured DDS participant ({err}): '
+                                      f'{NO_SECURITY_HINT}') from err
             raise MiddlewareError(f'cannot create the DDS participant: {err}') from err
+        self.secured = bool(secured)
         self._topics: dict[str, Topic] = {}
         self._publishers: list[_DdsPublisher] = []
         self._subscriptions: list[_DdsSubscription] = []   # served by spin()

@@ -60,7 +60,7 @@ _NS = 'https://cdds.io/config'
 
 
 def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS,
-                        trace_file: str = '') -> str:
+                        trace_file: str = '', security_xml: str = '') -> str:
     """Return the loopback-only Cyclone DDS configuration.
 
     Parameters
@@ -70,6 +70,8 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS,
         this machine at once.
     trace_file : str, optional
         Cyclone's ``discovery`` trace goes to this file ('' = no trace).
+    security_xml : str, optional
+        A ``<Security>`` element (:func:`panto_ros.security.cyclone_security_xml`) or ''.
 
     Returns
     -------
@@ -92,7 +94,7 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS,
         f'<MaxAutoParticipantIndex>{int(max_participants)}</MaxAutoParticipantIndex>'
         '<Peers><Peer address="127.0.0.1"/></Peers></Discovery>'
         + (f'<Tracing><Category>discovery</Category><OutputFile>{escape(trace_file)}</OutputFile>'
-           '</Tracing>' if trace_file else '') +
+           '</Tracing>' if trace_file else '') + security_xml +
         '</Domain></CycloneDDS>'
     )
 
@@ -173,7 +175,8 @@ def _max_participants_from_env() -> int:
     return value
 
 
-def apply_loopback_config(max_participants: int | None = None) -> str | None:
+def apply_loopback_config(max_participants: int | None = None,
+                          security_xml: str = '') -> str | None:
     """Put the loopback-only configuration into ``CYCLONEDDS_URI`` (unless network is allowed).
 
     Call this before the first ``DomainParticipant`` of the process is created; Cyclone reads
@@ -200,7 +203,7 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
         return uri
     if max_participants is None:
         max_participants = _max_participants_from_env()
-    xml = loopback_config_xml(max_participants, os.environ.get(TRACE_ENV, ''))
+    xml = loopback_config_xml(max_participants, os.environ.get(TRACE_ENV, ''), security_xml)
     previous = os.environ.get('CYCLONEDDS_URI')
     if previous is not None and previous != xml:
         _LOG.info('replacing CYCLONEDDS_URI with the loopback-only configuration '
@@ -209,8 +212,9 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
     return xml
 
 
-def ensure_loopback_before_participant() -> None:
-    """Apply the configuration and refuse to continue if it is not loopback-only.
+def ensure_loopback_before_participant(security_xml: str = '') -> None:
+    """Apply the configuration (with ``security_xml``, see :func:`loopback_config_xml`) and
+    refuse to continue if it is not loopback-only.
 
     Raises
     ------
@@ -218,6 +222,6 @@ def ensure_loopback_before_participant() -> None:
         ``CYCLONEDDS_URI`` is not a loopback-only configuration and the user did not allow the
         network.
     """
-    uri = apply_loopback_config()
+    uri = apply_loopback_config(security_xml=security_xml)
     if not network_allowed() and not is_loopback_config(uri):
         raise MiddlewareError(f'CYCLONEDDS_URI is not loopback-only: {uri!r}')

@@ -88,6 +88,8 @@ class RosArgs:
         the program name).
     ros_args : list of str
         The ROS arguments as given (for handing to rclpy).
+    enclave : str
+        ``--enclave`` / ``-e`` (DDS Security), '' if not given.
     """
 
     node_name: str
@@ -97,6 +99,7 @@ class RosArgs:
     log_level: str | None = None
     unparsed: list[str] = field(default_factory=list)
     ros_args: list[str] = field(default_factory=list)
+    enclave: str = ''
 
     @property
     def fully_qualified_name(self) -> str:
@@ -184,6 +187,8 @@ def parse_ros_args(args: Sequence[str] | None, node_name: str) -> RosArgs:
                     result.namespace = target if target.startswith('/') else f'/{target}'
                 else:
                     result.remaps[source] = target
+            elif token in ('-e', '--enclave'):
+                result.enclave = value
             elif token == '--log-level':
                 level = value.split(':=', 1)[-1].lower()
                 if level not in _LOG_LEVELS:
