@@ -545,8 +545,9 @@ class DdsNode(Node):
             release = version('cyclonedds')
         except Exception:  # noqa: BLE001 - only for the log line
             release = '?'
+        secured = ', DDS Security enforced' if getattr(self, 'secured', False) else ''
         return (f'Eclipse Cyclone DDS {release} (cyclonedds-python, ROS 2 wire conventions; '
-                f'no parameter services), domain {domain_id_from_env()}')
+                f'no parameter services), domain {domain_id_from_env()}{secured}')
 
     # -- endpoints -------------------------------------------------------------------------------
     def msg_type(self, ros_type: str) -> type:
