@@ -19,6 +19,9 @@ Environment
 -----------
 PANTO_DDS_ALLOW_NETWORK
     ``1`` to keep the user's ``CYCLONEDDS_URI`` (network allowed).  Anything else: loopback.
+PANTO_DDS_DISCOVERY_TRACE
+    A file: Cyclone writes its ``discovery`` trace there (what DDS Security refused, which the
+    secured bridge reports: :class:`panto_ros.security.RejectionLog`). Unset: no trace.
 PANTO_DDS_MAX_PARTICIPANTS
     ``MaxAutoParticipantIndex`` (default 64).  Jazzy's LOCALHOST profile uses 32; this project
     doubles it because a HIL graph (sim, damper/bridge, catenary, emulator, recorder, ``ros2``
@@ -30,11 +33,12 @@ from __future__ import annotations
 import logging
 import os
 import xml.etree.ElementTree as ET
+from xml.sax.saxutils import escape
 
 from panto_ros.errors import MiddlewareError
 
 __all__ = [
-    'ALLOW_NETWORK_ENV', 'MAX_PARTICIPANTS_ENV', 'DEFAULT_MAX_PARTICIPANTS',
+    'ALLOW_NETWORK_ENV', 'MAX_PARTICIPANTS_ENV', 'DEFAULT_MAX_PARTICIPANTS', 'TRACE_ENV',
     'loopback_config_xml', 'is_loopback_config', 'network_allowed', 'apply_loopback_config',
     'ensure_loopback_before_participant',
 ]
@@ -45,6 +49,8 @@ _LOG = logging.getLogger(__name__)
 ALLOW_NETWORK_ENV = 'PANTO_DDS_ALLOW_NETWORK'
 #: Environment variable overriding MaxAutoParticipantIndex.
 MAX_PARTICIPANTS_ENV = 'PANTO_DDS_MAX_PARTICIPANTS'
+#: Environment variable naming a file for Cyclone's discovery trace (none when unset).
+TRACE_ENV = 'PANTO_DDS_DISCOVERY_TRACE'
 #: MaxAutoParticipantIndex (Jazzy's LOCALHOST profile: 32; see the module docstring).
 DEFAULT_MAX_PARTICIPANTS = 64
 #: Upper bound of MaxAutoParticipantIndex: Cyclone's port mapping allows 120 indices per domain.
@@ -53,7 +59,8 @@ _MAX_PARTICIPANTS_LIMIT = 120
 _NS = 'https://cdds.io/config'
 
 
-def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str:
+def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS,
+                        trace_file: str = '', security_xml: str = '') -> str:
     """Return the loopback-only Cyclone DDS configuration.
 
     Parameters
@@ -61,6 +68,10 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str
     max_participants : int, optional
         ``MaxAutoParticipantIndex``: how many participants (processes) of one domain can run on
         this machine at once.
+    trace_file : str, optional
+        Cyclone's ``discovery`` trace goes to this file ('' = no trace).
+    security_xml : str, optional
+        A ``<Security>`` element (:func:`panto_ros.security.cyclone_security_xml`) or ''.
 
     Returns
     -------
@@ -82,6 +93,8 @@ def loopback_config_xml(max_participants: int = DEFAULT_MAX_PARTICIPANTS) -> str
         '<Discovery><ParticipantIndex>auto</ParticipantIndex>'
         f'<MaxAutoParticipantIndex>{int(max_participants)}</MaxAutoParticipantIndex>'
         '<Peers><Peer address="127.0.0.1"/></Peers></Discovery>'
+        + (f'<Tracing><Category>discovery</Category><OutputFile>{escape(trace_file)}</OutputFile>'
+           '</Tracing>' if trace_file else '') + security_xml +
         '</Domain></CycloneDDS>'
     )
 
@@ -162,7 +175,8 @@ def _max_participants_from_env() -> int:
     return value
 
 
-def apply_loopback_config(max_participants: int | None = None) -> str | None:
+def apply_loopback_config(max_participants: int | None = None,
+                          security_xml: str = '') -> str | None:
     """Put the loopback-only configuration into ``CYCLONEDDS_URI`` (unless network is allowed).
 
     Call this before the first ``DomainParticipant`` of the process is created; Cyclone reads
@@ -189,7 +203,7 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
         return uri
     if max_participants is None:
         max_participants = _max_participants_from_env()
-    xml = loopback_config_xml(max_participants)
+    xml = loopback_config_xml(max_participants, os.environ.get(TRACE_ENV, ''), security_xml)
     previous = os.environ.get('CYCLONEDDS_URI')
     if previous is not None and previous != xml:
         _LOG.info('replacing CYCLONEDDS_URI with the loopback-only configuration '
@@ -198,8 +212,9 @@ def apply_loopback_config(max_participants: int | None = None) -> str | None:
     return xml
 
 
-def ensure_loopback_before_participant() -> None:
-    """Apply the configuration and refuse to continue if it is not loopback-only.
+def ensure_loopback_before_participant(security_xml: str = '') -> None:
+    """Apply the configuration (with ``security_xml``, see :func:`loopback_config_xml`) and
+    refuse to continue if it is not loopback-only.
 
     Raises
     ------
@@ -207,6 +222,6 @@ def ensure_loopback_before_participant() -> None:
         ``CYCLONEDDS_URI`` is not a loopback-only configuration and the user did not allow the
         network.
     """
-    uri = apply_loopback_config()
+    uri = apply_loopback_config(security_xml=security_xml)
     if not network_allowed() and not is_loopback_config(uri):
         raise MiddlewareError(f'CYCLONEDDS_URI is not loopback-only: {uri!r}')
