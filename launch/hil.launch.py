@@ -3,7 +3,7 @@
     ros2 launch panto_ros hil.launch.py can_interface:=socketcan can_channel:=can0 [record:=true]
         [duration:=10.0] [scenario:=operating] [case:=2] [compensation:=true]
         [relax_watchdogs:=auto|true|false] [watchdog_s:=S] [realtime_timeout:=S] [view:=true]
-        [rt_priority:=30 cpus:=0,1]
+        [rt_priority:=30 cpus:=0,1] [secure:=KEYSTORE]
 
 With ``can_interface:=virtual`` (default) the bench emulator runs inside the bridge process on a
 python-can virtual channel (``emulator_delay`` [s] its transport delay), the same wiring as
@@ -18,9 +18,11 @@ watchdog explicitly; ``watchdog_s`` [s] (> 0, at most 1) every time watchdog of 
 (:data:`~panto_ros.launcher.BENCH_WATCHDOG_KEYS`: the bridge's feedback, cycle and heartbeat
 watchdogs, its target timeout, the emulator's command timeout) -- for a slow or shared host, where
 a 1 kHz emulated bench sharing one CPU with sim_node saw 50 ms cycle gaps and 0.5 s without a
-heartbeat. ``rt_priority``/``cpus``:
-the realtime deployment, as in sim.launch.py. ``view:=true`` (``view_port``, default 8765) also
-runs the live viewer, as in sim.launch.py. The launch ends when sim_node ends; SIGTERM to
+heartbeat. ``rt_priority``/``cpus``: the realtime deployment, as in sim.launch.py.
+``view:=true`` (``view_port``, default 8765) also runs the live viewer, as in sim.launch.py.
+``secure:=KEYSTORE`` (``panto security init``): every node, ``ros2 bag record`` and the viewer
+run as their enclaves ``/panto/<node>`` with DDS Security enforced
+(:func:`panto_ros.ros_launch.secure_args`). The launch ends when sim_node ends; SIGTERM to
 ``ros2 launch`` stops it as Ctrl-C does (:func:`panto_ros.ros_launch.sigterm_as_shutdown`).
 """
 import argparse
@@ -28,15 +30,13 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from panto_ros.bench.launch import hil_processes
 from panto_ros.errors import ParameterError
-from panto_ros.launcher import (BENCH_WATCHDOG_KEYS, EMULATED_HIL_WATCHDOGS, SIM_REALTIME_TIMEOUT_HIL_S, realtime_env,
-                                require_cpus_for_loops)
-from panto_ros.ros_launch import (BAG_QOS_FILE, bag_record_cmd, panto_node, sigterm_as_shutdown,
-                                   truthy, view_process)
+from panto_ros.launcher import (BENCH_WATCHDOG_KEYS, EMULATED_HIL_WATCHDOGS,
+                                SIM_REALTIME_TIMEOUT_HIL_S, realtime_env, require_cpus_for_loops)
+from panto_ros.ros_launch import panto_node, recorder, sigterm_as_shutdown, truthy, view_process
 
 
 def _nodes(context):
@@ -68,13 +68,14 @@ def _nodes(context):
         bridge.update(dict.fromkeys(BENCH_WATCHDOG_KEYS, float(arg('watchdog_s'))))
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
-    view = [view_process(int(arg('view_port')), rt, cpus)] if truthy(arg('view')) else []
-    return view + [
+    secure = arg('secure')
+    view = [view_process(int(arg('view_port')), rt, cpus, secure)] if truthy(arg('view')) else []
+    return ([recorder(arg('bag_path'), secure)] if truthy(arg('record')) else []) + view + [
         panto_node('catenary_node', [sim_params, dict(common, scenario=sim['scenario'])],
-                   realtime_env('catenary_node', rt, cpus)),
-        panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus)),
+                   realtime_env('catenary_node', rt, cpus), secure),
+        panto_node(name, [bench_params, bridge], realtime_env(name, rt, cpus), secure),
         panto_node('sim_node', [sim_params, dict(common, **sim)], realtime_env('sim_node', rt, cpus),
-                   on_exit=Shutdown(reason='sim_node ended')),
+                   secure, on_exit=Shutdown(reason='sim_node ended')),
     ]
 
 
@@ -84,11 +85,8 @@ def generate_launch_description():
         ('can_channel', 'can0'), ('emulator_delay', '0.0'), ('compensation', 'false'),
         ('relax_watchdogs', 'auto'), ('watchdog_s', '0.0'), ('realtime_timeout', '0.0'),
         ('record', 'false'), ('bag_path', 'panto_hil_bag'), ('rt_priority', '0'), ('cpus', ''),
-        ('view', 'false'), ('view_port', '8765'))]
+        ('secure', ''), ('view', 'false'), ('view_port', '8765'))]
     return LaunchDescription(args + [
         sigterm_as_shutdown(),
-        ExecuteProcess(cmd=bag_record_cmd(LaunchConfiguration('bag_path'), os.path.join(
-                           get_package_share_directory('panto_ros'), BAG_QOS_FILE)),
-                       condition=IfCondition(LaunchConfiguration('record')), output='screen'),
         OpaqueFunction(function=_nodes),
     ])

@@ -44,19 +44,51 @@ def bag_qos_overrides() -> dict[str, dict[str, str]]:
     return out
 
 
-def bag_record_cmd(bag_path: Any, qos_file: Any) -> list[Any]:
+def bag_record_cmd(bag_path: Any, qos_file: Any, secure: str = '') -> list[Any]:
     """``ros2 bag record`` of :data:`BAG_TOPIC_REGEX` into ``bag_path`` (MCAP, Jazzy's default)
-    with the subscription QoS of ``qos_file`` (:func:`bag_qos_overrides`)."""
-    return ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX,
-            '--qos-profile-overrides-path', qos_file]
+    with the subscription QoS of ``qos_file`` (:func:`bag_qos_overrides`); with ``secure`` (a
+    keystore) as the recorder's enclave (:func:`secure_args`)."""
+    cmd = ['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_path, '--regex', BAG_TOPIC_REGEX,
+           '--qos-profile-overrides-path', qos_file]
+    return cmd + (['--ros-args'] + secure_args(secure, 'recorder_node')[1] if secure else [])
 
 
-def panto_node(executable: str, parameters: list[Any], env: dict[str, str], **kwargs: Any) -> Any:
+def secure_args(keystore: str, name: str) -> tuple[dict[str, str], list[str]]:
+    """``secure:=KEYSTORE`` of the launch files: (environment, ROS arguments) of node ``name``.
+
+    Its enclave ``/panto/<name>`` must exist (:func:`panto_ros.security.check_enclave`); ``''``
+    gives nothing (security off).
+    """
+    if not keystore:
+        return {}, []
+    from panto_ros import security
+    enclave = security.node_enclave(name)
+    security.check_enclave(keystore, enclave)
+    return security.ros_security_env(keystore), ['--enclave', enclave]
+
+
+def panto_node(executable: str, parameters: list[Any], env: dict[str, str], secure: str = '',
+               **kwargs: Any) -> Any:
     """A ``launch_ros.actions.Node`` of this package named ``executable`` in namespace ``/``
-    (so its dict parameters are node-scoped and beat the packaged files, see the module doc)."""
+    (so its dict parameters are node-scoped and beat the packaged files, see the module doc);
+    ``secure``: a keystore, the node runs as its enclave (:func:`secure_args`)."""
     from launch_ros.actions import Node
+    sec_env, ros_arguments = secure_args(secure, executable)
     return Node(package='panto_ros', executable=executable, name=executable, namespace='/',
-                parameters=parameters, output='screen', additional_env=env, **kwargs)
+                parameters=parameters, output='screen', additional_env=dict(env, **sec_env),
+                ros_arguments=ros_arguments, **kwargs)
+
+
+def recorder(bag_path: str, secure: str = '') -> Any:
+    """``ros2 bag record`` as a launch action (``record:=true``) with the packaged QoS file
+    (:data:`BAG_QOS_FILE`), secured like the nodes."""
+    import os
+
+    from ament_index_python.packages import get_package_share_directory
+    from launch.actions import ExecuteProcess
+    qos_file = os.path.join(get_package_share_directory('panto_ros'), BAG_QOS_FILE)
+    return ExecuteProcess(cmd=bag_record_cmd(bag_path, qos_file, secure), output='screen',
+                          additional_env=secure_args(secure, 'recorder_node')[0])
 
 
 def sigterm_as_shutdown() -> Any:
@@ -102,15 +134,21 @@ def sigterm_as_shutdown() -> Any:
     return OpaqueFunction(function=install)
 
 
-def view_process(port: int, rt_priority: int, cpus: str) -> Any:
+def view_process(port: int, rt_priority: int, cpus: str, secure: str = '') -> Any:
     """``view:=true``: the live viewer (``panto view``, :mod:`panto_ros.view`) as a launch
     process, as ``panto launch --view`` starts it (its own process, normal scheduling, pinned
-    off the loops' CPUs ``cpus``); it ends with the launch."""
+    off the loops' CPUs ``cpus``); it ends with the launch. ``secure``: as ``panto launch
+    --secure`` runs it, as its enclave through rcl's override variable."""
     from launch.actions import ExecuteProcess
 
     from panto_ros.launcher import view_command, view_env
+    env = view_env(rt_priority, cpus)
+    if secure:
+        from panto_ros import security
+        env.update(secure_args(secure, 'view')[0])
+        env['ROS_SECURITY_ENCLAVE_OVERRIDE'] = security.node_enclave('view')
     return ExecuteProcess(cmd=view_command(port), name='panto_view', output='screen',
-                          additional_env=view_env(rt_priority, cpus))
+                          additional_env=env)
 
 
 def truthy(text: str) -> bool:

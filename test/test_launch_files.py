@@ -159,8 +159,7 @@ def test_packaged_bag_qos_file_is_the_topic_tables_keep_all_profile() -> None:
 
 @pytest.mark.parametrize('path', ['sim.launch.py', 'hil.launch.py'])
 def test_record_runs_ros2_bag_record_with_one_regex_and_the_qos_file(monkeypatch, path) -> None:
-    _stand_in(monkeypatch)
-    entities = runpy.run_path(os.path.join(ROOT, 'launch', path))['generate_launch_description']()
+    entities = _nodes(monkeypatch, path, record='true', bag_path='b1')
     (rec,) = [e for e in entities if type(e).__name__ == 'ExecuteProcess']
     cmd = rec.kwargs['cmd']
     assert cmd[:3] == ['ros2', 'bag', 'record'] and '--regex' in cmd

@@ -39,9 +39,10 @@ import time
 from typing import Any, Callable, Sequence
 
 from panto_ros.errors import ModelError, ParameterError
-from panto_ros.middleware import create_node, run_main, set_stamp, topics
-from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, joint_state, model_params,
-                                    speed_or_none, stamp_ns, wrench_z)
+from panto_ros.middleware import create_node, run_main, topics
+from panto_ros.middleware.cdr import ClockEncoder, JointStateEncoder, WrenchStampedEncoder
+from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, model_params,
+                                    speed_or_none, stamp_ns)
 from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
 from panto_ros.sim.scenarios import build
@@ -116,12 +117,16 @@ def _run(node: Any) -> int:
         raise ParameterError('method', node.get_parameter('method'), str(err)) from None
     n_steps = int(round(setup.duration / h))
 
-    T = {k: node.msg_type(t.type) for k, t in (('js', topics.FRAMEWORK_STATE), ('w', topics.CONTACT_FORCE),
-                                                 ('clock', topics.CLOCK))}
     pubs = {t.name: node.create_publisher(t.type, t.name, qos=t.qos) for t in (
         topics.DAMPER_KINEMATICS, topics.FRAMEWORK_STATE, topics.HEAD_STATE, topics.CONTACT_FORCE,
         topics.SIM_STATUS, topics.SIM_TIMING, topics.CLOCK)}
     publish_clock = bool(node.get_parameter('publish_clock'))
+    # the 1 kHz messages as fixed-layout CDR (middleware/cdr.py): one struct.pack each instead of
+    # building a message object (44 us of CPU a publish on rclpy, measured; ~8 us as bytes)
+    enc = {'kinematics': JointStateEncoder(['s', 'x'], 2, 2),
+           'framework': JointStateEncoder(['alpha', 'y_e'], 2, 2, 2),
+           'head': JointStateEncoder(['y_h'], 1, 1, 1),
+           'contact': WrenchStampedEncoder('collector'), 'clock': ClockEncoder()}
 
     forces: dict[int, float] = {}
     stiffness: dict[int, float] = {}
@@ -172,9 +177,7 @@ def _run(node: Any) -> int:
 
     def publish_clock_at(t_ns: int) -> None:
         if publish_clock:
-            c = T['clock']()
-            set_stamp(c.clock, t_ns)
-            pubs[topics.CLOCK.name].publish(c)
+            pubs[topics.CLOCK.name].publish_cdr(enc['clock'].encode(t_ns))
 
     def publish_request(t: float, frozen: bool = False, clock: bool = True) -> int:
         """Damper kinematics for sim time t (the damper's input for the next step), then the
@@ -183,14 +186,14 @@ def _run(node: Any) -> int:
         s, s_dot, x, x_dot = stepper.damper_kinematics()
         if frozen:
             s_dot = x_dot = 0.0
-        msg = joint_state(T['js'], t_ns, ['s', 'x'], [s, x], [s_dot, x_dot])
+        data = enc['kinematics'].encode(t_ns, (s, x), (s_dot, x_dot))
         with lock:
             latest['request_ns'] = t_ns
             sent_wall[t_ns] = time.perf_counter()
             if len(sent_wall) > 4096:
                 for key in sorted(sent_wall)[:2048]:
                     del sent_wall[key]
-        pubs[topics.DAMPER_KINEMATICS.name].publish(msg)
+        pubs[topics.DAMPER_KINEMATICS.name].publish_cdr(data)
         if clock:
             publish_clock_at(t_ns)
         return t_ns
@@ -202,10 +205,10 @@ def _run(node: Any) -> int:
     def publish_outputs(row: tuple) -> None:
         (t, alpha, w, a, y_e, v_e, a_e, y_h, v_h, a_h, F_c, F_d, k_c, s, s_dot) = row
         t_ns = stamp_ns(t)
-        pubs[topics.FRAMEWORK_STATE.name].publish(
-            joint_state(T['js'], t_ns, ['alpha', 'y_e'], [alpha, y_e], [w, v_e], [a, a_e]))
-        pubs[topics.HEAD_STATE.name].publish(joint_state(T['js'], t_ns, ['y_h'], [y_h], [v_h], [a_h]))
-        pubs[topics.CONTACT_FORCE.name].publish(wrench_z(T['w'], t_ns, F_c, frame_id='collector'))
+        pubs[topics.FRAMEWORK_STATE.name].publish_cdr(
+            enc['framework'].encode(t_ns, (alpha, y_e), (w, v_e), (a, a_e)))
+        pubs[topics.HEAD_STATE.name].publish_cdr(enc['head'].encode(t_ns, (y_h,), (v_h,), (a_h,)))
+        pubs[topics.CONTACT_FORCE.name].publish_cdr(enc['contact'].encode(t_ns, F_c))
 
     def publish_status() -> None:
         level = 2 if status['state'] == SimState.SAFE else 0
@@ -408,14 +411,25 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             due.append(publish_timing)
         return True
 
+    due_cost = [0.0]        # running estimate of the slack work's duration [s] (EWMA, <= h/2)
+
     def run_due() -> None:
+        t0 = time.perf_counter()
         for job in due:
             job()
         due.clear()
+        due_cost[0] = min(0.5 * h, 0.8 * due_cost[0] + 0.2 * (time.perf_counter() - t0))
 
     def idle(timeout_s: float) -> None:
-        inputs.spin_once(timeout_s)
-        if due and (timeout_s == 0.0 or answered()):
+        # With work due, wait for the answer only until the work still fits before the spin
+        # window: run at the start of the spin (the old rule), 4-5 publishes on rclpy (~0.2 ms)
+        # pushed the next tick late (measured with sim_node alone on a CPU: period error p99
+        # 0.64 ms).
+        wait = max(0.0, timeout_s - due_cost[0]) if due else timeout_s
+        t0 = time.perf_counter()
+        inputs.spin_once(wait)
+        if due and (timeout_s == 0.0 or answered()
+                    or (wait < timeout_s and time.perf_counter() - t0 >= wait)):
             run_due()
 
     loop = PeriodicLoop(h, tick, idle=idle, spin_s=float(node.get_parameter('spin_s')))
