@@ -1,15 +1,24 @@
 """Accuracy of ``panto diagnose --level pantograph`` on data from the independent simulator.
 
-24 run sets from ``test/_indep_pantograph.py`` (imports nothing from panto_ros): 4 clean on the
-model line, 4 per effect (actuator_lag, aero_uplift, hinge_friction at 0.6-2x their typical
-size), 4 with a baseline mismatch (uplift level, damper C0 / F_const), 4 on lines unlike
-Eq. 23 (softer and more varied, 50 m spans; stiffer and more uniform; stiffer at 65 m).
-Noise 1-2x the default sensor noise; seeds fixed per set.
+26 run sets from ``test/_indep_pantograph.py`` (imports nothing from panto_ros), each a 6 s
+raising, operating at 200 and 120 km/h for 5 s and a 4 s lowering:
 
-Prints progress lines, then ONE JSON line: detection per effect ("named right": the effect is
-among ``causes`` and no other effect is), false alarms (an effect named in an effect-free set),
+* 2 clean on the model line;
+* 12 with one effect (actuator_lag, aero_uplift, hinge_friction, each at 0.6, 1, 1.5, 2x its
+  typical size);
+* 6 effect-free with what the generator's defaults never vary: uplift level (F_u 80, 62 N),
+  damper case values (C0 x1.3, F_const x0.8, C0 x0.75 with F_const x1.25) and both at once;
+* 4 on lines unlike Eq. 23 (softer and more varied with 50 m spans and 5 bays, twice; stiffer
+  and more uniform; stiffer at 65 m);
+* 2 with two effects at once (actuator_lag + aero_uplift, aero_uplift + hinge_friction).
+
+Noise 1-2x the default sensor noise; seeds fixed per set (``--seed`` shifts them all).
+
+Prints progress lines, then ONE JSON line: detection per effect ("named right": exactly the
+set's effects among ``causes``), false alarms (an effect named in an effect-free set),
 catenary-differs detection on the other lines and false catenary-differs on the model line,
-``unexplained`` share, seconds per set (goal <= 30 s).
+share of fitted sizes within 25 % of the truth (every parameter of every named true effect),
+``unexplained`` share, seconds per set (wall and CPU of the diagnosis; goal <= 30 s).
 
 ``python benchmarks/diagnose_accuracy_pantograph.py [--jobs N] [--only K,K,...] [--seed S]``
 """
@@ -28,24 +37,31 @@ sys.path.insert(0, os.path.join(HERE, '..', 'test'))
 sys.path.insert(0, os.path.join(HERE, '..'))
 
 EFFECTS = ('actuator_lag', 'aero_uplift', 'hinge_friction')
+TRUTH_KEYS = {'tau': 'actuator.tau', 'dead_time': 'actuator.dead_time',
+              'aero_c2': 'actuator.aero_c2', 'hinge_friction': 'actuator.hinge_friction'}
 
 
 def sets(seed: int) -> list[dict]:
-    """The 24 sets: kind, effect, scale, line, mismatch, noise, seed."""
+    """The 26 sets: kind, effect, scale, line, mismatch, noise, seed."""
     out = []
-    for i in range(4):
+    for i in range(2):
         out.append({'kind': 'clean', 'effect': None, 'scale': 1.0, 'line': 'model', 'mis': {},
                     'noise': 1.0 + (i % 2)})
     for eff in EFFECTS:
         for i, sc in enumerate((0.6, 1.0, 1.5, 2.0)):
             out.append({'kind': 'effect', 'effect': eff, 'scale': sc, 'line': 'model',
                         'mis': {}, 'noise': 1.0 + (i % 2)})
-    for mis in ({'F_u': 80.0}, {'F_u': 62.0}, {'C0_factor': 1.3}, {'F_const_factor': 0.8}):
+    for i, mis in enumerate(({'F_u': 80.0}, {'F_u': 62.0}, {'C0_factor': 1.3},
+                             {'F_const_factor': 0.8}, {'C0_factor': 0.75, 'F_const_factor': 1.25},
+                             {'F_u': 76.0, 'C0_factor': 1.15})):
         out.append({'kind': 'mismatch', 'effect': None, 'scale': 1.0, 'line': 'model',
-                    'mis': mis, 'noise': 1.0})
+                    'mis': mis, 'noise': 1.0 + (i == 5)})
     for i, line in enumerate(('soft_varied', 'stiff_uniform', 'stiff_65', 'soft_varied')):
         out.append({'kind': 'catenary', 'effect': None, 'scale': 1.0, 'line': line, 'mis': {},
                     'noise': 1.0 + (i == 3)})
+    for i, two in enumerate(('actuator_lag+aero_uplift', 'aero_uplift+hinge_friction')):
+        out.append({'kind': 'two', 'effect': two, 'scale': 1.0, 'line': 'model', 'mis': {},
+                    'noise': 1.0 + i})
     for k, s in enumerate(out):
         s['seed'] = seed + k
     return out
@@ -58,15 +74,26 @@ def one(spec: dict) -> dict:
     with tempfile.TemporaryDirectory() as d:
         tr = ip.truth_for(spec['effect'], spec['scale'], spec['line'], **spec['mis'])
         ip.write_set(tr, d, spec['seed'], noise=spec['noise'])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = diagnose_pantograph(read_pantograph_runs(os.path.join(d, 'runs.yaml')),
                                 os.path.join(d, 'out'), figures=False)
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
     named = [c for c in r['causes'] if c in EFFECTS]
-    return {**spec, 'causes': r['causes'], 'named': named, 'seconds': dt,
+    true = spec['effect'].split('+') if spec['effect'] else []
+    sizes = {}
+    for eff in true:
+        if eff in named:
+            for k, v in ip.EFFECTS[eff].items():
+                want = v * spec['scale']
+                got = float(r['params'].get(TRUTH_KEYS[k], float('nan')))
+                sizes[TRUTH_KEYS[k]] = {'true': want, 'fitted': got,
+                                        'within_25': abs(got - want) <= 0.25 * abs(want)}
+    return {**spec, 'true': true, 'causes': r['causes'], 'named': named, 'seconds': dt,
+            'cpu_seconds': dc, 'sizes': sizes,
             'catenary_differs': bool(r['baseline_refit']['catenary_differs']),
-            'params': r['params'], 'verdict': r['baseline_refit']['verdict'],
-            'nrmse_after': r['nrmse_after']}
+            'params': {k: float(v) for k, v in r['params'].items()},
+            'verdict': r['baseline_refit']['verdict'], 'nrmse_after': r['nrmse_after'],
+            'ambiguous': [a['pair'] for a in r['ambiguous']]}
 
 
 def main() -> None:
@@ -82,33 +109,42 @@ def main() -> None:
     with ProcessPoolExecutor(a.jobs) as ex:
         res = []
         for r in ex.map(one, specs):
-            print(f"{r['kind']:9s} {str(r['effect']):15s} x{r['scale']:.1f} {r['line']:13s} "
+            print(f"{r['kind']:9s} {str(r['effect']):26s} x{r['scale']:.1f} {r['line']:13s} "
                   f"{r['mis']} -> {r['causes']} cat={r['catenary_differs']} "
-                  f"{r['seconds']:.1f} s", flush=True)
+                  f"sizes={ {k: round(v['fitted'] / v['true'], 2) for k, v in r['sizes'].items()} } "
+                  f"{r['seconds']:.1f} s (cpu {r['cpu_seconds']:.1f} s)", flush=True)
             res.append(r)
+    right = [r for r in res if r['true']]
     det = {}
     for eff in EFFECTS:
-        rs = [r for r in res if r['effect'] == eff]
+        rs = [r for r in res if r['true'] == [eff]]
         if rs:
             det[eff] = sum(r['named'] == [eff] for r in rs) / len(rs)
-    free = [r for r in res if r['effect'] is None]
+    two = [r for r in res if len(r['true']) > 1]
+    free = [r for r in res if not r['true']]
     cat = [r for r in res if r['kind'] == 'catenary']
     model_line = [r for r in res if r['line'] == 'model']
-    eff_sets = [r for r in res if r['effect']]
+    sz = [v['within_25'] for r in res for v in r['sizes'].values()]
     secs = [r['seconds'] for r in res]
+    cpu = [r['cpu_seconds'] for r in res]
     out = {
         'sets': len(res), 'seed': a.seed, 'jobs': a.jobs,
         'named_right_per_effect': det,
-        'named_right': (sum(r['named'] == [r['effect']] for r in eff_sets) / len(eff_sets)
-                        if eff_sets else None),
+        'named_right_two_effects': (sum(sorted(r['named']) == sorted(r['true']) for r in two)
+                                    / len(two) if two else None),
+        'named_right': (sum(sorted(r['named']) == sorted(r['true']) for r in right) / len(right)
+                        if right else None),
         'false_alarms': sum(bool(r['named']) for r in free), 'effect_free_sets': len(free),
         'catenary_differs_detected': (sum(r['catenary_differs'] for r in cat) / len(cat)
                                       if cat else None),
         'false_catenary_differs_model_line': sum(r['catenary_differs'] for r in model_line),
         'model_line_sets': len(model_line),
+        'sizes_within_25': sum(sz) / len(sz) if sz else None, 'sizes_checked': len(sz),
         'unexplained_share': sum('unexplained' in r['causes'] for r in res) / len(res),
         'seconds_per_set_mean': sum(secs) / len(secs), 'seconds_per_set_max': max(secs),
-        'goal_seconds_per_set': 30.0, 'wall_s': time.perf_counter() - t0,
+        'cpu_seconds_per_set_mean': sum(cpu) / len(cpu), 'cpu_seconds_per_set_max': max(cpu),
+        'goal_seconds_per_set': 30.0, 'load_avg_1min_end': os.getloadavg()[0],
+        'wall_s': time.perf_counter() - t0,
     }
     print(json.dumps(out))
 

@@ -265,8 +265,11 @@ EFFECTS = {'actuator_lag': {'tau': 1.0, 'dead_time': 0.3},
 
 def truth_for(effect: str | None = None, scale: float = 1.0, line: str = 'model',
               **mismatch: float) -> Truth:
-    """A Truth with one effect at ``scale`` x its typical size, a line and mismatches."""
+    """A Truth with an effect at ``scale`` x its typical size, a line and mismatches.
+
+    ``effect`` may name several effects joined by ``+`` (``'actuator_lag+aero_uplift'``), all
+    at ``scale``."""
     tr = replace(Truth(), line=LINES[line], **mismatch)
-    if effect:
-        tr = replace(tr, **{k: v * scale for k, v in EFFECTS[effect].items()})
+    for name in (effect.split('+') if effect else ()):
+        tr = replace(tr, **{k: v * scale for k, v in EFFECTS[name].items()})
     return tr

@@ -446,7 +446,7 @@ def table_sharing_supported() -> bool:
     return True
 
 
-def build_sharing_table(scenario: str, params: PantographParams, table: Any, *,
+def build_sharing_table(scenario: Any, params: PantographParams, table: Any, *,
                         speed_kmh: float | None = None, duration: float | None = None) -> Any:
     """:func:`panto_ros.sim.scenarios.build` with a prebuilt kinematics table.
 
@@ -488,16 +488,22 @@ class Replay:
     CACHE = 96
     """Cached results per run."""
 
-    def __init__(self, runs: list[MeasuredRun], params: PantographParams, h: float = 1e-3) -> None:
+    def __init__(self, runs: list[MeasuredRun], params: PantographParams, h: float = 1e-3,
+                 table: Any = None) -> None:
         from panto_ros.model.kinematics import Kinematics, KinematicsTable
-        from panto_ros.sim.scenarios import build
+        from panto_ros.sim.scenarios import build, load_scenario
         self.runs = runs
         self.params = params
         self.h = h
         self.case = params.damper.case
         self.c0_nominal = params.damper.active.C0
         self._build = build
-        self._table = KinematicsTable(Kinematics(params))
+        # a table of another replay with the same kinematics is reused (it costs ~1 s to build)
+        if table is None or not _same_kinematics(params, table.kin.params):
+            table = KinematicsTable(Kinematics(params))
+        self._table = table
+        # each scenario file is parsed once (a parse costs about as much as a short simulation)
+        self._scenarios = {s: load_scenario(s) for s in sorted({r.scenario for r in runs})}
         self._share = table_sharing_supported()
         self.setups = [self._setup(r, params) for r in runs]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in runs]
@@ -524,10 +530,11 @@ class Replay:
         return self.params.replace(**{self.dotted(k): float(v) for k, v in values.items()})
 
     def _setup(self, run: MeasuredRun, params: PantographParams) -> Any:
+        sc = self._scenarios[run.scenario]
         if not self._share:
-            return self._build(run.scenario, params, speed_kmh=run.speed_kmh,
+            return self._build(sc, params, speed_kmh=run.speed_kmh,
                                duration=run.duration + 2.0 * self.h)
-        return build_sharing_table(run.scenario, params, self._table, speed_kmh=run.speed_kmh,
+        return build_sharing_table(sc, params, self._table, speed_kmh=run.speed_kmh,
                                    duration=run.duration + 2.0 * self.h)
 
     def affects(self, key: str, k: int) -> bool:
@@ -1273,7 +1280,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
 PARAM_UNITS = {'actuator.F_u': 'N', 'actuator.tau': 's', 'actuator.dead_time': 's',
                'actuator.aero_c2': 'N/(km/h)^2', 'actuator.hinge_friction': 'N m',
                'actuator.friction_omega': 'rad/s', 'catenary.k0': 'N/m', 'catenary.a1': '1',
-               'catenary.a2': '1', 'catenary.a3': '1'}
+               'catenary.a2': '1', 'catenary.a3': '1', 'catenary.L_c': 'm', 'catenary.L_d': 'm'}
 
 
 def _unit_of(key: str) -> str:

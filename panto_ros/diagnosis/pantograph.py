@@ -77,6 +77,20 @@ CATENARY_PARAMS = (
 cos^2 term a3 -- with a4, a5 held, these four span Eq. 23's whole function space
 (K0 + Kc cos u + Kcc cos^2 u + Kd cos w), so a uniform line is reachable."""
 Z95 = 1.96
+CATENARY_STAGES = (dp._Stage(0.5, 2.0, 12), dp._Stage(0.0, 1.0, 10, fresh_jac=True))
+"""Stages of the catenary fit: the baseline's (:data:`dp.BASELINE_STAGES`) with more steps --
+five parameters from a start that may be far (another line), on the runs at speed only, whose
+simulations are the cheapest (0.05-0.1 s); a stage stops once a step gains < 0.5 %."""
+SPACING_SPAN_M = (30.0, 80.0)
+"""Span lengths searched by :func:`line_spacing` [m] (D: the 45-70 m spans of high-speed lines,
+widened; the shortest operating run at 120 km/h and 5 s covers 2 spans of 80 m)."""
+SPACING_BAYS = tuple(range(3, 10))
+"""Dropper bays per span searched (D: 3-9; Eq. 23's printed values imply 6)."""
+SPACING_REL = 0.02
+"""A span found more than 2 % from the model's (or another bay count) is another spacing (the
+grid resolves 1/(run length) in spatial frequency: 0.4 % of a 65 m span at 200 km/h, 5 s)."""
+SPACING_RSS_RATIO = 0.8
+"""... and only when its harmonic comb leaves < 0.8 of the residual of the model's spacing."""
 
 
 def _enbw_hz(fs: float) -> float:
@@ -109,6 +123,79 @@ def noise_floor(data: Any) -> dict[str, Any]:
     return {'pairs': rows, 'floors': floors, 'nrmse2_floor': total,
             'method': f'median Welch PSD above {NOISE_BAND_LO_HZ:g} Hz, flat to 0 Hz, times the '
                       'equivalent noise bandwidth of the 20 Hz zero-phase filter'}
+
+
+def line_spacing(data: Any, L_c: float, L_d: float, step_m: float = 0.1) -> dict[str, Any]:
+    """Span and dropper spacing of the line from the runs at speed, without simulating.
+
+    Along the line (x = v t, v from each run's speed) the stiffness of Eq. 23 -- and of any line
+    whose droppers divide its spans -- is periodic in the span L_c, so the steady contact force
+    is too: its spectrum in x holds the harmonics n / L_c (span) and m n_d / L_c (dropper bays,
+    L_d = L_c / n_d), the same at every speed, while the pantograph's own modes sit at speed-
+    dependent wavelengths.  For every span on a grid over :data:`SPACING_SPAN_M` and bay count
+    in :data:`SPACING_BAYS`, the measured force (evaluation band, each run separately: its
+    own amplitude and phase per harmonic, a constant and a linear drift) is regressed on
+    cos/sin of the harmonics {1, 2, 3, n_d, 2 n_d}; the spacing with the least residual
+    (summed over runs, each relative to its variance) is the line's.  It ``differs`` from the
+    model's (L_c, L_d) when the span is > :data:`SPACING_REL` away or the bay count differs, and
+    its residual is < :data:`SPACING_RSS_RATIO` of the model spacing's.
+
+    Returns ``{'L_c', 'L_d', 'n_bays', 'residual_share', 'residual_share_model', 'differs',
+    'method'}`` (``L_c`` None when no run is at speed).
+    """
+    nd_model = max(1, int(round(L_c / L_d)))
+    grid = np.arange(SPACING_SPAN_M[0], SPACING_SPAN_M[1] + 0.5 * step_m, step_m)
+    grid = np.union1d(grid, [L_c])
+    bays = sorted(set(SPACING_BAYS) | {nd_model})
+    share, used = _comb_share(data, grid, bays)
+    method = ('harmonic comb in x = v t of the measured contact force of the runs at speed: '
+              f'spans {SPACING_SPAN_M[0]:g}-{SPACING_SPAN_M[1]:g} m in {step_m:g} m steps '
+              f'(refined to {step_m / 10:g} m), {bays[0]}-{bays[-1]} dropper bays per span')
+    if not used:
+        return {'L_c': None, 'L_d': None, 'n_bays': None, 'differs': False, 'method': method}
+    i, j = np.unravel_index(int(np.argmin(share)), share.shape)
+    i0, j0 = int(np.argmin(np.abs(grid - L_c))), bays.index(nd_model)
+    nd = int(bays[j])
+    fine = grid[i] + np.linspace(-step_m, step_m, 21)
+    fshare, _ = _comb_share(data, fine, [nd])
+    Lc = float(fine[int(np.argmin(fshare[:, 0]))])
+    best = float(np.min(fshare[:, 0]))
+    other = abs(Lc - L_c) > SPACING_REL * L_c or nd != nd_model
+    differs = bool(other and best < SPACING_RSS_RATIO * share[i0, j0])
+    return {'L_c': Lc, 'L_d': Lc / nd, 'n_bays': nd, 'residual_share': best,
+            'residual_share_model': float(share[i0, j0]), 'differs': differs,
+            'model': {'L_c': L_c, 'L_d': L_d, 'n_bays': nd_model}, 'method': method}
+
+
+def _comb_share(data: Any, grid: np.ndarray, bays: Sequence[int]) -> tuple[np.ndarray, int]:
+    """Residual share (grid, bays) of the harmonic-comb regression of :func:`line_spacing`,
+    averaged over the runs at speed, and the number of runs used."""
+    share = np.zeros((grid.size, len(bays)))
+    used = 0
+    for k, c in data.pairs:
+        r = data.runs[k]
+        if c != 'contact_force' or r.speed_kmh <= 0.0:
+            continue
+        dec = max(1, int(round(1.0 / (50.0 * float(np.median(np.diff(r.t)))))))  # ~50 Hz
+        y = np.asarray(data.meas[(k, c)], dtype=float)[::dec]
+        x = (r.t[::dec] - r.t[0]) * r.speed_kmh / 3.6
+        y = y - y.mean()
+        ss = float(y @ y)
+        if not ss > 0.0:
+            continue
+        used += 1
+        base = np.stack([np.ones_like(x), (x - x.mean()) / max(float(np.ptp(x)), 1e-12)])
+        for j, nd in enumerate(bays):
+            hs = np.array(sorted({1, 2, 3, nd, 2 * nd}), dtype=float)
+            w = 2.0 * math.pi * hs[None, :, None] * x[None, None, :] / grid[:, None, None]
+            A = np.concatenate([np.broadcast_to(base, (grid.size,) + base.shape),
+                                np.cos(w), np.sin(w)], axis=1)          # (grid, p, n)
+            G = A @ A.transpose(0, 2, 1)
+            b = A @ y
+            G += 1e-9 * np.trace(G, axis1=1, axis2=2)[:, None, None] * np.eye(G.shape[1])
+            coef = np.linalg.solve(G, b[..., None])[..., 0]
+            share[:, j] += (ss - np.einsum('ij,ij->i', coef, b)) / ss
+    return share / max(used, 1), used
 
 
 def _score(name: str, mf: Any, size_keys: Sequence[str] = ()) -> selection.Score:
@@ -179,12 +266,27 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     line_runs = [r for r in mruns if r.speed_kmh > 0]
     if catenary and line_runs:
         ldata = dp._make_data(line_runs, seed)
-        lrep = dp.Replay(line_runs, params, h=h)
+        lrep = dp.Replay(line_runs, params, h=h, table=replay._table)
         lfloor = noise_floor(ldata)['nrmse2_floor']
         fu = [dp.BASELINE_PARAMS['F_u']]
         lbase = dp._fit_model(lrep, ldata, 'line baseline', fu, x0, {}, stages=dp.BASELINE_STAGES)
-        cfit = dp._fit_model(lrep, ldata, 'catenary', fu + cat_specs,
-                             dict(lbase.values, **cat_nominal), {}, stages=dp.BASELINE_STAGES)
+        # the spacing from the data (no simulation); another spacing is a second structure
+        # to fit, and the one with the lower training cost is tested (same parameter count)
+        spacing = line_spacing(ldata, replay.value_of('catenary.L_c'),
+                               replay.value_of('catenary.L_d'))
+        variants: list[dict[str, float]] = [{}]
+        if spacing['differs']:
+            variants.append({'catenary.L_c': spacing['L_c'], 'catenary.L_d': spacing['L_d']})
+        cfit, tried = None, []
+        for sp in variants:
+            f = dp._fit_model(lrep, ldata, 'catenary', fu + cat_specs,
+                              dict(lbase.values, **cat_nominal), sp, stages=CATENARY_STAGES)
+            tried.append({'spacing': dict(sp) or 'model', 'rss_train': f.fit.rss,
+                          'nrmse_held_out': f.nrmse_held})
+            if cfit is None or f.fit.rss < cfit.fit.rss:
+                cfit = f
+        spacing_used = {k: cfit.values[k] for k in ('catenary.L_c', 'catenary.L_d')
+                        if k in cfit.values}
         cfit.exact_se()
         # the size of a catenary change: the largest z of its parameters from nominal
         zs = [cfit.fit.z(s.key, cat_nominal[s.key]) for s in cat_specs]
@@ -193,7 +295,9 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                                   cfit.nrmse_held ** 2, len(cfit.keys), max(zs)), lfloor)
         cat.update({'checked': True, 'differs': bool(t['accepted']), 'test': t,
                     'runs': [r.label for r in line_runs],
-                    'params': {s.key: cfit.values[s.key] for s in cat_specs},
+                    'params': {**{s.key: cfit.values[s.key] for s in cat_specs},
+                               **spacing_used},
+                    'spacing': spacing, 'spacing_fits': tried,
                     'param_se': {s.key: float(cfit.fit.se[cfit.fit.names.index(s.key)])
                                  for s in cat_specs},
                     'nrmse_held_out_model_line': lbase.nrmse_held,
@@ -334,7 +438,12 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     with_cause = f' (fitted together with {", ".join(chosen)})' if chosen else ''
     parts = []
     if cat['differs']:
-        parts.append('catenary differs from the model: ' + ', '.join(
+        sp = ''
+        if 'catenary.L_c' in cat['params']:
+            m = cat['spacing']['model']
+            sp = (f'span {m["L_c"]:.4g} -> {cat["params"]["catenary.L_c"]:.4g} m with '
+                  f'{m["n_bays"]} -> {cat["spacing"]["n_bays"]} dropper bays, ')
+        parts.append('catenary differs from the model: ' + sp + ', '.join(
             f'{k.split(".")[1]} {cat_nominal[k]:.4g} -> {cat["params"][k]:.4g} '
             f'+- {cat["param_se"][k]:.2g}' for k in cat_nominal))
     if changed:
@@ -345,8 +454,9 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         runs_left = sorted({f"{w['scenario']} {w['speed_kmh']:g} km/h" for w in verdict['where']})
         parts.append('no baseline parameter change beyond 3 standard errors, but structure is '
                      f'left unexplained ({", ".join(runs_left)}): not confirmed'
-                     + ('; the catenary refit (k0, a1-a3) did not absorb it, so a line of '
-                        'another form (span or dropper spacing) is possible'
+                     + ('; the catenary refit (k0, a1-a3 at the model\'s or the measured '
+                        'span and dropper spacing) did not absorb it, so a line of another '
+                        'form is possible'
                         if cat['checked'] and any(w['speed_kmh'] > 0 for w in verdict['where'])
                         else ''))
     if not parts:
