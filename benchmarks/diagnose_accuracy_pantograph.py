@@ -101,6 +101,7 @@ def main() -> None:
     ap.add_argument('--jobs', type=int, default=1)
     ap.add_argument('--seed', type=int, default=2026)
     ap.add_argument('--only', default=None, help='comma-separated set indices')
+    ap.add_argument('--records', default=None, help='append one JSON line per set to this file')
     a = ap.parse_args()
     specs = sets(a.seed)
     if a.only:
@@ -114,6 +115,9 @@ def main() -> None:
                   f"sizes={ {k: round(v['fitted'] / v['true'], 2) for k, v in r['sizes'].items()} } "
                   f"{r['seconds']:.1f} s (cpu {r['cpu_seconds']:.1f} s)", flush=True)
             res.append(r)
+            if a.records:
+                with open(a.records, 'a', encoding='utf-8') as fh:
+                    fh.write(json.dumps(r) + '\n')
     right = [r for r in res if r['true']]
     det = {}
     for eff in EFFECTS:

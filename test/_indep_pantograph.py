@@ -180,7 +180,7 @@ def simulate(tr: Truth, scenario: str, speed_kmh: float, duration: float) -> dic
     def mass(y: float) -> float:
         return M_F_FOLD + dm * min(max(y - Y_E_FOLD, 0.0), 2.0)
 
-    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+    def rhs(t: float, s: tuple) -> tuple:
         yf, vf, yh, vh, lam = s
         cmd = lev1 if t >= tr.dead_time else lev0
         dlam = (cmd - lam) / tr.tau if tr.tau > 0 else 0.0
@@ -198,7 +198,7 @@ def simulate(tr: Truth, scenario: str, speed_kmh: float, duration: float) -> dic
         m = mass(yf)
         af = (level * F_act - W_F - Fs - Fd - Ff + Fst - 0.5 * dm * vf * vf) / m
         ah = (Fs - M_H * G - Fc + f_aero) / M_H
-        return np.array([vf, af, vh, ah, dlam])
+        return (vf, af, vh, ah, dlam)
 
     if scenario == 'raising':
         yf = Y_E_FOLD
@@ -207,20 +207,22 @@ def simulate(tr: Truth, scenario: str, speed_kmh: float, duration: float) -> dic
         # static: the suspension carries F_u + m_h g, the wire F_c = F_u + aero
         yh = y_w + (tr.F_u + f_aero) / line.k(0.0)
         yf = yh - L_H + (tr.F_u + M_H * G) / K_H
-    s = np.array([yf, 0.0, yh, 0.0, lev0])
+    s = (yf, 0.0, yh, 0.0, lev0)
     n_out = int(round(duration * RATE))
     per = int(round(1.0 / (RATE * H)))
     out_F, out_y = np.empty(n_out), np.empty(n_out)
     t = 0.0
+    h2, h6 = 0.5 * H, H / 6.0
     for i in range(n_out):
         out_F[i] = max(0.0, line.k(v * t) * (s[2] - y_w))
         out_y[i] = s[2]
-        for _ in range(per):
+        for _ in range(per):          # classical RK4 on plain floats (5 states)
             k1 = rhs(t, s)
-            k2 = rhs(t + 0.5 * H, s + 0.5 * H * k1)
-            k3 = rhs(t + 0.5 * H, s + 0.5 * H * k2)
-            k4 = rhs(t + H, s + H * k3)
-            s = s + (H / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            k2 = rhs(t + h2, tuple(a + h2 * b for a, b in zip(s, k1)))
+            k3 = rhs(t + h2, tuple(a + h2 * b for a, b in zip(s, k2)))
+            k4 = rhs(t + H, tuple(a + H * b for a, b in zip(s, k3)))
+            s = tuple(a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                      for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4))
             t += H
     return {'t': np.arange(n_out) / RATE, 'contact_force': out_F, 'collector_height': out_y}
 

@@ -89,15 +89,79 @@ def test_the_model_line_is_confirmed_and_aero_uplift_is_found(tmp_path):
     assert not aero['baseline_refit']['catenary_differs']
 
 
+@pytest.mark.slow
+def test_a_line_with_other_spans_is_reported_as_catenary_differs_with_its_spacing(tmp_path):
+    # 50 m spans of 5 bays (Eq. 23's model: 65 m of 6): the structure step measures the spacing
+    # and refits k0, a1-a3 there; never "confirmed", no effect (none is fitted here)
+    from panto_ros.analysis.recording import read_pantograph_runs
+    from panto_ros.diagnosis.pantograph import diagnose_pantograph
+    runs = (('operating', 200.0, 5.0), ('operating', 120.0, 5.0))
+    ip.write_set(ip.truth_for(line='soft_varied'), str(tmp_path / 'data'), 8, runs=runs)
+    res = diagnose_pantograph(read_pantograph_runs(str(tmp_path / 'data' / 'runs.yaml')),
+                              tmp_path / 'out', seed=8, figures=False, candidates=[])
+    b = res['baseline_refit']
+    assert b['catenary_differs'] and 'confirmed' not in b['verdict']
+    assert 'span 65 -> 50' in b['verdict'], b['verdict']
+    p = b['catenary']['params']
+    assert p['catenary.L_c'] == pytest.approx(50.0, rel=0.01)
+    assert p['catenary.L_c'] / p['catenary.L_d'] == pytest.approx(5.0)
+    # the refitted line's mean stiffness is the generator's (2200 N/m, Eq. 23's mean:
+    # k0 (1 + a4/2 + a5/2) + k0 a3 / 2), within 15 %
+    a4, a5 = -0.2801, -0.3364
+    mean = p['catenary.k0'] * (1 + 0.5 * a4 + 0.5 * a5 + 0.5 * p['catenary.a3'])
+    assert mean == pytest.approx(ip.LINES['soft_varied'].k_mean, rel=0.15)
+    assert b['catenary']['nrmse_held_out_refit_line'] < \
+        0.5 * b['catenary']['nrmse_held_out_model_line']
+    with open(tmp_path / 'out' / 'model.yaml', encoding='utf-8') as fh:
+        text = fh.read()
+    assert 'catenary.L_c' in text and 'catenary.L_d' in text
+
+
 def test_a_refitted_line_round_trips_through_the_model_file(tmp_path):
     from panto_ros.analysis.diagnose_pantograph import load_pantograph_model, write_pantograph_model
     from panto_ros.model.params import load_params
     p = load_params()
     vals = {'catenary.k0': 8239.0, 'catenary.a1': 0.18, 'catenary.a2': 0.18, 'catenary.a3': 0.02,
-            'actuator.F_u': 71.0}
+            'catenary.L_c': 50.05, 'catenary.L_d': 10.01, 'actuator.F_u': 71.0}
     write_pantograph_model(tmp_path / 'm.yaml', vals, cause='none', damper_case=p.damper.case,
                            label='test')
     q = load_pantograph_model(tmp_path / 'm.yaml', p)
     got = {'catenary.k0': q.catenary.k0, 'catenary.a1': q.catenary.a1, 'catenary.a2': q.catenary.a2,
-           'catenary.a3': q.catenary.a3, 'actuator.F_u': q.actuator.F_u}
+           'catenary.a3': q.catenary.a3, 'catenary.L_c': q.catenary.L_c,
+           'catenary.L_d': q.catenary.L_d, 'actuator.F_u': q.actuator.F_u}
     assert got == pytest.approx(vals)
+
+
+def _line_data(line, seed, runs=(('operating', 200.0, 5.0), ('operating', 120.0, 5.0))):
+    from panto_ros.analysis import diagnose_pantograph as dp
+    rng = np.random.default_rng(seed)
+    out = []
+    for sc, v, dur in runs:
+        r = ip.simulate(ip.truth_for(line=line), sc, v, dur)
+        out.append({'scenario': sc, 'speed_kmh': v, 't': r['t'], 'label': f'{sc} {v:g}',
+                    'contact_force': r['contact_force'] + rng.normal(0.0, 1.0, r['t'].size),
+                    'collector_height': r['collector_height']})
+    mruns = dp.validate_runs(out)
+    return dp._make_data(mruns, seed)
+
+
+def test_line_spacing_finds_the_generators_span_and_dropper_bays():
+    # truth: the generator's own line definitions (50 m spans of 5 bays; the model line's 65 m
+    # of 6), written independently of Eq. 23's code
+    from panto_ros.diagnosis.pantograph import line_spacing
+    soft = line_spacing(_line_data('soft_varied', 3), 65.0, 65.0 / 6.0)
+    assert soft['differs'] and soft['n_bays'] == 5
+    assert soft['L_c'] == pytest.approx(ip.LINES['soft_varied'].span, rel=0.01)
+    assert soft['L_d'] == pytest.approx(ip.LINES['soft_varied'].bay, rel=0.01)
+    model = line_spacing(_line_data('model', 4), 65.0, 65.0 / 6.0)
+    assert not model['differs'] and model['n_bays'] == 6
+    assert model['L_c'] == pytest.approx(65.0, rel=0.01)
+    # no run at speed: nothing to say
+    from panto_ros.analysis import diagnose_pantograph as dp
+    r = ip.simulate(ip.truth_for(), 'operating', 0.0, 2.0)
+    still = dp._make_data(dp.validate_runs([{'scenario': 'operating', 'speed_kmh': 0.0,
+                                             't': r['t'], 'label': 'still',
+                                             'contact_force': r['contact_force'] + np.sin(r['t']),
+                                             'collector_height': r['collector_height']}]), 0)
+    none = line_spacing(still, 65.0, 65.0 / 6.0)
+    assert none['L_c'] is None and not none['differs']
