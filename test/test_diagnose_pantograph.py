@@ -133,6 +133,25 @@ def test_replay_shares_the_table_without_changing_the_result(params):
     assert rp.n_sim == n + 1
 
 
+def test_a_second_replay_reuses_the_table_only_for_the_same_kinematics(params):
+    """The catenary step's replay of the runs at speed shares the full replay's table; the
+    result is the one of its own table (truth: a replay that builds its own)."""
+    t = np.arange(1200) * 1e-3
+    runs = validate_runs([{'scenario': 'operating', 'speed_kmh': 200.0, 't': t,
+                           'contact_force': np.full_like(t, 70.0),
+                           'collector_height': np.full_like(t, 1.7)}])
+    own = dp.Replay(runs, params)
+    shared = dp.Replay(runs, params, table=own._table)
+    assert shared._table is own._table
+    values = {'actuator.F_u': 74.0, 'catenary.L_c': 50.0, 'catenary.L_d': 10.0}
+    a, b = own.simulate(values)[0], dp.Replay(runs, params).simulate(values)[0]
+    for chan in a:
+        np.testing.assert_array_equal(shared.simulate(values)[0][chan], a[chan])
+        np.testing.assert_allclose(b[chan], a[chan], rtol=1e-9, atol=1e-9)
+    other = params.replace(**{'masses.m3': params.masses.m3 + 1.0})
+    assert dp.Replay(runs, other, table=own._table)._table is not own._table
+
+
 def test_synth_noise_and_quantisation_match_the_declared_sensor(tmp_path, params):
     from panto_ros.sim.runner import run
     from panto_ros.sim.scenarios import build
