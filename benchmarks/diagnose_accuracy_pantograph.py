@@ -102,7 +102,14 @@ def main() -> None:
     ap.add_argument('--seed', type=int, default=2026)
     ap.add_argument('--only', default=None, help='comma-separated set indices')
     ap.add_argument('--records', default=None, help='append one JSON line per set to this file')
+    ap.add_argument('--summarise', default=None,
+                    help='print the JSON line of a --records file (e.g. of an unfinished run)')
     a = ap.parse_args()
+    if a.summarise:
+        with open(a.summarise, encoding='utf-8') as fh:
+            res = [json.loads(line) for line in fh if line.strip()]
+        print(json.dumps({**summary(res, a.seed, a.jobs, float('nan')), 'from_records': True}))
+        return
     specs = sets(a.seed)
     if a.only:
         specs = [specs[int(i)] for i in a.only.split(',')]
@@ -118,6 +125,11 @@ def main() -> None:
             if a.records:
                 with open(a.records, 'a', encoding='utf-8') as fh:
                     fh.write(json.dumps(r) + '\n')
+    print(json.dumps(summary(res, a.seed, a.jobs, time.perf_counter() - t0)))
+
+
+def summary(res: list[dict], seed: int, jobs: int, wall_s: float) -> dict:
+    """The JSON line of the benchmark from its per-set records."""
     right = [r for r in res if r['true']]
     det = {}
     for eff in EFFECTS:
@@ -131,8 +143,8 @@ def main() -> None:
     sz = [v['within_25'] for r in res for v in r['sizes'].values()]
     secs = [r['seconds'] for r in res]
     cpu = [r['cpu_seconds'] for r in res]
-    out = {
-        'sets': len(res), 'seed': a.seed, 'jobs': a.jobs,
+    return {
+        'sets': len(res), 'seed': seed, 'jobs': jobs,
         'named_right_per_effect': det,
         'named_right_two_effects': (sum(sorted(r['named']) == sorted(r['true']) for r in two)
                                     / len(two) if two else None),
@@ -148,9 +160,8 @@ def main() -> None:
         'seconds_per_set_mean': sum(secs) / len(secs), 'seconds_per_set_max': max(secs),
         'cpu_seconds_per_set_mean': sum(cpu) / len(cpu), 'cpu_seconds_per_set_max': max(cpu),
         'goal_seconds_per_set': 30.0, 'load_avg_1min_end': os.getloadavg()[0],
-        'wall_s': time.perf_counter() - t0,
+        'wall_s': wall_s,
     }
-    print(json.dumps(out))
 
 
 if __name__ == '__main__':
