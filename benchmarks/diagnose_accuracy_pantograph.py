@@ -117,9 +117,10 @@ def main() -> None:
     with ProcessPoolExecutor(a.jobs) as ex:
         res = []
         for r in ex.map(one, specs):
+            ratio = {k: round(v['fitted'] / v['true'], 2) for k, v in r['sizes'].items()}
             print(f"{r['kind']:9s} {str(r['effect']):26s} x{r['scale']:.1f} {r['line']:13s} "
                   f"{r['mis']} -> {r['causes']} cat={r['catenary_differs']} "
-                  f"sizes={ {k: round(v['fitted'] / v['true'], 2) for k, v in r['sizes'].items()} } "
+                  f"sizes={ratio} "
                   f"{r['seconds']:.1f} s (cpu {r['cpu_seconds']:.1f} s)", flush=True)
             res.append(r)
             if a.records:

@@ -13,8 +13,8 @@ Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model 
    is reported beside it.
 3. **Baseline structure**: refit uplift ``actuator.F_u`` (and the active case's C0 with a
    lowering run) as before; then, when a run is at speed, the **catenary** of Eq. 23 --
-   ``catenary.k0`` the span and dropper amplitudes ``catenary.a1``, ``catenary.a2`` and the span's cos^2 term
-   ``catenary.a3`` -- with F_u, on the runs at speed only (where the line acts).  The span and
+   ``catenary.k0`` the span and dropper amplitudes ``catenary.a1``, ``catenary.a2`` and the
+   span's cos^2 term ``catenary.a3`` -- with F_u, on the runs at speed only (where the line acts).  The span and
    dropper spacing (``catenary.L_c``, ``L_d``) are measured from the data first
    (:func:`line_spacing`, no simulation); another spacing than the model's is a second
    structure, refitted beside the model's spacing, and the one with the lower training cost
