@@ -36,7 +36,11 @@ from panto_ros.diagnosis.signals import (REGIMES, SG_WINDOW_S, fit_indices, prep
 from panto_ros.errors import DataError, ScenarioError
 
 MIN_REGIME_SAMPLES = 200
-"""A baseline parameter is fitted only where at least this many samples exercise it."""
+"""The record must exercise at least one baseline parameter with this many training samples."""
+MIN_FIT_SAMPLES = 50
+"""A baseline parameter is fitted where at least this many training samples exercise it (a
+one-parameter scale such as bcd_level is determined by a few dozen; its standard error is
+reported).  Left fixed, a level that is off by 10 % leaves its whole regime as structure."""
 MIN_SPEED = 0.005
 """|xdot| [m/s] above which a sample exercises the viscous laws."""
 FORMS = ('form:constant', 'form:tanh', 'form:min', 'form:exponent', 'form:covering')
@@ -60,6 +64,29 @@ def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
     return {'C0': int(np.sum(moving & (v > 0) & (x < law.z0))),
             'F_const': int(np.sum(moving & (v < 0))),
             'bcd_level': int(np.sum(moving & (v > 0) & (x >= law.z0)))}
+
+
+def balanced_split(sig: Any, law: forms.Law) -> tuple[np.ndarray, np.ndarray]:
+    """The interleaved-block split (:func:`panto_ros.analysis.fitting.block_split`, every third
+    block held out) whose offset (0, 1 or 2) balances the regimes best: the offset that
+    maximises the smallest share, over the exercised regimes (direction x stroke zone, moving
+    samples), of the regime's samples in the set where it is rarer (relative to 1/3 held,
+    2/3 training).  A short record has few strokes into b-c-d; a fixed offset can put nearly
+    all of them in one set, and then the held-out samples judge a law the fit never saw."""
+    moving = np.abs(sig.v) > MIN_SPEED
+    masks = [m & moving for m in regime_masks(sig.x, sig.v, law.z0).values()]
+    best = None
+    for off in range(3):
+        tr, he = block_split(sig.t, offset=off)
+        bal = []
+        for m in masks:
+            n = int(m.sum())
+            if n >= MIN_FIT_SAMPLES:
+                bal.append(min(3.0 * np.sum(m & he) / n, 1.5 * np.sum(m & tr) / n))
+        key = min(bal) if bal else 0.0
+        if best is None or key > best[0] + 1e-9:
+            best = (key, tr, he)
+    return best[1], best[2]
 
 
 class _Ctx:
@@ -166,13 +193,13 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     law = forms.Law(base, params, case)
     sig, prep = prepare_signals(rec, sg_window_s)
     try:
-        train, held = block_split(sig.t)
+        train, held = balanced_split(sig, law)
     except ValueError as err:
         raise DataError(f'{rec.source}: {err}') from None
     rate = 1.0 / prep['sample_interval_s']
     counts = _counts(law, sig, train)
-    base_free = [n for n in law.names if counts[n] >= MIN_REGIME_SAMPLES]
-    if not base_free:
+    base_free = [n for n in law.names if counts[n] >= MIN_FIT_SAMPLES]
+    if not any(counts[n] >= MIN_REGIME_SAMPLES for n in law.names):
         raise DataError('the record does not exercise the damper: fewer than '
                         f'{MIN_REGIME_SAMPLES} samples faster than {MIN_SPEED} m/s')
     nominal = dict(zip(law.names, law.theta_nom))
@@ -283,7 +310,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
 
     sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
                             progress=lambda n: tick(f'fit {n}'), fit_without=fit_without,
-                            fit_swap=fit_swap)
+                            fit_swap=fit_swap,
+                            priority=lambda n: 0 if n.startswith('form:') else 1)
     fin: selection.Score = sel['final']
     # the compression family was chosen before the effects entered: re-test the other families
     # on the final model (the effects refitted with each) and keep the best held-out one

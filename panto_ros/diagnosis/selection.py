@@ -205,12 +205,18 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
             exclusive: Callable[[str, list[str]], bool],
             progress: Callable[[str], None] | None = None,
             fit_without: Callable[[Score, str], Score] | None = None,
-            fit_swap: Callable[[Score, str, str], Score | None] | None = None) -> dict[str, Any]:
+            fit_swap: Callable[[Score, str, str], Score | None] | None = None,
+            priority: Callable[[str], int] | None = None) -> dict[str, Any]:
     """Forward selection over ``candidates`` (names); ``fit_one(current, name)`` fits the
     current model plus ``name`` (None: not applicable); ``exclusive(name, chosen)`` says whether
     ``name`` can no longer be added; ``floor_of(current)`` is the held-out noise floor [N^2] of
     the current model (a sharp valve knee turns rate noise into force noise: the floor belongs
-    to the model)."""
+    to the model).  ``priority(name)`` (default 0 for all) orders the kinds of candidate: in a
+    round, an accepted candidate of the lowest priority present is picked before any other
+    (the damper level gives its baseline forms 0 and its effects 1: baseline structure before
+    effects, so an effect never soaks up a law-form misfit that a form explains; the effects
+    are then tested on the refitted form, and the backward step re-tests the form)."""
+    prio = priority or (lambda n: 0)
     chosen: list[dict[str, Any]] = []
     rounds: list[list[dict[str, Any]]] = []
     ambiguous: list[dict[str, Any]] = []
@@ -253,7 +259,8 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
         ok = [r for r in rows if r['accepted']]
         if not ok:
             break
-        best = max(ok, key=lambda r: r['held_drop_N2'])
+        top = min(prio(r['name']) for r in ok)
+        best = max((r for r in ok if prio(r['name']) == top), key=lambda r: r['held_drop_N2'])
         for r in ok:
             if r is not best and r['held_drop_N2'] >= AMBIGUOUS_RATIO * best['held_drop_N2']:
                 pending.append((best, r))
