@@ -22,6 +22,7 @@ Scores (one JSON object on the last line):
 * ``seconds_per_diagnosis`` -- of these records, and of a 60 s record (``--long``).
 
 Usage: python benchmarks/diagnose_accuracy.py [--n 150] [--duration 20] [--seed 2026] [--long 3]
+       [--only none,single,two,out] [--rows rows.json]
 """
 from __future__ import annotations
 
@@ -64,8 +65,9 @@ def size_of(name: str, d: dict) -> float | None:
     return None if s is None else s['value']
 
 
-def run_one(kind: str, rng: np.random.Generator, duration: float) -> dict:
-    eff, kw = gen.draw_case(rng, kind, duration)
+def run_one(kind: str, rng: np.random.Generator | None, duration: float,
+            case: tuple[dict, dict] | None = None) -> dict:
+    eff, kw = case if case is not None else gen.draw_case(rng, kind, duration)
     r = gen.generate(eff, **kw)
     rec = damper_recording(r.t, r.x, r.force, r.xdot)
     t0 = time.perf_counter()
@@ -135,12 +137,26 @@ def main() -> None:
     ap.add_argument('--seed', type=int, default=2026)
     ap.add_argument('--long', type=int, default=3, help='60 s records timed (0: none)')
     ap.add_argument('--rows', default=None, help='write every record\'s result to this JSON file')
+    ap.add_argument('--only', default=None,
+                    help='comma-separated kinds to run (none, two, single, out, or effect names); '
+                         'every record is still drawn, so a record is the same as in the full run')
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
     rows = []
     kinds = plan(a.n)
+    cases = [gen.draw_case(rng, kind, a.duration) for kind in kinds]
+    want = None if a.only is None else set(a.only.split(','))
+
+    def wanted(kind: str) -> bool:
+        if want is None or kind in want:
+            return True
+        group = ('single' if kind in gen.IN_LIST else 'out' if kind in gen.OUT_OF_LIST else kind)
+        return group in want
     for i, kind in enumerate(kinds):
-        r = run_one(kind, rng, a.duration)
+        if not wanted(kind):
+            continue
+        r = run_one(kind, None, a.duration, cases[i])
+        r['index'] = i + 1
         rows.append(r)
         print(f"{i + 1:3d}/{len(kinds)} {kind:18s} -> {r['cause']:18s} {r['causes']} "
               f"law_differs={r['law_differs']} {r['seconds']:.1f}s", file=sys.stderr, flush=True)

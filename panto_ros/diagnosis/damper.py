@@ -311,10 +311,12 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
                             progress=lambda n: tick(f'fit {n}'), fit_without=fit_without,
                             fit_swap=fit_swap,
-                            priority=lambda n: 0 if n.startswith('form:') else 1)
+                            priority=lambda n: 0 if n.startswith('form:') else 1,
+                            keep=lambda n: n.startswith('form:'))
     fin: selection.Score = sel['final']
     # the compression family was chosen before the effects entered: re-test the other families
     # on the final model (the effects refitted with each) and keep the best held-out one
+    sel['chosen'] = [dict(c) for c in sel['chosen']]   # the re-test renames a copy, not the round's row
     fam_rows = [c for c in sel['chosen'] if c['name'] in FORMS[:3]]
     if fam_rows:
         for other in FORMS[:3]:

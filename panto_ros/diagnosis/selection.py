@@ -133,7 +133,8 @@ def _pair(a: str, b: str, da: float, db: float, ba: float, bb: float, how: str) 
 def backward(current: Score, chosen: list[dict[str, Any]],
              fit_without: Callable[[Score, str], Score],
              n_eff_of: Callable[[Score], float], floor_of: Callable[[Score], float],
-             protect: str | None = None) -> tuple[Score, list[dict[str, Any]], list[dict[str, Any]]]:
+             protect: str | None = None, keep: Callable[[str], bool] | None = None
+             ) -> tuple[Score, list[dict[str, Any]], list[dict[str, Any]]]:
     """Backward elimination: refit ``current`` without each pick (but ``protect``, the one
     that just entered), test the full model against that reduced one; drop the weakest pick
     that fails, repeat.  Returns the new current model, the kept picks (each with
@@ -152,7 +153,11 @@ def backward(current: Score, chosen: list[dict[str, Any]],
             tests.append((c, red, t))
             c['contribution_N2'] = red.ms_held - current.ms_held
             c['retest'] = t['reason']
-        fails = [q for q in tests if not q[1].diverged and not q[2]['accepted']]
+        # a baseline form is never dropped for effects: effects that together imitate a
+        # law form (friction plus a gas preload standing in for a sharp relief valve) are
+        # the failure this hierarchy exists to prevent; ``keep`` says which picks stay
+        fails = [q for q in tests if not q[1].diverged and not q[2]['accepted']
+                 and not (keep is not None and keep(q[0]['name']))]
         if not fails or len(chosen) < 2:
             return current, chosen, dropped
         c, red, t = min(fails, key=lambda q: q[2]['delta_bic_improvement'])
@@ -206,7 +211,8 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
             progress: Callable[[str], None] | None = None,
             fit_without: Callable[[Score, str], Score] | None = None,
             fit_swap: Callable[[Score, str, str], Score | None] | None = None,
-            priority: Callable[[str], int] | None = None) -> dict[str, Any]:
+            priority: Callable[[str], int] | None = None,
+            keep: Callable[[str], bool] | None = None) -> dict[str, Any]:
     """Forward selection over ``candidates`` (names); ``fit_one(current, name)`` fits the
     current model plus ``name`` (None: not applicable); ``exclusive(name, chosen)`` says whether
     ``name`` can no longer be added; ``floor_of(current)`` is the held-out noise floor [N^2] of
@@ -215,7 +221,8 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
     round, an accepted candidate of the lowest priority present is picked before any other
     (the damper level gives its baseline forms 0 and its effects 1: baseline structure before
     effects, so an effect never soaks up a law-form misfit that a form explains; the effects
-    are then tested on the refitted form, and the backward step re-tests the form)."""
+    are then tested on the refitted form); ``keep(name)`` true: the backward step never drops
+    that pick (the damper level: its forms)."""
     prio = priority or (lambda n: 0)
     chosen: list[dict[str, Any]] = []
     rounds: list[list[dict[str, Any]]] = []
@@ -268,12 +275,13 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
         current = best['score']
         if fit_without is not None and len(chosen) >= 2:
             current, chosen, gone = backward(current, chosen, fit_without, n_eff_of, floor_of,
-                                             protect=best['name'])
+                                             protect=best['name'], keep=keep)
             dropped += gone
             if gone:   # a dropped pick may come back later only if the data still ask for it
                 promising |= {g['name'] for g in gone}
     if fit_without is not None and chosen:
-        current, chosen, gone = backward(current, chosen, fit_without, n_eff_of, floor_of)
+        current, chosen, gone = backward(current, chosen, fit_without, n_eff_of, floor_of,
+                                         keep=keep)
         dropped += gone
     if fit_swap is not None and chosen and rounds:
         first = {r['name']: r for r in rounds[0]}
