@@ -16,7 +16,10 @@ The steps, each in a module of its name:
 7. :mod:`.modelfile` -- the model file (loaded by ``make_damper``), reloaded and checked;
 8. :mod:`.report` and :mod:`.figures` -- report.md and the PNGs.
 
-:mod:`.engine` runs the steps for a level; :mod:`.damper` is the damper level (its data,
-baseline, candidates and regimes).  The pantograph level is still
-:mod:`panto_ros.analysis.diagnose_pantograph` (its own engine, see README).
+:mod:`.engine` holds the run context every level shares; a level supplies its data, baseline,
+candidates and regimes and calls the steps in order: :mod:`.damper` is the damper level,
+:mod:`.pantograph` the pantograph level (which ``panto diagnose --level pantograph`` calls; it
+reuses the replay, fitter, candidates and model file of
+:mod:`panto_ros.analysis.diagnose_pantograph`, whose ``diagnose_pantograph`` delegates to it).
+:mod:`.cli` is the ``panto diagnose`` command.
 """
