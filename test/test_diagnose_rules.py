@@ -1,0 +1,73 @@
+"""Rules of the damper diagnosis on constructed inputs (truth: the constructed numbers).
+
+* forward selection picks a baseline form before an effect and never drops the form on
+  re-test (baseline structure before effects);
+* the train / held-out split puts a short excursion into b-c-d in both sets.
+"""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from panto_ros.diagnosis import selection as S
+
+
+def _sc(name, rss, ms, k):
+    return S.Score(name, name, SimpleNamespace(n_eff=1000.0), rss, ms, k, 50.0)
+
+
+def test_a_form_enters_before_a_larger_effect_and_is_kept():
+    """Round 1: the effect E drops the held-out error more (60) than the form F (40); with the
+    form priority F enters first.  With F in, E still improves the model and enters; the model
+    {E} alone is as good as {F, E} (E imitates the form): the backward step would drop F, but a
+    form is kept."""
+    scores = {'': _sc('', 100.0, 100.0, 2), 'F': _sc('F', 60.0, 60.0, 3),
+              'E': _sc('E', 40.0, 40.0, 3), 'EF': _sc('EF', 10.0, 10.0, 4)}
+
+    def fit_one(cur, name):
+        key = ''.join(sorted(cur.model + name))
+        return scores.get(key) or _sc(key, 10.0, 10.0, 4)
+
+    def fit_without(cur, name):
+        key = cur.model.replace(name, '')
+        return _sc(key, 10.0, 10.0, 3) if key == 'E' else scores[key]
+
+    def run(**kw):
+        return S.forward(scores[''], ['F', 'E'], fit_one, lambda s: 1000.0, lambda s: 1.0,
+                         lambda n, c: False, fit_without=fit_without, **kw)
+    plain = run()
+    # without the rule E enters first, F second, and the re-test drops F as redundant
+    assert [c['name'] for c in plain['chosen']] == ['E']
+    assert plain['rounds'][0][0]['accepted'] and plain['rounds'][0][1]['accepted']
+    ordered = run(priority=lambda n: 0 if n == 'F' else 1, keep=lambda n: n == 'F')
+    assert [c['name'] for c in ordered['chosen']] == ['F', 'E']
+    assert ordered['dropped'] == [] and ordered['final'].model == 'EF'
+    # without ``keep`` the redundant form goes on re-test
+    loose = run(priority=lambda n: 0 if n == 'F' else 1)
+    assert [c['name'] for c in loose['chosen']] == ['E']
+    assert [c['name'] for c in loose['dropped']] == ['F']
+
+
+def test_split_offset_puts_a_short_bcd_excursion_in_both_sets():
+    """20 s at 1 kHz, 0.667 s blocks: the only excursion above z0 covers blocks 0 and 1.  The
+    default offset (2) holds neither out; the balanced split must put b-c-d samples in both
+    sets, and a record without b-c-d must still split."""
+    from panto_ros.diagnosis.damper import balanced_split
+    from panto_ros.analysis.fitting import block_split
+    t = np.arange(20000) / 1000.0
+    v = 0.05 * np.sign(np.sin(2 * np.pi * 1.0 * t) + 1e-9)
+    z0 = 0.024
+    x = np.where(t < 4 / 3, z0 + 0.01, 0.0)
+    sig = SimpleNamespace(t=t, x=x, v=v)
+    law = SimpleNamespace(z0=z0)
+    tr, he = balanced_split(sig, law)
+    bcd = x >= z0
+    assert np.any(bcd & tr) and np.any(bcd & he)
+    assert (tr ^ he).all()
+    # the default split would keep every b-c-d sample out of the held-out set
+    _, he2 = block_split(t)
+    assert not np.any(bcd & he2)
+    sig0 = SimpleNamespace(t=t, x=np.zeros_like(t), v=v)
+    tr0, he0 = balanced_split(sig0, law)
+    assert tr0.any() and he0.any()
