@@ -169,7 +169,7 @@ def main() -> None:
         res['seconds_per_60s_record'] = {'mean': statistics.mean(longs), 'max': max(longs),
                                          'n': len(longs)}
     res['goals'] = GOALS
-    res['pantograph_sets'] = 'not run: no independent pantograph simulator yet (see README)'
+    res['pantograph_sets'] = 'see benchmarks/diagnose_accuracy_pantograph.py (24 sets of test/_indep_pantograph.py)'
     if a.rows:
         with open(a.rows, 'w', encoding='utf-8') as fh:
             json.dump(rows, fh, indent=1, default=float)
