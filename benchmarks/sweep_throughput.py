@@ -4,10 +4,10 @@
 A grid of operating cases at 200 km/h (default 16 C0 x 16 F_const = 256 cases of 20 s, the
 paper's operating run) is evaluated on the process pool with every core, in the same run:
 
-* **one by one** -- :func:`panto_ros.sim.sweep.run_cases` with
-  :func:`~panto_ros.sim.sweep.evaluate_case` (one task per case, the scalar coupled stepper);
-* **batch** -- the same with :func:`~panto_ros.sim.sweep.make_batches` and
-  :func:`~panto_ros.sim.sweep.evaluate_batch` (what ``panto sweep`` runs: each task steps a
+* **one by one** -- :func:`panto_ros.studies.sweep.run_cases` with
+  :func:`~panto_ros.studies.sweep.evaluate_case` (one task per case, the scalar coupled stepper);
+* **batch** -- the same with :func:`~panto_ros.studies.sweep.make_batches` and
+  :func:`~panto_ros.studies.sweep.evaluate_batch` (what ``panto sweep`` runs: each task steps a
   batch of cases together, :mod:`panto_ros.sim.batch`).
 
 Both start with warm per-process caches (parameter set, kinematics table), as a long sweep has;
@@ -36,8 +36,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'
 
 import numpy as np  # noqa: E402
 
-from panto_ros.sim.sweep import (_warm, case_hash, evaluate_batch, evaluate_case,  # noqa: E402
-                                 grid_cases, make_batches, run_cases)
+from panto_ros.studies.sweep import (_warm, case_hash, evaluate_batch, evaluate_case,  # noqa: E402
+                                     grid_cases, make_batches, run_cases)
 
 GOAL = 2000.0
 """Simulated case-seconds per wall-second on 2 cores (issue 16)."""

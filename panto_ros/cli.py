@@ -20,10 +20,10 @@ from panto_ros.errors import PantoError
 SUBCOMMANDS = {
     # name: (module, help)
     'run': ('panto_ros.cli', 'run a scenario on the embedded runner (no ROS, no DDS)'),
-    'reproduce': ('panto_ros.analysis.reproduce', "run the paper's studies, write figures and report.md"),
-    'damper-test': ('panto_ros.analysis.damper_test', 'bench-style characterisation of the damper models'),
-    'sweep': ('panto_ros.sim.sweep', 'parameter sweep on all cores or a Dask cluster'),
-    'optimize': ('panto_ros.analysis.optimize', 'optimise damper parameters for an objective'),
+    'reproduce': ('panto_ros.studies.reproduce', "run the paper's studies, write figures and report.md"),
+    'damper-test': ('panto_ros.studies.damper_test', 'bench-style characterisation of the damper models'),
+    'sweep': ('panto_ros.studies.sweep', 'parameter sweep on all cores or a Dask cluster'),
+    'optimize': ('panto_ros.studies.optimize', 'optimise damper parameters for an objective'),
     'launch': ('panto_ros.launcher', 'start the node graph as processes over DDS (sim | hil)'),
     'diagnose': ('panto_ros.analysis.diagnose', 'find what the simulation gets wrong in measured data'),
     'synth': ('panto_ros.analysis.synth', 'generate measured-like data with a hidden effect'),

@@ -313,7 +313,7 @@ class _Progress:
     """Simulated time of sim_node as a tqdm bar (the display of reproduce and sweep)."""
 
     def __init__(self, path: str, total: float, enabled: bool, desc: str) -> None:
-        from panto_ros.sim.sweep import _progress
+        from panto_ros.studies.sweep import _progress
         self.path = path
         self.bar = _progress(total, enabled, desc, unit='s', bar_format=(
             '{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]'))

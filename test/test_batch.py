@@ -203,11 +203,11 @@ def test_a_batch_refuses_mixed_couplings():
 
 def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):
     """panto reproduce's batched worker against its one-by-one worker (series and metrics)."""
-    from panto_ros.analysis.reproduce import run_item, run_items
-    from panto_ros.sim import sweep
+    from panto_ros.studies.reproduce import run_item, run_items
+    from panto_ros.studies import sweep
     monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
     monkeypatch.setattr(sweep, 'BATCH_MIN_INTERNAL', 1)
-    from panto_ros.sim.sweep import make_case
+    from panto_ros.studies.sweep import make_case
     items = [{'key': f'low/{c}', 'case': make_case('lowering', case=c, duration=1.2)} for c in (1, 2, 3)]
     batched = run_items(items)
     for it, b in zip(items, batched):

@@ -31,7 +31,7 @@ def test_help_and_run_import_no_heavy_module(argv):
 def test_a_sub_command_still_gets_its_own_arguments(capsys):
     """The named sub-command is parsed with its module's arguments; the others are listed only."""
     args = build_parser(['sweep']).parse_args(['sweep', '--out', 'x', '-p', 'C0=1,2'])
-    assert args.param == ['C0=1,2'] and args._main.__module__ == 'panto_ros.sim.sweep'
+    assert args.param == ['C0=1,2'] and args._main.__module__ == 'panto_ros.studies.sweep'
     for name, option in (('optimize', '--max-impact'), ('run', '--coupling'), ('sweep', '--no-batch')):
         with pytest.raises(SystemExit) as e:
             build_parser([name]).parse_args([name, '--help'])

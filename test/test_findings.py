@@ -17,8 +17,8 @@ import math
 import numpy as np
 import pytest
 
-from panto_ros.analysis import reproduce
-from panto_ros.analysis.reproduce import CASES, SPEEDS
+from panto_ros.studies import reproduce
+from panto_ros.studies.reproduce import CASES, SPEEDS
 from panto_ros.model.params import load_params
 
 
@@ -230,7 +230,7 @@ def test_case3_has_the_largest_impact_energy(studies, signal, f0):
 def test_fig5_loops_have_the_a_b_c_d_e_shape(params):
     """a-b: force rises slowly (C0 v); b-c: rises sharply as orifices are covered; c-d: falls to
     zero with the speed; d-e-a: low and nearly constant (F_const) in compression."""
-    from panto_ros.analysis.damper_test import characterise
+    from panto_ros.studies.damper_test import characterise
     res = characterise(params, ('simplified',), (2,), velocities=(0.05,))
     loop = next(lo for lo in res['loops'] if lo['series'] == 'amplitude' and lo['amplitude'] == 0.05)
     x, F = loop['x'], loop['F']
@@ -249,7 +249,7 @@ def test_fig5_loops_have_the_a_b_c_d_e_shape(params):
 
 def test_bench_energy_of_the_linear_damper_is_pi_c_a2_omega(params):
     """A viscous damper dissipates pi C A^2 omega per cycle (closed form)."""
-    from panto_ros.analysis.damper_test import characterise
+    from panto_ros.studies.damper_test import characterise
     res = characterise(params, ('linear',), (), velocities=(0.05, 0.2), amplitudes=(0.01,),
                        loop_velocities=(0.1,))
     C = params.damper.C_lin

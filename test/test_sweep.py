@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from panto_ros.errors import RecordingError, ScenarioError
-from panto_ros.sim import sweep
-from panto_ros.sim.sweep import (ResultTable, case_hash, columns_for, evaluate_case, fast_setup,
+from panto_ros.studies import sweep
+from panto_ros.studies.sweep import (ResultTable, case_hash, columns_for, evaluate_case, fast_setup,
                                  grid_cases, parse_axis, run_cases, run_sweep, sample_cases)
 
 SHORT = 0.3          # [s] of operation per case: the tests check bookkeeping, not physics
@@ -170,8 +170,8 @@ def test_panto_sweep_cli_writes_table_heatmap_and_resumes(tmp_path, capsys):
 
 # -- panto optimize on top of the sweep evaluation --------------------------------------------
 def test_optimise_objective_is_the_sweep_metric_plus_penalties():
-    from panto_ros.analysis.optimize import PENALTY, Objective
-    from panto_ros.sim.sweep import make_case
+    from panto_ros.studies.optimize import PENALTY, Objective
+    from panto_ros.studies.sweep import make_case
     x = (9500.0, 480.0, 1.0)
     loose = Objective(max_lowering_time=10.0, max_impact=100.0).evaluate(x)
     row = evaluate_case(make_case('operating', case=2, speed_kmh=200.0, duration=loose_duration(),
@@ -190,7 +190,7 @@ def loose_duration():
 
 
 def test_differential_evolution_on_the_pool_takes_the_serial_path():
-    from panto_ros.analysis.optimize import Objective, optimise
+    from panto_ros.studies.optimize import Objective, optimise
     obj = Objective(lowering_duration=2.5)
     box = {'C0': (8000.0, 16000.0), 'F_const': (300.0, 900.0), 'bcd_level': (1.0, 3.0)}
     a = optimise(obj, box, maxiter=1, popsize=2, seed=1, workers=1, progress=False)
@@ -201,7 +201,7 @@ def test_differential_evolution_on_the_pool_takes_the_serial_path():
 
 
 def test_optimise_refuses_bad_bounds_and_methods():
-    from panto_ros.analysis.optimize import Objective, optimise
+    from panto_ros.studies.optimize import Objective, optimise
     with pytest.raises(ScenarioError, match='bounds of C0'):
         optimise(Objective(), {'C0': (5.0, 1.0), 'F_const': (1.0, 2.0), 'bcd_level': (1.0, 2.0)})
     with pytest.raises(ScenarioError, match='valid: de, powell'):

@@ -23,10 +23,11 @@ rest turns rounding noise in x_dot into force differences a million times larger
 damper.py's array law functions with one value per case (:func:`array_law`; a model without
 an array form is called per case), the catenary is Eq. 23 per case's speed.
 
-The batch integrates the ``sampled`` coupling only (inputs held over a step, as sim_node and a
-bench): :func:`run_batch` refuses a case whose coupling resolves to ``internal``
-(:func:`panto_ros.sim.runner.resolve_coupling`, the embedded runner's default for raising and
-lowering), and sweeps run those cases one by one (:func:`panto_ros.sim.sweep.batchable`).
+The batch integrates both couplings of :func:`panto_ros.sim.runner.run`: ``sampled`` (inputs
+held over a step, as sim_node and a bench) and ``internal`` (the damper law and k_c at every
+ODE3 stage, with the sub-steps near the base stop applied only to the cases near it);
+:func:`run_batch` refuses a batch whose cases resolve to different couplings
+(:func:`panto_ros.sim.runner.resolve_coupling`).
 
 :func:`run_batch` is the embedded runner for a batch (:func:`panto_ros.sim.runner.run` for one
 case): it stores only the state, the stage-1 accelerations and the two held inputs per step

@@ -2,7 +2,7 @@
 
 Decision variables: C0 [N s/m] (Eq. 41, section a-b), F_const [N] (d-e-a) and the b-c-d level
 [-] (the factor on k11 of Eq. 42), of one damper case slot.  Every candidate is evaluated with
-the sweep machinery (:func:`panto_ros.sim.sweep.simulate`, the same stepper as everywhere):
+the sweep machinery (:func:`panto_ros.studies.sweep.simulate`, the same stepper as everywhere):
 
 * an operating run at ``--speed`` (default the paper's 200 km/h) over spans 5-7 gives the
   objective, by default the share of normal contact force 60-80 N (maximised);
@@ -83,7 +83,7 @@ class Objective:
 
     def cases(self, x: Sequence[float]) -> tuple[dict[str, Any], dict[str, Any]]:
         """Operating and lowering sweep cases for decision vector x = (C0, F_const, bcd_level)."""
-        from panto_ros.sim.sweep import _base_params, make_case
+        from panto_ros.studies.sweep import _base_params, make_case
         ov = {f'damper.cases.{self.slot}.{n}': float(v) for n, v in zip(NAMES, x)}
         p = _base_params(self.params_file)
         dur = self.operating_duration
@@ -97,17 +97,17 @@ class Objective:
 
     def evaluate(self, x: Sequence[float]) -> dict[str, Any]:
         """Metrics, constraint ratios and J of one candidate."""
-        from panto_ros.sim.sweep import evaluate_case
+        from panto_ros.studies.sweep import evaluate_case
         op, low = self.cases(x)
         return self.judge(x, evaluate_case(op), evaluate_case(low))
 
     def evaluate_many(self, X: Sequence[Sequence[float]], pool: Any = None,
                       workers: int = 1) -> list[dict[str, Any]]:
         """:meth:`evaluate` of many candidates, their operating and lowering runs stepped as
-        batches (:func:`panto_ros.sim.sweep.evaluate_batch`) on ``pool`` (a
-        :class:`~panto_ros.sim.sweep.PoolMap`; None: in this process), split in ``workers``
+        batches (:func:`panto_ros.studies.sweep.evaluate_batch`) on ``pool`` (a
+        :class:`~panto_ros.studies.sweep.PoolMap`; None: in this process), split in ``workers``
         batches of each kind."""
-        from panto_ros.sim.sweep import case_hash, evaluate_batch, make_batches
+        from panto_ros.studies.sweep import case_hash, evaluate_batch, make_batches
         pairs = [self.cases(x) for x in X]
         batches = make_batches([c for pr in pairs for c in pr], workers)
         results = pool(evaluate_batch, batches) if pool is not None else map(evaluate_batch, batches)
@@ -156,7 +156,7 @@ def optimise(obj: Objective, bounds: Mapping[str, tuple[float, float]] = DEFAULT
         For an unknown method or empty bounds.
     """
     from scipy.optimize import differential_evolution, minimize
-    from panto_ros.sim.sweep import PoolMap
+    from panto_ros.studies.sweep import PoolMap
     b = [tuple(map(float, bounds[n])) for n in NAMES]
     for n, (lo, hi) in zip(NAMES, b):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
@@ -212,7 +212,7 @@ def optimise(obj: Objective, bounds: Mapping[str, tuple[float, float]] = DEFAULT
 
 def paper_cases(obj: Objective) -> dict[int, dict[str, Any]]:
     """The same evaluation for the paper's three cases (for comparison)."""
-    from panto_ros.sim.sweep import _base_params
+    from panto_ros.studies.sweep import _base_params
     p = _base_params(obj.params_file)
     out = {}
     for c in sorted(p.damper.cases):
@@ -223,7 +223,7 @@ def paper_cases(obj: Objective) -> dict[int, dict[str, Any]]:
 
 def raising_of(obj: Objective, x: Sequence[float]) -> dict[str, Any]:
     """Raising metrics of a candidate (reported, not optimised)."""
-    from panto_ros.sim.sweep import evaluate_case, make_case
+    from panto_ros.studies.sweep import evaluate_case, make_case
     ov = {f'damper.cases.{obj.slot}.{n}': float(v) for n, v in zip(NAMES, x)}
     r = evaluate_case(make_case('raising', case=obj.slot, params_file=obj.params_file, overrides=ov))
     return {k[8:]: r[k] for k in r if k.startswith('raising.')}
@@ -284,7 +284,7 @@ def write_outputs(result: Mapping[str, Any], baseline: Mapping[int, Mapping[str,
 
 
 def _bounds_arg(text: str) -> tuple[str, tuple[float, float]]:
-    from panto_ros.sim.sweep import parse_axis
+    from panto_ros.studies.sweep import parse_axis
     name, rng = parse_axis(text, sample=True)
     if name not in NAMES:
         raise ScenarioError(f'--bounds {text!r}: unknown variable {name!r}; valid: {", ".join(NAMES)}')
@@ -317,7 +317,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """``panto optimize``: search the damper parameters, report the optimum and its metrics."""
-    from panto_ros.sim.sweep import _base_params
+    from panto_ros.studies.sweep import _base_params
     p = _base_params(args.params)
     if args.case not in p.damper.cases:
         raise ScenarioError(f'unknown damper case {args.case}; valid: {", ".join(map(str, sorted(p.damper.cases)))}')

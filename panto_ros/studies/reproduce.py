@@ -1,6 +1,6 @@
 """Reproduce the paper's Sect. 3 studies: ``panto reproduce --out DIR [--quick]``.
 
-Runs, for damper Cases 1-3 (all on the process pool of :mod:`panto_ros.sim.sweep`):
+Runs, for damper Cases 1-3 (all on the process pool of :mod:`panto_ros.studies.sweep`):
 
 * raising (Sect. 3.2, Figs. 7-8), 5 s;
 * operating at 200 km/h over spans 5-7 (Sect. 3.3.2, Figs. 11-13), 20 s;
@@ -10,7 +10,7 @@ Runs, for damper Cases 1-3 (all on the process pool of :mod:`panto_ros.sim.sweep
 
 plus three sensitivity studies that explain what does not reproduce (C0 at 200 km/h, a
 shorter damper crank, C0 in lowering), and the damper loops of Fig. 5 (bench-style drive of the
-simplified model, :mod:`panto_ros.analysis.damper_test`).  It writes ``DIR/fig05_*.png`` ...
+simplified model, :mod:`panto_ros.studies.damper_test`).  It writes ``DIR/fig05_*.png`` ...
 ``DIR/fig19_*.png``, ``DIR/report.md`` (each number the paper states beside ours, with a
 status: reproduced, partly, or not reproduced with the reason) and ``DIR/results.json``.
 
@@ -90,7 +90,7 @@ def _window_duration(params: Any, speed_kmh: float) -> float:
 
 def plan(quick: bool = False, params_file: str | None = None) -> list[dict[str, Any]]:
     """The runs of the studies: list of {'key', 'group', 'label', 'case' (sweep case)}."""
-    from panto_ros.sim.sweep import _base_params, make_case
+    from panto_ros.studies.sweep import _base_params, make_case
     p = _base_params(params_file)
     digest = None
     items: list[dict[str, Any]] = []
@@ -99,7 +99,7 @@ def plan(quick: bool = False, params_file: str | None = None) -> list[dict[str, 
         c = make_case(scenario, case=case, params_file=params_file, digest=digest, **kw)
         items.append({'key': key, 'group': group, 'label': label, 'case': c})
 
-    from panto_ros.sim.sweep import params_digest
+    from panto_ros.studies.sweep import params_digest
     digest = params_digest(params_file)
     op = (lambda v: _window_duration(p, v)) if quick else (lambda v: None)
     for c in CASES:
@@ -139,7 +139,7 @@ def plan(quick: bool = False, params_file: str | None = None) -> list[dict[str, 
 
 def run_item(item: Mapping[str, Any]) -> dict[str, Any]:
     """Worker: simulate one planned run; return its key, kept series (float32) and metrics."""
-    from panto_ros.sim.sweep import simulate
+    from panto_ros.studies.sweep import simulate
     t0 = time.perf_counter()
     series, metrics = simulate(item['case'], spectra=True)
     kept = {k: np.asarray(v, dtype=np.float64 if k == 't' else np.float32)
@@ -150,8 +150,8 @@ def run_item(item: Mapping[str, Any]) -> dict[str, Any]:
 
 def run_items(items: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Worker: :func:`run_item` for planned runs of one batch key, stepped together
-    (:func:`panto_ros.sim.sweep.simulate_batch`)."""
-    from panto_ros.sim.sweep import simulate_batch
+    (:func:`panto_ros.studies.sweep.simulate_batch`)."""
+    from panto_ros.studies.sweep import simulate_batch
     t0 = time.perf_counter()
     res = simulate_batch([it['case'] for it in items], spectra=True)
     wall = (time.perf_counter() - t0) / len(items)
@@ -168,7 +168,7 @@ def run_studies(quick: bool = False, *, workers: int | None = None, scheduler: A
     Runs of equal scenario, length and kinematics (e.g. the speed study, the three operating
     and the lowering cases) are stepped as batches (:mod:`panto_ros.sim.batch`), one task each.
     """
-    from panto_ros.sim.sweep import _progress, batch_key, run_cases
+    from panto_ros.studies.sweep import _progress, batch_key, run_cases
     items = plan(quick, params_file)
     n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
@@ -651,7 +651,8 @@ def _windowed(curves: Mapping[str, dict[str, Any]]) -> dict[str, dict[str, Any]]
 
 def write_figures(results: Mapping[str, Any], params: Any, out: str) -> list[str]:
     """Write the PNG figures equivalent to the paper's Figs. 5 and 7-19 (plus sensitivities)."""
-    from panto_ros.analysis import damper_test, figures
+    from panto_ros.analysis import figures
+    from panto_ros.studies import damper_test
     P: list[str] = []
     j = os.path.join
     # Fig. 5: loops of the simplified model
@@ -906,7 +907,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """``panto reproduce``: run the studies, write figures, report.md and results.json."""
-    from panto_ros.sim.sweep import _base_params, params_digest
+    from panto_ros.studies.sweep import _base_params, params_digest
     t0 = time.perf_counter()
     params = _base_params(args.params)
     for c in CASES:
