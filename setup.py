@@ -40,10 +40,13 @@ setup(
         # one port); Ubuntu 24.04 / Debian 12 ship 10.4, so pip it.
         'view': ['websockets>=13', 'rosbags>=0.11'],
         'diagnose': ['threadpoolctl>=3.1'],
+        # the compiled batch stepper (sim/compiled.py); Debian 12 ships python3-numba 0.56,
+        # Ubuntu 24.04 0.58
+        'fast': ['numba>=0.56'],
         'test': [
             'pytest>=7', 'cyclonedds>=0.10.2', 'rosbags>=0.11', 'python-can>=4.2',
             'cantools>=39', 'mcap>=1.1', 'mcap-ros2-support>=0.5', 'dask[distributed]>=2023.1',
-            'tqdm>=4.60', 'websockets>=13', 'threadpoolctl>=3.1',
+            'tqdm>=4.60', 'websockets>=13', 'threadpoolctl>=3.1', 'numba>=0.56',
         ],
     },
     zip_safe=True,

@@ -44,7 +44,8 @@ DURATION = {'operating': 1.0, 'raising': 1.5, 'lowering': 2.0, 'force_pulse': 0.
 def test_every_case_of_a_batch_equals_its_scalar_run(scenario, damper):
     setups = [build(scenario, p, speed_kmh=v if scenario == 'operating' else None,
                     duration=DURATION[scenario]) for p, v in _cases(scenario)]
-    b = run_batch(setups, [damper] * len(setups))
+    b = run_batch(setups, [damper] * len(setups), compiled=False)    # the numpy path
+    assert b.path == 'numpy'
     worst = 0.0
     for j, st in enumerate(setups):
         r = run(st, damper, coupling='sampled')         # the coupling the batch integrates

@@ -334,9 +334,12 @@ class BatchResult:
     one case in the layout of :class:`~panto_ros.sim.runner.RunResult`."""
 
     def __init__(self, stepper: BatchStepper, F_d: np.ndarray, k_c: np.ndarray, setups: Sequence[Any],
-                 dampers: Sequence[Any], wall_time: float, coupling: str = 'sampled') -> None:
+                 dampers: Sequence[Any], wall_time: float, coupling: str = 'sampled',
+                 path: str = 'numpy') -> None:
         n = stepper.n
         self.coupling = coupling
+        self.path = path
+        """'compiled' (:mod:`panto_ros.sim.compiled`) or 'numpy': which integrated the batch."""
         self.stepper, self.setups, self.dampers = stepper, list(setups), list(dampers)
         self.h, self.n_steps, self.N, self.wall_time = stepper.h, n, stepper.N, wall_time
         self.t = stepper.t0 + np.arange(n) * stepper.h
@@ -473,8 +476,8 @@ def _substep(stepper: BatchStepper, idx: np.ndarray, Y0: np.ndarray, t: float, m
 
 
 def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h: float = 1e-3,
-              case: int | None = None, coupling: str = 'sampled', substeps: int | None = None
-              ) -> BatchResult:
+              case: int | None = None, coupling: str = 'sampled', substeps: int | None = None,
+              compiled: bool | None = None) -> BatchResult:
     """Run N scenario set-ups of equal duration together (the batch form of
     :func:`panto_ros.sim.runner.run` with ``coupling='sampled'``).
 
@@ -492,6 +495,10 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     substeps : int
         With 'internal': sub-steps of a step in which a case's E may touch or leave the base
         stop (the criterion of :func:`panto_ros.sim.runner.run`; only those cases are sub-stepped).
+    compiled : bool, optional
+        Use the compiled path (:mod:`panto_ros.sim.compiled`, numba) for a ``sampled`` batch it
+        covers: None (default) when numba imports, False never (the numpy path), True as None
+        (it falls back to numpy where it does not apply).
 
     Raises
     ------
@@ -522,6 +529,12 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     n = n_steps.pop()
     stepper = BatchStepper([s.model for s in setups], [s.y0 for s in setups], h=h, n_steps=n)
     t_wall = time.perf_counter()
+    if not internal and compiled is not False:
+        from panto_ros.sim import compiled as jit
+        F_d, k_c = np.empty((n, len(setups))), np.empty((n, len(setups)))
+        if jit.run_sampled(stepper, setups, models, F_d, k_c):
+            return BatchResult(stepper, F_d, k_c, setups, models, time.perf_counter() - t_wall,
+                               path='compiled')
     k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
     F_d = np.empty((n, len(setups)))
     temps = [s.temperature_c for s in setups]

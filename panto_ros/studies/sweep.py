@@ -615,8 +615,16 @@ def _warm(items: Sequence[Any]) -> None:
     """
     seen = set()
     flat: list[Any] = []
+    batches = False
     for it in items:                     # a batch (list of cases) is looked into as well
         flat.extend(it if isinstance(it, (list, tuple)) else [it])
+        batches = batches or (isinstance(it, (list, tuple)) and len(it) >= BATCH_MIN)
+    if batches:                          # the compiled batch kernel, loaded once before the fork
+        try:
+            from panto_ros.sim import compiled
+            compiled.warm()
+        except Exception:  # the workers fall back to the numpy path on their own
+            log.debug('warm-up of the compiled batch path failed', exc_info=True)
     for it in flat:
         c = it.get('case') if isinstance(it, Mapping) and isinstance(it.get('case'), Mapping) else it
         if not isinstance(c, Mapping) or 'scenario' not in c:
