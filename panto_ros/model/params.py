@@ -183,12 +183,25 @@ class PantographParams:
     def replace(self, **changes: Any) -> 'PantographParams':
         """Return a copy with dotted-key changes, e.g. ``replace(**{'damper.case': 3})``.
 
-        The result is validated like a loaded file.
+        The result is validated like a loaded file: the groups a change touches are validated
+        again from their raw form (:func:`from_raw`'s checks), the others -- validated when this
+        set was built -- are kept as they are (a sweep builds one set per case; the full check
+        took ~3 ms).  A change of geometry, masses or mounting validates everything, with the
+        four-bar closure check.
         """
         raw = to_raw(self)
+        touched = set()
         for key, value in changes.items():
-            _set_dotted(raw, key.replace('__', '.'), value)
-        return from_raw(raw, sources=self.sources)
+            key = key.replace('__', '.')
+            _set_dotted(raw, key, value)
+            touched.add(key.split('.', 1)[0])
+        if touched & _CLOSURE_GROUPS or touched - set(_TOP):
+            return from_raw(raw, sources=self.sources)
+        srcs = {k: v for k, v in self.sources.items() if k.split('.', 1)[0] not in touched}
+        groups = {name: _group(name, cls, raw[name], srcs) if name in touched else getattr(self, name)
+                  for name, cls in _GROUPS.items()}
+        damper = _damper(raw['damper'], srcs) if 'damper' in touched else self.damper
+        return PantographParams(damper=damper, sources=srcs, **groups)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -401,6 +414,8 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
 
 
 _TOP = ('geometry', 'masses', 'head', 'catenary', 'actuator', 'base_stop', 'mounting', 'damper')
+_CLOSURE_GROUPS = {'geometry', 'masses', 'mounting'}
+"""Groups whose change makes :meth:`PantographParams.replace` validate the whole set."""
 
 
 def from_raw(raw: Mapping[str, Any], sources: Mapping[str, str] | None = None) -> PantographParams:
