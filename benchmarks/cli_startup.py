@@ -70,8 +70,10 @@ def main() -> int:
     cmds = {'help': ['--help'], 'run_operating': ['run', 'operating', '--out', out_dir]}
     times: dict[str, list[float]] = {k: [] for k in cmds}
     ref: list[float] = []
-    for _ in range(max(1, a.repeat)):
+    for i in range(max(1, a.repeat)):
         for k, argv in cmds.items():
+            if k == 'run_operating':        # a fresh folder each time (a used one is refused)
+                argv = argv[:-1] + [os.path.join(out_dir, f'run{i}')]
             times[k].append(_time(argv))
         ref.append(_time_all_modules())
     out = {'benchmark': 'cli_startup', 'repeat': max(1, a.repeat), 'cpu_count': os.cpu_count(),

@@ -48,7 +48,6 @@ def check_damper(damper: str | None, params: Any, option: str = '--damper'
     damper"); a folder, a binary file or a file that is not YAML is named as such.
     """
     from panto_ros.model.damper import DAMPERS, make_damper
-    from panto_ros.model.damper_effects import load_model_file
     if damper is None:
         make_damper(None, params)
         return None
@@ -63,6 +62,7 @@ def check_damper(damper: str | None, params: Any, option: str = '--damper'
     if os.path.isdir(damper):
         raise ScenarioError(f'{option} {damper!r} is a folder; expected a damper model file '
                             '(model.yaml written by panto diagnose)')
+    from panto_ros.model.damper_effects import load_model_file    # only for a model file
     spec = load_model_file(damper)
     try:
         make_damper(spec, params)

@@ -66,6 +66,33 @@ class KinState(NamedTuple):
     G_f: float
 
 
+class _NumpyFunctions:
+    """The functions of :mod:`math` that :meth:`Kinematics._eval` uses, from numpy (for arrays)."""
+
+    def __getattr__(self, name: str) -> Any:
+        import numpy as np
+        f = getattr(np, {'atan2': 'arctan2'}.get(name, name))
+        setattr(self, name, f)
+        return f
+
+
+_NUMPY = _NumpyFunctions()
+
+
+def _first(cond: Any) -> Any:
+    """None if ``cond`` (a bool or a bool array) holds nowhere, else where it first holds
+    (True for a bool, an index for an array)."""
+    if isinstance(cond, bool):
+        return True if cond else None
+    if not cond.any():
+        return None
+    return int(cond.argmax()) if cond.ndim == 1 else True
+
+
+def _pick(alpha: Any, where: Any) -> float:
+    return float(alpha if where is True else alpha[where])
+
+
 class Kinematics:
     """Exact evaluation of the framework kinematics and its mass properties.
 
@@ -93,19 +120,23 @@ class Kinematics:
             return f'elbow {dist:.4f} m from the pull-rod hinge, inside |l1 - l2|'
         return ''
 
-    def _dpoint(self, alpha: float) -> tuple[float, float, float, float]:
-        """Elbow C and lever end D on the physical branch; returns (cx, cy, dx, dy) [m]."""
-        ca, sa = math.cos(alpha), math.sin(alpha)
+    def _dpoint(self, alpha: Any, xp: Any = math) -> tuple[Any, Any, Any, Any]:
+        """Elbow C and lever end D on the physical branch; returns (cx, cy, dx, dy) [m].
+
+        ``xp``: the functions (cos, sin, sqrt, atan2, hypot) -- :mod:`math` for a float alpha,
+        :data:`_NUMPY` for an array of angles (:meth:`eval_arrays`)."""
+        ca, sa = xp.cos(alpha), xp.sin(alpha)
         cx, cy = self.l3 * ca, self.l3 * sa
         ax, ay = self.l0, -self.h0
         wx, wy = cx - ax, cy - ay
         dist2 = wx * wx + wy * wy
-        dist = math.sqrt(dist2)
+        dist = xp.sqrt(dist2)
         a = (self.l1 * self.l1 - self.l2 * self.l2 + dist2) / (2.0 * dist)
         h2 = self.l1 * self.l1 - a * a
-        if h2 < 0.0:
-            raise ModelError(f'four-bar does not close at alpha = {math.degrees(alpha):.3f} deg')
-        h = math.sqrt(h2)
+        if _first(h2 < 0.0) is not None:
+            bad = _pick(alpha, _first(h2 < 0.0))
+            raise ModelError(f'four-bar does not close at alpha = {math.degrees(bad):.3f} deg')
+        h = xp.sqrt(h2)
         ux, uy = wx / dist, wy / dist
         # physical branch: D to the right of A->C (the '-' root of Eq. 1)
         dx = ax + a * ux + h * uy
@@ -126,19 +157,29 @@ class Kinematics:
     # -- the full evaluation -------------------------------------------------------------------
     def eval(self, alpha: float) -> KinState:
         """All kinematic quantities at alpha [rad]."""
+        return KinState(*self._eval(alpha, math))
+
+    def eval_arrays(self, alpha: Any) -> KinState:
+        """:meth:`eval` for an array of angles [rad]: a KinState of arrays (numpy's cos, sin,
+        atan2 and sqrt, so within a few ulp of :meth:`eval`; used to build the table)."""
+        import numpy as np
+        return KinState(*self._eval(np.asarray(alpha, dtype=float), _NUMPY))
+
+    def _eval(self, alpha: Any, xp: Any) -> tuple:
         l1, l2, l3, l4, beta = self.l1, self.l2, self.l3, self.l4, self.beta
-        cx, cy, dx, dy = self._dpoint(alpha)
+        cx, cy, dx, dy = self._dpoint(alpha, xp)
         ax, ay = self.l0, -self.h0
-        theta2 = math.atan2(dy - ay, dx - ax)
-        theta1 = math.atan2(dy - cy, dx - cx)
-        ca, sa = math.cos(alpha), math.sin(alpha)
-        c1, s1 = math.cos(theta1), math.sin(theta1)
-        c2, s2 = math.cos(theta2), math.sin(theta2)
+        theta2 = xp.atan2(dy - ay, dx - ax)
+        theta1 = xp.atan2(dy - cy, dx - cx)
+        ca, sa = xp.cos(alpha), xp.sin(alpha)
+        c1, s1 = xp.cos(theta1), xp.sin(theta1)
+        c2, s2 = xp.cos(theta2), xp.sin(theta2)
         # First derivative of the loop: l3 e'(a) + l2 e'(t1) k7 = l1 e'(t2) k6, e'(t) = (-sin, cos)
         #   -l3 sa - l2 s1 k7 + l1 s2 k6 = 0 ;  l3 ca + l2 c1 k7 - l1 c2 k6 = 0
         det = l2 * l1 * (s1 * c2 - c1 * s2)  # = l1 l2 sin(theta1 - theta2)
-        if abs(det) < 1e-12:
-            raise ModelError(f'four-bar singular (dead point) at alpha = {math.degrees(alpha):.3f} deg')
+        if _first(abs(det) < 1e-12) is not None:
+            bad = _pick(alpha, _first(abs(det) < 1e-12))
+            raise ModelError(f'four-bar singular (dead point) at alpha = {math.degrees(bad):.3f} deg')
         # Solve [ l1 s2  -l2 s1 ] [k6]   [ l3 sa ]
         #       [ -l1 c2  l2 c1 ] [k7] = [ -l3 ca ]
         a11, a12, a21, a22 = l1 * s2, -l2 * s1, -l1 * c2, l2 * c1
@@ -157,7 +198,7 @@ class Kinematics:
         k8 = (b1 * a22 - a12 * b2) / dm
         k9 = (a11 * b2 - a21 * b1) / dm
         phi = theta1 - beta                 # direction of the upper arm C->E
-        cp, sp = math.cos(phi), math.sin(phi)
+        cp, sp = xp.cos(phi), xp.sin(phi)
         x_e = l3 * ca + l4 * cp
         y_e = self.y_O + l3 * sa + l4 * sp
         k4 = l3 * ca + l4 * cp * k7
@@ -165,9 +206,9 @@ class Kinematics:
         # damper, Eq. 10
         md = self.mount
         ag = alpha + md.gamma
-        px, py = md.x_d + md.l * math.cos(ag), md.y_d + md.l * math.sin(ag)
-        s = math.hypot(px, py)
-        dpx, dpy = -md.l * math.sin(ag), md.l * math.cos(ag)
+        px, py = md.x_d + md.l * xp.cos(ag), md.y_d + md.l * xp.sin(ag)
+        s = xp.hypot(px, py)
+        dpx, dpy = -md.l * xp.sin(ag), md.l * xp.cos(ag)
         k5 = (px * dpx + py * dpy) / s
         # d/da (p.dp) = dp.dp + p.ddp, ddp = -(l cos, l sin) = -(p - (x_d, y_d))
         pdd = -(px * (px - md.x_d) + py * (py - md.y_d))
@@ -175,7 +216,7 @@ class Kinematics:
         # mass properties (Eqs. 12, 13 re-derived, see framework.py)
         m = self.m
         psi = alpha - phi                   # angle between lower and upper arm directions
-        cpsi, spsi = math.cos(psi), math.sin(psi)
+        cpsi, spsi = xp.cos(psi), xp.sin(psi)
         J_f = (m.J1 * k6 * k6 + m.J3 + m.J4 * k7 * k7
                + m.m4 * (l3 * l3 + m.l_m4 * m.l_m4 * k7 * k7 + 2.0 * l3 * m.l_m4 * k7 * cpsi))
         dpsi = 1.0 - k7
@@ -185,8 +226,7 @@ class Kinematics:
         # gravity moment dU/dalpha of the links (U of Eq. 7 with heights from the base frame)
         G_f = G * (m.m1 * m.l_m1 * c2 * k6 + m.m3 * m.l_m3 * ca
                    + m.m4 * (l3 * ca + m.l_m4 * cp * k7))
-        return KinState(alpha, theta2, theta1, x_e, y_e, s, k4, k5, k6, k7, k8, k9, -dk4, dk5,
-                        J_f, U_f, G_f)
+        return (alpha, theta2, theta1, x_e, y_e, s, k4, k5, k6, k7, k8, k9, -dk4, dk5, J_f, U_f, G_f)
 
     def potential(self, alpha: float) -> float:
         """Potential energy U of the links [J] (Eq. 7), zero at the base-frame level."""
@@ -248,18 +288,20 @@ class KinematicsTable:
         self.n = n
         self.da = (self.a1 - self.a0) / (n - 1)
         self.inv_da = 1.0 / self.da
-        rows = []
-        for i in range(n):
-            st = kin.eval(self.a0 + i * self.da)
-            rows.append((st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10))
-        # store value and slope per cell: q(a) = v + w * dv
-        self.cells = []
-        for i in range(n - 1):
-            r0, r1 = rows[i], rows[i + 1]
-            self.cells.append(tuple(v for pair in zip(r0, (b - a for a, b in zip(r0, r1)))
-                                    for v in pair))
+        import numpy as np
+        # all nodes at once (Kinematics.eval_arrays: 40 001 scalar evaluations took ~0.5 s of
+        # every `panto run`); the node angles are a0 + i da as before
+        st = kin.eval_arrays(self.a0 + np.arange(n) * self.da)
+        V = np.stack([st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10])   # (8, n)
+        # value and increment per cell: q(a) = v + w dv
+        self._arrays = np.ascontiguousarray(np.concatenate([V[:, :-1], V[:, 1:] - V[:, :-1]]))
+        cells = np.empty((n - 1, 16))
+        cells[:, 0::2] = self._arrays[:8].T
+        cells[:, 1::2] = self._arrays[8:].T
+        self.cells = cells.tolist()
+        """Per cell (y_e, dy_e, k4, dk4, s, ds, k5, dk5, J_f, dJ_f, U_f, dU_f, G_f, dG_f, dk4/dalpha,
+        its increment): the scalar look-ups' rows (lists of floats)."""
         self.kin = kin
-        self._arrays: Any = None
 
     def lookup(self, alpha: float) -> tuple[float, float, float, float, float, float, float]:
         """(y_e, k4, s, k5, J_f, U_f, G_f) at alpha; outside the table, exact evaluation."""
@@ -278,10 +320,6 @@ class KinematicsTable:
         (y_e, k4, s, k5, J_f, U_f, G_f, dk4/dalpha) at the cell starts, rows 8-15 their
         increments over the cell -- the same numbers as :attr:`cells`, for the batch stepper
         (:mod:`panto_ros.sim.batch`), which interpolates ``v + r dv`` for many angles at once."""
-        if self._arrays is None:
-            import numpy as np
-            a = np.array(self.cells, dtype=float)
-            self._arrays = np.ascontiguousarray(np.concatenate([a[:, 0::2].T, a[:, 1::2].T]))
         return self._arrays
 
     def dk4(self, alpha: float) -> float:

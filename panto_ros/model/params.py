@@ -529,7 +529,7 @@ def load_params(path: str | os.PathLike[str] | None = None, *, case: int | None 
     path = os.fspath(path) if path is not None else find_config('pantograph.yaml')
     try:
         with open(path, encoding='utf-8') as fh:
-            raw = yaml.safe_load(fh)
+            raw = safe_load_yaml(fh)
     except OSError as err:
         raise ParameterError('<file>', path, f'cannot read: {err.strerror}') from err
     except UnicodeDecodeError:
@@ -543,6 +543,13 @@ def load_params(path: str | os.PathLike[str] | None = None, *, case: int | None 
     for key, value in (overrides or {}).items():
         _set_dotted(raw, key, value)
     return from_raw(raw)
+
+
+def safe_load_yaml(stream: Any) -> Any:
+    """``yaml.safe_load`` with libyaml's parser where PyYAML has it (the same resolver and
+    constructors, so the same documents; several times faster to parse pantograph.yaml)."""
+    import yaml
+    return yaml.load(stream, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
 
 
 def find_config(name: str) -> str:

@@ -14,7 +14,7 @@ from typing import Any, Callable, Mapping
 from panto_ros.errors import ScenarioError
 from panto_ros.model.catenary import Catenary, kmh_to_ms
 from panto_ros.model.pantograph import ActuatorCommand, Pantograph
-from panto_ros.model.params import PantographParams, find_config
+from panto_ros.model.params import PantographParams, find_config, safe_load_yaml
 
 SCENARIO_KEYS = {'name', 'description', 'speed_kmh', 'duration', 'initial', 'actuator',
                  'wire_collector_height', 'metrics', 'pulse', 'start_span', 'window_spans'}
@@ -68,7 +68,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         path = os.path.join(scenario_dir(), name_or_path + '.yaml')
     try:
         with open(path, encoding='utf-8') as fh:
-            raw = yaml.safe_load(fh)
+            raw = safe_load_yaml(fh)
     except OSError as err:
         raise ScenarioError(f'scenario file {path!r}: {err.strerror}') from err
     except UnicodeDecodeError:
