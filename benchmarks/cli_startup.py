@@ -3,7 +3,8 @@
 
 Each command runs as a fresh process (``python -m panto_ros.cli ...``, what the console script
 runs), ``--repeat`` times (default 5), alternating; the median, minimum and maximum are
-reported.  ``panto run operating`` is the full 20 s operating study at 200 km/h with
+reported, with each process's CPU time (user + system: the wall time it would take on an idle
+core; on the shared host the load stretches the wall time).  ``panto run operating`` is the full 20 s operating study at 200 km/h with
 ``series.csv`` and ``metrics.json`` written to a temporary folder.  Beside each, the modules a
 run must not import (scipy.signal, scipy.optimize, matplotlib, cyclonedds) are checked in a
 process of its own, and as a reference in the same run the time to build the parser with every
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -37,11 +39,24 @@ def _env() -> dict:
     return env
 
 
-def _time(argv: list[str]) -> float:
+def _cpu_children() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+CPU: dict[str, list[float]] = {}
+"""CPU time [s] (user + system) of each timed process, by command: what the wall time would be
+on an idle core (the shared host's load stretches the wall time, not this)."""
+
+
+def _time(argv: list[str], key: str = '') -> float:
+    c0 = _cpu_children()
     t0 = time.perf_counter()
     subprocess.run([sys.executable, '-m', 'panto_ros.cli'] + argv, check=True, env=_env(),
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    CPU.setdefault(key, []).append(_cpu_children() - c0)
+    return wall
 
 
 def _heavy_imports(argv: list[str]) -> list[str]:
@@ -74,7 +89,7 @@ def main() -> int:
         for k, argv in cmds.items():
             if k == 'run_operating':        # a fresh folder each time (a used one is refused)
                 argv = argv[:-1] + [os.path.join(out_dir, f'run{i}')]
-            times[k].append(_time(argv))
+            times[k].append(_time(argv, k))
         ref.append(_time_all_modules())
     out = {'benchmark': 'cli_startup', 'repeat': max(1, a.repeat), 'cpu_count': os.cpu_count(),
            'load_average_1min': os.getloadavg()[0] if hasattr(os, 'getloadavg') else None}
@@ -82,7 +97,10 @@ def main() -> int:
     for k, ts in times.items():
         med = statistics.median(ts)
         heavy = _heavy_imports(cmds[k] if k == 'help' else ['run', 'operating', '--duration', '0.1'])
+        cpu = CPU[k]
         out[k] = {'median_s': round(med, 3), 'min_s': round(min(ts), 3), 'max_s': round(max(ts), 3),
+                  'cpu_median_s': round(statistics.median(cpu), 3), 'cpu_min_s': round(min(cpu), 3),
+                  'cpu_max_s': round(max(cpu), 3),
                   'heavy_modules_imported': heavy, 'meets_goal': med < GOAL}
         ok = ok and med < GOAL and not heavy
     out['parser_with_every_module_s'] = {'median_s': round(statistics.median(ref), 3),

@@ -204,12 +204,21 @@ def compression_slope(xdot: Any, F_const: Any, v_t: Any, law: str = 'tanh', C0: 
     return np.zeros_like(u)
 
 
+def _before_zone(x: Any, t: OrificeTable) -> bool:
+    """True if every stroke x is below the first rod orifice's edge (the a-b law alone: w = 0,
+    so the zone terms are exactly 0 and need not be computed; False for NaN)."""
+    return bool(np.max(x) < t.bounds[0] - (0.5 * t.d1 if t.covering == 'circular' else 0.0))
+
+
 def simplified_force(x: Any, xdot: Any, t: OrificeTable, C0: Any, F_const: Any, bcd_level: Any,
                      v_t: Any = None) -> np.ndarray:
     """F_d [N] of Eqs. 41-42 with the covering of ``t`` (module docstring); v_t default t.v_t."""
     v = np.asarray(xdot, dtype=float)
-    w, Ku = _zone(x, t)
-    f_ext = (1.0 - w) * C0 * v + w * bcd_level * Ku * v * v
+    if _before_zone(x, t):
+        f_ext = C0 * v
+    else:
+        w, Ku = _zone(x, t)
+        f_ext = (1.0 - w) * C0 * v + w * bcd_level * Ku * v * v
     f_cmp = compression_force(v, F_const, t.v_t if v_t is None else v_t, t.law, C0)
     return np.where(v >= 0.0, f_ext, f_cmp)
 
@@ -248,7 +257,7 @@ def full_force(x: Any, xdot: Any, t: OrificeTable, K_ab: Any, k13: Any, bcd_leve
     of ~1e-7 relative within a second.
     """
     v = np.asarray(xdot, dtype=float)
-    a = _full_ext_coefficient(x, t, K_ab, bcd_level)
+    a = K_ab if _before_zone(x, t) else _full_ext_coefficient(x, t, K_ab, bcd_level)
     u = np.abs(np.minimum(v, 0.0))
     return np.where(v >= 0.0, a * v * v, -k13 * (_pow_2_3_libm(u) if libm_pow else u ** (2.0 / 3.0)))
 
