@@ -168,8 +168,8 @@ def test_internal_coupling_batch_equals_the_scalar_internal_run(scenario, damper
     """coupling='internal' (damper and k_c at every stage, sub-steps near the base stop, only in
     the cases near it) against the scalar runner with the same coupling; 'auto' resolves to it."""
     setups = [build(scenario, p, duration=DURATION[scenario]) for p, _ in _cases(scenario)]
-    b = run_batch(setups, [damper] * len(setups), coupling='auto')
-    assert b.coupling == 'internal'
+    b = run_batch(setups, [damper] * len(setups), coupling='auto', compiled=False)    # numpy path
+    assert b.coupling == 'internal' and b.path == 'numpy'
     worst = 0.0
     for j, st in enumerate(setups):
         r = run(st, damper, coupling='internal')

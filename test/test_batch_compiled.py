@@ -1,5 +1,6 @@
 """The optional compiled batch path (sim/compiled.py, numba) against the scalar CoupledStepper
-run case by case and against the numpy batch path; skipped cleanly without numba."""
+run case by case (both couplings) and against the numpy batch path; skipped cleanly without
+numba."""
 from __future__ import annotations
 
 import numpy as np
@@ -56,6 +57,25 @@ def test_compiled_batch_equals_scalar_and_numpy_runs(scenario, damper):
     if scenario == 'lowering':          # through the shielding zone and onto the base stop
         p = setups[0].params.damper
         assert c.field('x').max() > p.s_a / 2.0 - p.s1 + p.ds1
+        assert (c.field('y_e') < setups[0].params.base_stop.y_stop).any()
+
+
+@pytest.mark.parametrize('damper', ['simplified', 'full', 'linear'])
+@pytest.mark.parametrize('scenario', ['raising', 'lowering'])
+def test_compiled_internal_coupling_equals_the_scalar_internal_run(scenario, damper):
+    """coupling='internal' (law and k_c at every stage, sub-steps near the base stop) against
+    the scalar runner with the same coupling."""
+    setups = _setups(scenario)
+    c = run_batch(setups, [damper] * len(setups), coupling='auto', compiled=True)
+    assert c.path == 'compiled' and c.coupling == 'internal'
+    worst = 0.0
+    for j, st in enumerate(setups):
+        r = run(st, damper, coupling='internal')
+        s = c.series(j)
+        for k in r.series:
+            worst = max(worst, _rel(s[k], r[k]))
+    assert worst <= TOL, worst
+    if scenario == 'lowering':           # the sub-steps near the base stop were exercised
         assert (c.field('y_e') < setups[0].params.base_stop.y_stop).any()
 
 

@@ -496,8 +496,7 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
         With 'internal': sub-steps of a step in which a case's E may touch or leave the base
         stop (the criterion of :func:`panto_ros.sim.runner.run`; only those cases are sub-stepped).
     compiled : bool, optional
-        Use the compiled path (:mod:`panto_ros.sim.compiled`, numba) for a ``sampled`` batch it
-        covers: None (default) when numba imports, False never (the numpy path), True as None
+        Use the compiled path (:mod:`panto_ros.sim.compiled`, numba) for a batch it covers: None (default) when numba imports, False never (the numpy path), True as None
         (it falls back to numpy where it does not apply).
 
     Raises
@@ -529,12 +528,12 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     n = n_steps.pop()
     stepper = BatchStepper([s.model for s in setups], [s.y0 for s in setups], h=h, n_steps=n)
     t_wall = time.perf_counter()
-    if not internal and compiled is not False:
+    if compiled is not False:
         from panto_ros.sim import compiled as jit
         F_d, k_c = np.empty((n, len(setups))), np.empty((n, len(setups)))
-        if jit.run_sampled(stepper, setups, models, F_d, k_c):
+        if jit.run(stepper, setups, models, F_d, k_c, internal=internal, substeps=m_sub):
             return BatchResult(stepper, F_d, k_c, setups, models, time.perf_counter() - t_wall,
-                               path='compiled')
+                               coupling=resolved[0], path='compiled')
     k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
     F_d = np.empty((n, len(setups)))
     temps = [s.temperature_c for s in setups]

@@ -268,7 +268,7 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
     from panto_ros.sim.runner import resolve_coupling
-    if len(cases) < BATCH_MIN:
+    if len(cases) < min(2, BATCH_MIN):
         return [simulate(c, spectra=spectra) for c in cases]
     setups, dampers = [], []
     for c in cases:
@@ -276,7 +276,7 @@ def simulate_batch(cases: Sequence[Mapping[str, Any]], spectra: bool = False
         setups.append(fast_setup(c['scenario'], params, speed_kmh=c.get('speed_kmh'),
                                  duration=c.get('duration')))
         dampers.append(make_damper(c.get('damper'), params))
-    if len(cases) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+    if _one_by_one_better(len(cases), setups, dampers):
         return [simulate(c, spectra=spectra) for c in cases]
     b = run_batch(setups, dampers, h=float(cases[0].get('h', 1e-3)), coupling='auto')
     out = []
@@ -354,7 +354,8 @@ def batch_key(case: Mapping[str, Any]) -> tuple:
 
 
 BATCH_MIN = 16
-"""Fewer cases than this run one by one: a batch step costs about as much as 15-20 scalar steps
+"""Fewer cases than this run one by one on the numpy batch path (the compiled path batches any
+2 or more, :func:`_one_by_one_better`): a batch step costs about as much as 15-20 scalar steps
 (numpy's per-call overhead, measured with ``benchmarks/sweep_throughput.py``), so a small batch
 would be slower than its cases one after the other."""
 BATCH_MIN_INTERNAL = 96
@@ -362,6 +363,20 @@ BATCH_MIN_INTERNAL = 96
 internal batch step evaluates the array damper law at all three stages and sub-steps the cases
 near the base stop; measured here (host at load 13) it was 0.6-0.8x one by one for 32 lowering
 cases and 1.3x for 128."""
+
+
+def _one_by_one_better(n: int, setups: Sequence[Any], dampers: Sequence[Any]) -> bool:
+    """True if n cases of one batch key run faster one by one: on the numpy batch path fewer
+    than :data:`BATCH_MIN` (:data:`BATCH_MIN_INTERNAL` for the internal coupling); on the
+    compiled path (:mod:`panto_ros.sim.compiled`, when it covers the cases) fewer than 2."""
+    from panto_ros.sim import compiled
+    from panto_ros.sim.runner import resolve_coupling
+    if compiled.enabled() and compiled.covers(setups, dampers):
+        return n < min(2, BATCH_MIN)
+    internal = resolve_coupling('auto', setups[0], dampers[0]) == 'internal'
+    return n < (BATCH_MIN_INTERNAL if internal else BATCH_MIN)
+
+
 BATCH_MEMORY = 384 * 2 ** 20
 """Memory a batch may use [bytes] (its stored series, :data:`panto_ros.sim.batch.BYTES_PER_CASE_STEP`)."""
 
@@ -401,7 +416,7 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     from panto_ros.model.damper import make_damper
     from panto_ros.sim.batch import run_batch
     from panto_ros.sim.runner import resolve_coupling
-    if len(cases) < BATCH_MIN:
+    if len(cases) < min(2, BATCH_MIN):
         return [evaluate_case(c) for c in cases]
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = [_case_row(c) for c in cases]
@@ -419,7 +434,7 @@ def evaluate_batch(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         idx.append(k)
     if not setups:
         return rows
-    if len(setups) < BATCH_MIN_INTERNAL and resolve_coupling('auto', setups[0], dampers[0]) == 'internal':
+    if _one_by_one_better(len(setups), setups, dampers):
         return [rows[k] if rows[k].get('status') == 'error' else evaluate_case(cases[k])
                 for k in range(len(cases))]
     h = float(cases[idx[0]].get('h', 1e-3))
