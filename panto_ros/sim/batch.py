@@ -30,7 +30,9 @@ ODE3 stage, with the sub-steps near the base stop applied only to the cases near
 (:func:`panto_ros.sim.runner.resolve_coupling`).
 
 :func:`run_batch` is the embedded runner for a batch (:func:`panto_ros.sim.runner.run` for one
-case): it stores only the state, the stage-1 accelerations and the two held inputs per step
+case); when numba imports it runs the batches it covers as one compiled loop
+(:mod:`panto_ros.sim.compiled`, the scalar step's expressions: equal to the scalar runs bit for
+bit) and this numpy form otherwise.  It stores only the state, the stage-1 accelerations and the two held inputs per step
 (8 numbers per case and step) and derives every output of
 :class:`~panto_ros.sim.stepper.Sample` afterwards, vectorised over all steps and cases
 (:meth:`BatchResult.field`, :meth:`BatchResult.series`).
