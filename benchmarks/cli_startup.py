@@ -30,7 +30,7 @@ import time
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
 GOAL = 1.0
 """[s] end to end (issue 16)."""
-HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds')
+HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds', 'numba')
 
 
 def _env() -> dict:

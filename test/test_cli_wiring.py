@@ -8,7 +8,7 @@ import pytest
 
 from panto_ros.cli import SUBCOMMANDS, build_parser, command_of
 
-HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds', 'panto_ros.analysis.fitting')
+HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds', 'panto_ros.analysis.fitting', 'numba')
 PROBE = ('import sys\nfrom panto_ros.cli import main\n'
          'try:\n    rc = main(sys.argv[1:])\nexcept SystemExit as e:\n    rc = e.code\n'
          f'print("HEAVY:" + ",".join(m for m in {HEAVY!r} if m in sys.modules), rc)')

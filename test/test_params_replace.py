@@ -48,6 +48,7 @@ def test_replace_equals_the_full_validation(changes):
         _set_dotted(raw, k, v)
     full = from_raw(raw)
     _close(fast, full)
+    assert fast == full                               # to the bit (the angles' round trip too)
     assert fast.sources == full.sources
 
 

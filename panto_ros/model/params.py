@@ -183,11 +183,12 @@ class PantographParams:
     def replace(self, **changes: Any) -> 'PantographParams':
         """Return a copy with dotted-key changes, e.g. ``replace(**{'damper.case': 3})``.
 
-        The result is validated like a loaded file: the groups a change touches are validated
-        again from their raw form (:func:`from_raw`'s checks), the others -- validated when this
-        set was built -- are kept as they are (a sweep builds one set per case; the full check
-        took ~3 ms).  A change of geometry, masses or mounting validates everything, with the
-        four-bar closure check.
+        The result is validated like a loaded file and equals :func:`from_raw` of the changed
+        raw form: the groups a change touches, and those with angles, are validated again from
+        their raw form, the others -- validated when this set was built, and unchanged by the
+        raw round trip -- are kept (a sweep builds one set per case; the full check took ~3 ms).
+        A change of geometry, masses or mounting validates everything, with the four-bar
+        closure check.
         """
         raw = to_raw(self)
         touched = set()
@@ -197,11 +198,15 @@ class PantographParams:
             touched.add(key.split('.', 1)[0])
         if touched & _CLOSURE_GROUPS or touched - set(_TOP):
             return from_raw(raw, sources=self.sources)
-        srcs = {k: v for k, v in self.sources.items() if k.split('.', 1)[0] not in touched}
-        groups = {name: _group(name, cls, raw[name], srcs) if name in touched else getattr(self, name)
+        again = touched | _ANGLE_GROUPS      # angles: the degree round trip of to_raw, as before
+        srcs = {k: v for k, v in self.sources.items() if k.split('.', 1)[0] not in again}
+        groups = {name: _group(name, cls, raw[name], srcs) if name in again else getattr(self, name)
                   for name, cls in _GROUPS.items()}
         damper = _damper(raw['damper'], srcs) if 'damper' in touched else self.damper
-        return PantographParams(damper=damper, sources=srcs, **groups)
+        params = PantographParams(damper=damper, sources=srcs, **groups)
+        if params.geometry != self.geometry:    # the round trip moved an angle: check again
+            _check_closure(params)
+        return params
 
 
 # ---------------------------------------------------------------------------------------------
@@ -416,6 +421,9 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
 _TOP = ('geometry', 'masses', 'head', 'catenary', 'actuator', 'base_stop', 'mounting', 'damper')
 _CLOSURE_GROUPS = {'geometry', 'masses', 'mounting'}
 """Groups whose change makes :meth:`PantographParams.replace` validate the whole set."""
+_ANGLE_GROUPS = {group for group, _ in _ANGLES}
+"""Groups with angles (degrees in the raw form): :meth:`PantographParams.replace` always
+rebuilds them from the raw form, so its result equals the full validation's to the bit."""
 
 
 def from_raw(raw: Mapping[str, Any], sources: Mapping[str, str] | None = None) -> PantographParams:

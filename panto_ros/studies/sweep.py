@@ -622,6 +622,15 @@ def _progress(total: float, enabled: bool, desc: str, unit: str = 'case', **kw: 
 _TABLE_GROUPS = ('geometry.', 'masses.', 'mounting.')
 
 
+def _warm_compiled() -> None:
+    """Load the compiled batch kernel (:mod:`panto_ros.sim.compiled`) once, before a pool forks."""
+    try:
+        from panto_ros.sim import compiled
+        compiled.warm()
+    except Exception:  # the workers fall back to the numpy path on their own
+        log.debug('warm-up of the compiled batch path failed', exc_info=True)
+
+
 def _warm(items: Sequence[Any]) -> None:
     """Build the parameter and table caches in this process before workers fork from it.
 
@@ -634,12 +643,8 @@ def _warm(items: Sequence[Any]) -> None:
     for it in items:                     # a batch (list of cases) is looked into as well
         flat.extend(it if isinstance(it, (list, tuple)) else [it])
         batches = batches or (isinstance(it, (list, tuple)) and len(it) >= BATCH_MIN)
-    if batches:                          # the compiled batch kernel, loaded once before the fork
-        try:
-            from panto_ros.sim import compiled
-            compiled.warm()
-        except Exception:  # the workers fall back to the numpy path on their own
-            log.debug('warm-up of the compiled batch path failed', exc_info=True)
+    if batches:
+        _warm_compiled()
     for it in flat:
         c = it.get('case') if isinstance(it, Mapping) and isinstance(it.get('case'), Mapping) else it
         if not isinstance(c, Mapping) or 'scenario' not in c:
@@ -765,6 +770,7 @@ class PoolMap:
             self._client = (self.scheduler if isinstance(self.scheduler, Client)
                             else Client(self.scheduler, timeout='20s'))
         elif n > 1:
+            _warm_compiled()            # optimize and reproduce map batches on this pool
             self._ex = ProcessPoolExecutor(max_workers=n)
         return self
 
