@@ -44,7 +44,8 @@ DURATION = {'operating': 1.0, 'raising': 1.5, 'lowering': 2.0, 'force_pulse': 0.
 def test_every_case_of_a_batch_equals_its_scalar_run(scenario, damper):
     setups = [build(scenario, p, speed_kmh=v if scenario == 'operating' else None,
                     duration=DURATION[scenario]) for p, v in _cases(scenario)]
-    b = run_batch(setups, [damper] * len(setups))
+    b = run_batch(setups, [damper] * len(setups), compiled=False)    # the numpy path
+    assert b.path == 'numpy'
     worst = 0.0
     for j, st in enumerate(setups):
         r = run(st, damper, coupling='sampled')         # the coupling the batch integrates
@@ -167,8 +168,8 @@ def test_internal_coupling_batch_equals_the_scalar_internal_run(scenario, damper
     """coupling='internal' (damper and k_c at every stage, sub-steps near the base stop, only in
     the cases near it) against the scalar runner with the same coupling; 'auto' resolves to it."""
     setups = [build(scenario, p, duration=DURATION[scenario]) for p, _ in _cases(scenario)]
-    b = run_batch(setups, [damper] * len(setups), coupling='auto')
-    assert b.coupling == 'internal'
+    b = run_batch(setups, [damper] * len(setups), coupling='auto', compiled=False)    # numpy path
+    assert b.coupling == 'internal' and b.path == 'numpy'
     worst = 0.0
     for j, st in enumerate(setups):
         r = run(st, damper, coupling='internal')
@@ -203,11 +204,11 @@ def test_a_batch_refuses_mixed_couplings():
 
 def test_reproduce_batches_give_the_runs_of_one_by_one(monkeypatch):
     """panto reproduce's batched worker against its one-by-one worker (series and metrics)."""
-    from panto_ros.analysis.reproduce import run_item, run_items
-    from panto_ros.sim import sweep
+    from panto_ros.studies.reproduce import run_item, run_items
+    from panto_ros.studies import sweep
     monkeypatch.setattr(sweep, 'BATCH_MIN', 1)
     monkeypatch.setattr(sweep, 'BATCH_MIN_INTERNAL', 1)
-    from panto_ros.sim.sweep import make_case
+    from panto_ros.studies.sweep import make_case
     items = [{'key': f'low/{c}', 'case': make_case('lowering', case=c, duration=1.2)} for c in (1, 2, 3)]
     batched = run_items(items)
     for it, b in zip(items, batched):

@@ -183,12 +183,30 @@ class PantographParams:
     def replace(self, **changes: Any) -> 'PantographParams':
         """Return a copy with dotted-key changes, e.g. ``replace(**{'damper.case': 3})``.
 
-        The result is validated like a loaded file.
+        The result is validated like a loaded file and equals :func:`from_raw` of the changed
+        raw form: the groups a change touches, and those with angles, are validated again from
+        their raw form, the others -- validated when this set was built, and unchanged by the
+        raw round trip -- are kept (a sweep builds one set per case; the full check took ~3 ms).
+        A change of geometry, masses or mounting validates everything, with the four-bar
+        closure check.
         """
         raw = to_raw(self)
+        touched = set()
         for key, value in changes.items():
-            _set_dotted(raw, key.replace('__', '.'), value)
-        return from_raw(raw, sources=self.sources)
+            key = key.replace('__', '.')
+            _set_dotted(raw, key, value)
+            touched.add(key.split('.', 1)[0])
+        if touched & _CLOSURE_GROUPS or touched - set(_TOP):
+            return from_raw(raw, sources=self.sources)
+        again = touched | _ANGLE_GROUPS      # angles: the degree round trip of to_raw, as before
+        srcs = {k: v for k, v in self.sources.items() if k.split('.', 1)[0] not in again}
+        groups = {name: _group(name, cls, raw[name], srcs) if name in again else getattr(self, name)
+                  for name, cls in _GROUPS.items()}
+        damper = _damper(raw['damper'], srcs) if 'damper' in touched else self.damper
+        params = PantographParams(damper=damper, sources=srcs, **groups)
+        if params.geometry != self.geometry:    # the round trip moved an angle: check again
+            _check_closure(params)
+        return params
 
 
 # ---------------------------------------------------------------------------------------------
@@ -401,6 +419,11 @@ def _damper(raw: Mapping[str, Any], sources: dict[str, str]) -> DamperParams:
 
 
 _TOP = ('geometry', 'masses', 'head', 'catenary', 'actuator', 'base_stop', 'mounting', 'damper')
+_CLOSURE_GROUPS = {'geometry', 'masses', 'mounting'}
+"""Groups whose change makes :meth:`PantographParams.replace` validate the whole set."""
+_ANGLE_GROUPS = {group for group, _ in _ANGLES}
+"""Groups with angles (degrees in the raw form): :meth:`PantographParams.replace` always
+rebuilds them from the raw form, so its result equals the full validation's to the bit."""
 
 
 def from_raw(raw: Mapping[str, Any], sources: Mapping[str, str] | None = None) -> PantographParams:
@@ -514,7 +537,7 @@ def load_params(path: str | os.PathLike[str] | None = None, *, case: int | None 
     path = os.fspath(path) if path is not None else find_config('pantograph.yaml')
     try:
         with open(path, encoding='utf-8') as fh:
-            raw = yaml.safe_load(fh)
+            raw = safe_load_yaml(fh)
     except OSError as err:
         raise ParameterError('<file>', path, f'cannot read: {err.strerror}') from err
     except UnicodeDecodeError:
@@ -528,6 +551,13 @@ def load_params(path: str | os.PathLike[str] | None = None, *, case: int | None 
     for key, value in (overrides or {}).items():
         _set_dotted(raw, key, value)
     return from_raw(raw)
+
+
+def safe_load_yaml(stream: Any) -> Any:
+    """``yaml.safe_load`` with libyaml's parser where PyYAML has it (the same resolver and
+    constructors, so the same documents; several times faster to parse pantograph.yaml)."""
+    import yaml
+    return yaml.load(stream, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
 
 
 def find_config(name: str) -> str:

@@ -23,13 +23,16 @@ rest turns rounding noise in x_dot into force differences a million times larger
 damper.py's array law functions with one value per case (:func:`array_law`; a model without
 an array form is called per case), the catenary is Eq. 23 per case's speed.
 
-The batch integrates the ``sampled`` coupling only (inputs held over a step, as sim_node and a
-bench): :func:`run_batch` refuses a case whose coupling resolves to ``internal``
-(:func:`panto_ros.sim.runner.resolve_coupling`, the embedded runner's default for raising and
-lowering), and sweeps run those cases one by one (:func:`panto_ros.sim.sweep.batchable`).
+The batch integrates both couplings of :func:`panto_ros.sim.runner.run`: ``sampled`` (inputs
+held over a step, as sim_node and a bench) and ``internal`` (the damper law and k_c at every
+ODE3 stage, with the sub-steps near the base stop applied only to the cases near it);
+:func:`run_batch` refuses a batch whose cases resolve to different couplings
+(:func:`panto_ros.sim.runner.resolve_coupling`).
 
 :func:`run_batch` is the embedded runner for a batch (:func:`panto_ros.sim.runner.run` for one
-case): it stores only the state, the stage-1 accelerations and the two held inputs per step
+case); when numba imports it runs the batches it covers as one compiled loop
+(:mod:`panto_ros.sim.compiled`, the scalar step's expressions: equal to the scalar runs bit for
+bit) and this numpy form otherwise.  It stores only the state, the stage-1 accelerations and the two held inputs per step
 (8 numbers per case and step) and derives every output of
 :class:`~panto_ros.sim.stepper.Sample` afterwards, vectorised over all steps and cases
 (:meth:`BatchResult.field`, :meth:`BatchResult.series`).
@@ -333,9 +336,12 @@ class BatchResult:
     one case in the layout of :class:`~panto_ros.sim.runner.RunResult`."""
 
     def __init__(self, stepper: BatchStepper, F_d: np.ndarray, k_c: np.ndarray, setups: Sequence[Any],
-                 dampers: Sequence[Any], wall_time: float, coupling: str = 'sampled') -> None:
+                 dampers: Sequence[Any], wall_time: float, coupling: str = 'sampled',
+                 path: str = 'numpy') -> None:
         n = stepper.n
         self.coupling = coupling
+        self.path = path
+        """'compiled' (:mod:`panto_ros.sim.compiled`) or 'numpy': which integrated the batch."""
         self.stepper, self.setups, self.dampers = stepper, list(setups), list(dampers)
         self.h, self.n_steps, self.N, self.wall_time = stepper.h, n, stepper.N, wall_time
         self.t = stepper.t0 + np.arange(n) * stepper.h
@@ -472,8 +478,8 @@ def _substep(stepper: BatchStepper, idx: np.ndarray, Y0: np.ndarray, t: float, m
 
 
 def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h: float = 1e-3,
-              case: int | None = None, coupling: str = 'sampled', substeps: int | None = None
-              ) -> BatchResult:
+              case: int | None = None, coupling: str = 'sampled', substeps: int | None = None,
+              compiled: bool | None = None) -> BatchResult:
     """Run N scenario set-ups of equal duration together (the batch form of
     :func:`panto_ros.sim.runner.run` with ``coupling='sampled'``).
 
@@ -491,6 +497,9 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     substeps : int
         With 'internal': sub-steps of a step in which a case's E may touch or leave the base
         stop (the criterion of :func:`panto_ros.sim.runner.run`; only those cases are sub-stepped).
+    compiled : bool, optional
+        Use the compiled path (:mod:`panto_ros.sim.compiled`, numba) for a batch it covers: None (default) when numba imports, False never (the numpy path), True as None
+        (it falls back to numpy where it does not apply).
 
     Raises
     ------
@@ -521,6 +530,12 @@ def run_batch(setups: Sequence[Any], dampers: Sequence[Any] | None = None, *, h:
     n = n_steps.pop()
     stepper = BatchStepper([s.model for s in setups], [s.y0 for s in setups], h=h, n_steps=n)
     t_wall = time.perf_counter()
+    if compiled is not False:
+        from panto_ros.sim import compiled as jit
+        F_d, k_c = np.empty((n, len(setups))), np.empty((n, len(setups)))
+        if jit.run(stepper, setups, models, F_d, k_c, internal=internal, substeps=m_sub):
+            return BatchResult(stepper, F_d, k_c, setups, models, time.perf_counter() - t_wall,
+                               coupling=resolved[0], path='compiled')
     k_c = catenary_stiffness([s.catenary for s in setups], stepper.t0 + np.arange(n) * h)
     F_d = np.empty((n, len(setups)))
     temps = [s.temperature_c for s in setups]
