@@ -284,12 +284,17 @@ STEP_TOPICS = tuple(t for t in SIM_GRAPH_TOPICS if t != '/panto/sim/status')
 
 
 def test_ros2_bag_record_beside_a_lockstep_graph_on_a_loaded_host_keeps_every_step(tmp_path) -> None:
-    """``ros2 bag record`` as the graph's recorder (one regex, the packaged KEEP_ALL QoS file),
-    two CPU-burning processes on this test's CPUs, and the recorder stopped for 0.5 s (SIGSTOP,
-    then SIGCONT: nothing killed) while a 2 s lockstep graph runs on: sim_node waited for the
-    recorder (wait_for_subscribers:=1), and the bag holds every step of every 1 kHz topic -- each
-    stamp of the embedded runner's time grid, counted by ``ros2 bag info`` and read back with
-    rosbag2_py. (Measured without the QoS file, i.e. rosbag2's KEEP_LAST 10: 984 of 1000 steps.)"""
+    """``ros2 bag record`` as the graph's recorder (one regex, the packaged KEEP_ALL QoS file) and
+    two CPU-burning processes on this test's CPUs while a 2 s lockstep graph runs: sim_node waited
+    for the recorder (wait_for_subscribers:=1), and the bag holds every step of every 1 kHz topic
+    -- each stamp of the embedded runner's time grid, counted by ``ros2 bag info`` and read back
+    with rosbag2_py.
+
+    Not asserted: a *stalled* ``ros2 bag record``. It publishes no status, so sim_node has no
+    back-pressure from it, and its writers are KEEP_LAST 10: with the recorder SIGSTOPped for
+    0.5 s inside the run, CI lost 2 of 2000 steps (stamps 550-552 ms, once in five runs: what the
+    stopped reader's socket could not hold was overwritten in the writer's history). The
+    project's own recorder has that back-pressure (test_faults_recorder.py)."""
     from panto_ros.ros_launch import BAG_QOS_FILE, BAG_TOPIC_REGEX
     import sys
     bag = tmp_path / 'bag'
@@ -304,13 +309,7 @@ def test_ros2_bag_record_beside_a_lockstep_graph_on_a_loaded_host_keeps_every_st
              Proc(ros2_run('damper_node'), ros_env(), tmp_path, 'damper'),
              Proc(ros2_run('sim_node', '-p', f'duration:={duration}', '-p', 'wait_for_subscribers:=1'),
                   ros_env(), tmp_path, 'sim')]
-    # and a recorder that stalls for 0.5 s inside the run (stopped, not killed): the graph runs
-    # on meanwhile, so several hundred steps wait for it in the writers' histories
     assert procs[2].wait_for_output(r'sim_node running', 120), procs[2].output()
-    time.sleep(0.2)
-    os.kill(rec.popen.pid, signal.SIGSTOP)
-    time.sleep(0.5)
-    os.kill(rec.popen.pid, signal.SIGCONT)
     assert procs[2].wait(240) == 0, procs[2].output()
     for p in burners:
         p.kill()
