@@ -72,7 +72,8 @@ def split_cpus(cpus: str) -> tuple[str, str]:
     nodes on P) as ``(loop_cpus, other_cpus)``; '' = no pinning.
 
     The split form exists for the rclpy backend: its three nodes need about 1.0 ms of CPU per
-    1 ms cycle on this VM (measured: sim_node 0.59, damper_node 0.24, catenary_node 0.12 ms), more
+    1 ms cycle on this VM (measured before the fixed-layout publishes of middleware/cdr.py:
+    sim_node 0.59, damper_node 0.24, catenary_node 0.12 ms), more
     than one vCPU's realtime budget (the kernel's ``sched_rt_runtime_us``, 95 %), so on one CPU the
     loop was throttled for 10-50 ms about once a second. The DDS backend (0.53 + 0.20 + 0.13 ms)
     fits on one CPU, where keeping every hand-off on one vCPU is cheaper.

@@ -66,12 +66,9 @@ SEPARATING = {
     frozenset({'fluid_inertia', 'sensor_delay'}):
         'sines at two frequencies with the same peak velocity: inertia is in phase with xddot, '
         'a delay with Fdot',
-    frozenset({'coulomb_friction', 'form:tanh'}):
-        'very slow strokes (1-5 mm/s) in both directions: friction is symmetric, a relief-valve '
-        'knee acts in compression only',
-    frozenset({'coulomb_friction', 'form:min'}):
-        'very slow strokes (1-5 mm/s) in both directions: friction is symmetric, a relief-valve '
-        'knee acts in compression only',
+    **{frozenset({'coulomb_friction', form}):
+       'very slow strokes (1-5 mm/s) in both directions: friction is symmetric, a relief-valve '
+       'knee acts in compression only' for form in ('form:tanh', 'form:min')},
     frozenset({'gas_spring', 'coulomb_friction'}):
         'a slow full-stroke ramp with a hold: a gas force stays at rest, friction vanishes',
 }
