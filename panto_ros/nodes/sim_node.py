@@ -411,7 +411,10 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
             due.append(publish_timing)
         return True
 
-    due_cost = [0.0]        # running estimate of the slack work's duration [s] (EWMA, <= h/2)
+    # running estimate of the slack work's duration [s]: EWMA with weight 0.2 on the newest
+    # (chosen, not calibrated: it follows a change within ~5 cycles), capped at h/2 so that a
+    # stalled cycle cannot make the loop give up waiting for the answer altogether
+    due_cost = [0.0]
 
     def run_due() -> None:
         t0 = time.perf_counter()
