@@ -89,7 +89,10 @@ def test_panto_launch_hil_runs_the_full_chain_over_dds_and_can(tmp_path):
     frames = decode_trace(read_trace(str(tmp_path / 'hil' / 'bench_can.log')))
     fb1 = [f for f in frames if f.name == 'BENCH_FB1']
     cmds = [f for f in frames if f.name == 'HOST_CMD']
-    assert len(fb1) > 5000 and len(cmds) > 5000 and not [f for f in frames if f.fault]
+    # the trace holds the run's CAN traffic both ways (a 5 s run at 1 kHz: ~5000+ frames each
+    # way on a quiet host; the bridge's loop rate is benchmarks/hil_latency.py's, not a test's --
+    # CI at 20:30 with host steal saw 4505 feedback frames in a run that kept all 5000 steps)
+    assert len(fb1) > 2500 and len(cmds) > 2500 and not [f for f in frames if f.fault]
     assert {f.direction for f in cmds} == {'tx'} and {f.direction for f in fb1} == {'rx'}
     assert any(f.signals['CmdMode'] == 1 for f in cmds)
 
