@@ -93,3 +93,20 @@ def test_table_interpolates_exact_kinematics_to_1e_8_of_each_range(kin):
     for a in rng.uniform(g.alpha_min, g.alpha_max, 300):
         err = np.abs(np.array(tab.lookup(a)) - exact(a)) / scale
         assert np.all(err < 1e-8), err
+
+
+def test_table_cells_converted_on_first_use_hold_the_node_values_at_block_edges(kin):
+    """The scalar rows are made a block at a time on first use (issue 16): the first and last
+    cell of a block, and the table's last cell, must start at the exact kinematics of their node
+    and end at the next node's."""
+    from panto_ros.model.kinematics import CELL_BLOCK
+    tab = KinematicsTable(kin)
+    assert all(c is None for c in tab.cells[:3])           # nothing converted before use
+    for i in (0, CELL_BLOCK - 1, CELL_BLOCK, 3 * CELL_BLOCK + 7, tab.n - 2):
+        row = tab.cell(i)
+        for node, r in ((i, 0.0), (i + 1, 1.0)):
+            st = kin.eval(tab.a0 + node * tab.da)
+            want = [st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10]
+            got = [row[2 * q] + r * row[2 * q + 1] for q in range(8)]
+            assert got == pytest.approx(want, rel=1e-9, abs=1e-12), (i, node)
+    assert tab.cells[CELL_BLOCK + 1] is not None and tab.cells[2 * CELL_BLOCK] is None

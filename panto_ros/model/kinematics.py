@@ -272,6 +272,13 @@ class Kinematics:
         return a
 
 
+CELL_BLOCK = 256
+"""Cells of :class:`KinematicsTable` converted to Python floats at a time (chosen: a block is
+about 0.05 ms of work; an operating run touches a few blocks)."""
+_INTERLEAVE = [0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15]
+"""Row order of a cell: (y_e, dy_e, k4, dk4, ...) from the arrays' (values, increments)."""
+
+
 class KinematicsTable:
     """Dense table of the quantities the 1 kHz stepper needs, linearly interpolated in alpha.
 
@@ -295,13 +302,22 @@ class KinematicsTable:
         V = np.stack([st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f, -st.k10])   # (8, n)
         # value and increment per cell: q(a) = v + w dv
         self._arrays = np.ascontiguousarray(np.concatenate([V[:, :-1], V[:, 1:] - V[:, :-1]]))
-        cells = np.empty((n - 1, 16))
-        cells[:, 0::2] = self._arrays[:8].T
-        cells[:, 1::2] = self._arrays[8:].T
-        self.cells = cells.tolist()
+        self.cells: list = [None] * (n - 1)
         """Per cell (y_e, dy_e, k4, dk4, s, ds, k5, dk5, J_f, dJ_f, U_f, dU_f, G_f, dG_f, dk4/dalpha,
-        its increment): the scalar look-ups' rows (lists of floats)."""
+        its increment): the scalar look-ups' rows (lists of floats), or None until :meth:`cell`
+        converts its block.  Converting all 40 000 rows to Python floats took 0.07-0.1 s of every
+        ``panto run`` (issue 16); a run visits a few hundred cells, so blocks are converted on
+        first use.  A reader does ``c = cells[i]`` and, if that is None, ``c = table.cell(i)``."""
         self.kin = kin
+
+    def cell(self, i: int) -> list:
+        """The row of cell ``i`` (see :attr:`cells`), converting its block of
+        :data:`CELL_BLOCK` cells to Python floats on first use."""
+        j0 = (i // CELL_BLOCK) * CELL_BLOCK
+        j1 = min(j0 + CELL_BLOCK, self.n - 1)
+        # rows of (cells, 16), reordered from (values 0-7, increments 8-15) to value, increment
+        self.cells[j0:j1] = self._arrays[_INTERLEAVE, j0:j1].T.tolist()
+        return self.cells[i]
 
     def lookup(self, alpha: float) -> tuple[float, float, float, float, float, float, float]:
         """(y_e, k4, s, k5, J_f, U_f, G_f) at alpha; outside the table, exact evaluation."""
@@ -311,7 +327,7 @@ class KinematicsTable:
             st = self.kin.eval(alpha)
             return st.y_e, st.k4, st.s, st.k5, st.J_f, st.U_f, st.G_f
         w = u - i
-        c = self.cells[i]
+        c = self.cells[i] or self.cell(i)
         return (c[0] + w * c[1], c[2] + w * c[3], c[4] + w * c[5], c[6] + w * c[7],
                 c[8] + w * c[9], c[10] + w * c[11], c[12] + w * c[13])
 
@@ -328,7 +344,7 @@ class KinematicsTable:
         i = int(u)
         if u < 0.0 or i >= self.n - 1:
             return -self.kin.eval(alpha).k10
-        c = self.cells[i]
+        c = self.cells[i] or self.cell(i)
         return c[14] + (u - i) * c[15]
 
 

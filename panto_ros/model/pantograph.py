@@ -160,7 +160,7 @@ class Pantograph:
         tanh = math.tanh
         tab = self._table
         if tab is not None:
-            cells, a0, inv_da, n_last = tab.cells, tab.a0, tab.inv_da, tab.n - 1
+            cells, cell, a0, inv_da, n_last = tab.cells, tab.cell, tab.a0, tab.inv_da, tab.n - 1
         exact = self.kin.eval
 
         def rhs(t: float, y: State, F_d: float, k_c: float) -> State:
@@ -168,7 +168,7 @@ class Pantograph:
             u = (alpha - a0) * inv_da if tab is not None else -1.0
             i = int(u)
             if u >= 0.0 and i < n_last:
-                cl = cells[i]
+                cl = cells[i] or cell(i)
                 r = u - i
                 y_e = cl[0] + r * cl[1]
                 k4 = cl[2] + r * cl[3]
@@ -216,14 +216,14 @@ class Pantograph:
         tab = self._table
         lookup, dk4 = self.lookup, self.dk4
         if tab is not None:
-            cells, a0, inv_da, n_last = tab.cells, tab.a0, tab.inv_da, tab.n - 1
+            cells, cell, a0, inv_da, n_last = tab.cells, tab.cell, tab.a0, tab.inv_da, tab.n - 1
 
         def probe(alpha: float) -> tuple:
             if tab is not None:
                 u = (alpha - a0) * inv_da
                 i = int(u)
                 if u >= 0.0 and i < n_last:
-                    cl = cells[i]
+                    cl = cells[i] or cell(i)
                     r = u - i
                     return (cl[0] + r * cl[1], cl[2] + r * cl[3], cl[4] + r * cl[5],
                             cl[6] + r * cl[7], cl[14] + r * cl[15])
