@@ -14,7 +14,8 @@ Every DDS participant uses the project's loopback-only configuration.
 
 By default the nodes run in the realtime deployment of ``panto launch --rt-priority 30 --cpus 0``
 (:func:`panto_ros.launcher.realtime_env`: sim_node SCHED_FIFO 30, damper_node 20, catenary_node
-normal, all on CPU 0); ``--rt-priority 0 --cpus ''`` runs them on the plain scheduler. The JSON
+normal, all on CPU 0), on rclpy ``--cpus 0/1`` (sim_node on CPU 0, its peers on CPU 1:
+:func:`default_cpus`); ``--rt-priority 0 --cpus ''`` runs them on the plain scheduler. The JSON
 says what the host applied (``sim_policy``, ``sim_cpus``): an unprivileged run falls back to the
 normal scheduler with a warning.
 
@@ -63,6 +64,15 @@ def _scheduling_of(pid: int, after_s: float) -> dict[str, object]:
         return {'sim_policy': None, 'sim_cpus': None}
 
 
+def default_cpus(backend: str, n_cpus: int) -> str:
+    """The placement measured best for each backend on this 2-vCPU VM (README, "Realtime on
+    rclpy"): the DDS graph on one vCPU (``'0'``: its hand-offs stay on one CPU, 0.1 cpu-s/s
+    inside the RT budget); rclpy's sim_node alone on CPU 0 and its peers on CPU 1 (``'0/1'``):
+    the three rclpy nodes need ~0.94 cpu-s/s, at the RT budget of one CPU, and on one CPU the
+    round trip p99 was 1.3-12 ms against 0.55-1.05 ms split.  One CPU only: ``'0'``."""
+    return '0/1' if backend == 'rclpy' and n_cpus >= 2 else '0'
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
@@ -73,14 +83,17 @@ def main() -> None:
                          'tells which side of the round trip costs what')
     ap.add_argument('--rt-priority', type=int, default=30,
                     help="sim_node's SCHED_FIFO priority P (damper P-10, catenary normal); 0 = off")
-    ap.add_argument('--cpus', default='0', help="CPUs of every node process (cpu-list), or LOOP/OTHERS "
-                    "('0/1': sim_node on 0, catenary and damper on 1); '' = all")
+    ap.add_argument('--cpus', default=None, help="CPUs of every node process (cpu-list), or LOOP/OTHERS "
+                    "('0/1': sim_node on 0, catenary and damper on 1); '' = all. Default: the "
+                    "realtime deployment of the backend (default_cpus)")
     ap.add_argument('-p', '--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                     help='extra sim_node parameter (repeatable), e.g. spin_s:=0.0')
     ap.add_argument('--view', action='store_true',
                     help='two runs in one window: without, then with panto view and two clients')
     ap.add_argument('--with-view', action='store_true', help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.cpus is None:
+        args.cpus = default_cpus(args.backend, os.cpu_count() or 1)
     if args.view:   # the same measurement without and with the live view, one after the other
         argv = [a for a in sys.argv[1:] if a != '--view']
         runs = {}

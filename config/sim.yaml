@@ -23,6 +23,7 @@
     realtime_timeout_s: 0.02   # ... (realtime: 20 cycles)
     spin_s: 0.0003             # realtime: busy-wait before each deadline [s]; calibrated to this VM's sleep overshoot (78-145 us median); on one vCPU 0.1 ms and 0 measured worse (more vCPU halts)
     wait_for_subscribers: 0    # set 1 when recording, so the recorder sees step 0
+    wait_for_view: false       # set by view:=true: the live viewer sees step 0
     publish_clock: true
     # damper_node
     model: simplified          # linear | simplified | full

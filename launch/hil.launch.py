@@ -60,7 +60,8 @@ def _nodes(context):
     loops = ['sim_node', name] + (['bench emulator'] if emulated else [])
     require_cpus_for_loops(cpus, loops)
     sim = {'scenario': arg('scenario'), 'mode': 'realtime', 'duration': float(arg('duration')),
-           'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
+           'wait_for_subscribers': 1 if truthy(arg('record')) else 0,
+           'wait_for_view': truthy(arg('view'))}
     if relax:
         bridge.update(EMULATED_HIL_WATCHDOGS)
         sim['realtime_timeout_s'] = SIM_REALTIME_TIMEOUT_HIL_S

@@ -41,7 +41,8 @@ def _nodes(context):
     common = {'case': int(arg('case'))}
     scen = {'scenario': arg('scenario'), 'speed_kmh': float(arg('speed_kmh'))}
     sim = {'mode': arg('mode'), 'duration': float(arg('duration')),
-           'wait_for_subscribers': 1 if truthy(arg('record')) else 0}
+           'wait_for_subscribers': 1 if truthy(arg('record')) else 0,
+           'wait_for_view': truthy(arg('view'))}
     if float(arg('realtime_timeout')) > 0:
         sim['realtime_timeout_s'] = float(arg('realtime_timeout'))
     secure = arg('secure')

@@ -238,7 +238,7 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(
         common, scenario=args.scenario, speed_kmh=speed, duration=dur, mode=args.mode,
         wait_for_subscribers=1, safe_hold_s=2.0, progress_file=os.path.join(out, PROGRESS_FILE),
-        **watchdog))))
+        wait_for_view=getattr(args, 'view', None) is not None, **watchdog))))
     if getattr(args, 'view', None) is not None:     # the live view: its own process, normal scheduler
         procs.insert(1, Proc('view', [sys.executable, '-m', 'panto_ros.view', '--port', str(args.view)]))
     cpus = getattr(args, 'cpus', '')

@@ -164,13 +164,19 @@ class _RclpyThreadExecutor(ThreadExecutor):
     #: Samples taken from one subscription per wake-up (the rest stay queued for the next).
     MAX_TAKE = 64
 
-    def __init__(self, owner: 'RclpyNode', node: Any, guards: tuple[Any, ...] = ()) -> None:
+    def __init__(self, owner: 'RclpyNode', node: Any, guards: tuple[Any, ...] = (),
+                 services: Callable[[], Any] | None = None) -> None:
         self._owner = owner
         self._node = node
         self._guards = guards           # rclpy GuardConditions that also end a wait
+        self._services = services       # () -> the node's rclpy Services, also waited on
         self._subs: list[tuple[Any, Callable[..., None]]] = []
         self._wait_set: Any = None
+        self._handles: tuple[list[Any], list[Any], list[Any]] = ([], [], [])
         self._dispatched = 0
+        self.service_ready = False
+        """A request for one of ``services`` arrived in a wait (rclpy's executor must take it);
+        the owner clears it."""
 
     def _add(self, subscription: Any, deliver: Callable[..., None]) -> None:
         self._subs.append((subscription, deliver))
@@ -199,15 +205,25 @@ class _RclpyThreadExecutor(ThreadExecutor):
             else:
                 wait_set = self._wait_set
                 if wait_set is None:
+                    self._handles = ([sub.handle for sub, _ in self._subs],
+                                     [guard.handle for guard in self._guards],
+                                     [srv.handle for srv in self._services()] if self._services else [])
                     wait_set = self._wait_set = self._owner._rclpy_impl.WaitSet(
-                        len(self._subs), len(self._guards), 0, 0, 0, 0, self._owner._context.handle)
+                        len(self._subs), len(self._guards), 0, 0, len(self._handles[2]), 0,
+                        self._owner._context.handle)
+                subs, guards, services = self._handles
                 wait_set.clear_entities()
-                for sub, _ in self._subs:
-                    wait_set.add_subscription(sub.handle)
-                for guard in self._guards:
-                    wait_set.add_guard_condition(guard.handle)
+                for handle in subs:
+                    wait_set.add_subscription(handle)
+                for handle in guards:
+                    wait_set.add_guard_condition(handle)
+                for handle in services:
+                    wait_set.add_service(handle)
                 wait_set.wait(max(0, int(timeout_s * 1e9)))
-                ready = [i for i in range(len(self._subs)) if wait_set.is_ready('subscription', i)]
+                ready = [i for i in range(len(subs)) if wait_set.is_ready('subscription', i)]
+                if services and not self.service_ready:
+                    self.service_ready = any(wait_set.is_ready('service', j)
+                                             for j in range(len(services)))
             taken = []
             for i in ready:
                 sub, deliver = self._subs[i]
@@ -316,7 +332,8 @@ class RclpyNode(Node):
         self._wake = self._node.create_guard_condition(lambda: None)
         # the node's own subscriptions are served by a wait set of their own (what a
         # ThreadExecutor does); rclpy's executor serves the rest (parameter services, timers)
-        self._fast = _RclpyThreadExecutor(self, self._node, guards=(self._wake,))
+        self._fast = _RclpyThreadExecutor(self, self._node, guards=(self._wake,),
+                                          services=lambda: list(self._node.services))
         self._timers: list[Any] = []
         self._next_executor_poll = 0.0
         self._thread_executors: list[_RclpyThreadExecutor] = []
@@ -439,10 +456,14 @@ class RclpyNode(Node):
         except Exception:  # noqa: BLE001 - already destroyed: nothing to wake
             pass
 
-    #: rclpy's executor (parameter services; timers when due) is polled at least this often [s]
-    #: while the node spins: each poll rebuilds its wait set in Python (the GIL held for
-    #: ~0.1-0.3 ms), so not more often than needed for ``ros2 param`` to answer promptly.
-    EXECUTOR_POLL_S = 0.05
+    #: rclpy's executor is run when one of the node's services has a request (our wait set
+    #: waits on them too), when a timer is due, and otherwise this often [s], for what only it
+    #: waits on (rclpy's QoS-event waitables, a service created after our wait set).  Each run
+    #: rebuilds its wait set in Python with the GIL held for ~0.1-0.3 ms: polled at 20 Hz
+    #: (0.05 s, before), that alone put sim_node's p99 period error at 0.26-0.57 ms on rclpy
+    #: (the loop thread waiting for the GIL; 0.04-0.06 ms at 1 Hz, 30 s runs, `--cpus 0/1`) and
+    #: delayed the damper's answer in the same cycles.
+    EXECUTOR_POLL_S = 1.0
 
     def _serve(self, timeout_s: float | None) -> None:
         """Wait up to ``timeout_s`` (None: one poll period) for our subscriptions, run what
@@ -456,9 +477,10 @@ class RclpyNode(Node):
                 wait = min(wait, max(0.0, timer.time_until_next_call() * 1e-9))
         self._fast.spin_once(wait)
         now = time.monotonic()
-        due = now >= self._next_executor_poll or any(
+        due = self._fast.service_ready or now >= self._next_executor_poll or any(
             not t.is_canceled() and t.time_until_next_call() <= 0 for t in self._timers)
         if due:
+            self._fast.service_ready = False
             for _ in range(100):                  # one callback per rclpy spin_once
                 before = self._dispatched
                 self._executor.spin_once(timeout_sec=0.0)

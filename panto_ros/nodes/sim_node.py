@@ -64,6 +64,7 @@ PARAMETERS.update({
     'resend_s': 0.05,              # lockstep: re-send an unanswered request after [s]
     'start_timeout_s': 30.0,       # wait this long for the damper and catenary to appear [s]
     'wait_for_subscribers': 0,     # N recorders: matched on every topic first (nodes/recorder_link.py)
+    'wait_for_view': False,        # a live viewer (panto view) matched on the contact force first
     'publish_clock': True,         # sim_node owns sim time
     'timing_log': '',              # realtime: write timing samples as JSON here at exit
     'exit_when_done': True,        # leave after `duration`
@@ -230,17 +231,23 @@ def _run(node: Any) -> int:
     # -- start-up: wait for the damper, the catenary and (optionally) the recorder -----------
     # the recorder (wait_for_subscribers = N): matched on every topic; back-pressure, losses
     recorder = RecorderLink(node, int(node.get_parameter('wait_for_subscribers')))
+    # the live viewer (wait_for_view, set by view:=true / --view): its readers on the contact force
+    # beside the recorders'. It starts in ~2.5 s (its imports, niced): a 2 s lockstep run was over
+    # before it had matched and it showed nothing (seen in the real-ROS test under load)
+    viewers = 1 if node.get_parameter('wait_for_view') else 0
 
     def peers_ready() -> bool:
         return (pubs[topics.DAMPER_KINEMATICS.name].matched_count() >= 1
                 and (not publish_clock or pubs[topics.CLOCK.name].matched_count() >= 1)
-                and recorder.ready(pubs, publish_clock))
+                and recorder.ready(pubs, publish_clock)
+                and pubs[topics.CONTACT_FORCE.name].matched_count() >= recorder.readers + viewers)
 
     if not node.wait_for(peers_ready, float(node.get_parameter('start_timeout_s'))):
         if not node.ok():
             node.logger.info('sim_node stopped before its peers matched')
             return 0
-        raise ModelError('start-up: no damper/catenary (or recorder) matched within start_timeout_s')
+        raise ModelError('start-up: no damper/catenary (or recorder, or viewer) matched within '
+                         'start_timeout_s')
     node.logger.info(f'sim_node running: {setup.scenario.name}, case {params.damper.case}, {mode}, '
                      f'{rate:g} Hz, {setup.duration:g} s')
     status['state'] = SimState.RUNNING
