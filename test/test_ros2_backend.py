@@ -165,6 +165,35 @@ def test_timer_and_request_shutdown_end_spin() -> None:
         node.shutdown()
 
 
+def test_a_parameter_request_ends_the_nodes_wait_without_the_executor_poll(peer, monkeypatch) -> None:
+    """The node's own wait set holds its rclpy services: a ``ros2 param``-style request (here a
+    plain rclpy client of the peer's context) is answered within the wait, not at rclpy's next
+    executor poll -- made 60 s here, so only the service wake-up can answer in time (issue 12:
+    the 20 Hz poll it replaces held the GIL 0.1-0.3 ms and set sim_node's p99 period error)."""
+    import threading
+
+    from rcl_interfaces.srv import GetParameters
+
+    from panto_ros.middleware.rclpy_backend import RclpyNode
+    monkeypatch.setattr(RclpyNode, 'EXECUTOR_POLL_S', 60.0)
+    node = _node('param_node', parameters={'answer': 42})
+    try:
+        node.spin_once(0.0)                 # the first poll (at start) is done: next one in 60 s
+        client = peer.create_client(GetParameters, '/param_node/get_parameters')
+        assert _spin_peer_until(peer, client.service_is_ready, 10.0)
+        request = GetParameters.Request(names=['answer'])
+        spinning = threading.Thread(target=lambda: [node.spin_once(2.0) for _ in range(5)])
+        spinning.start()
+        t0 = time.monotonic()
+        future = client.call_async(request)
+        assert _spin_peer_until(peer, future.done, 8.0), 'no answer before the 60 s executor poll'
+        assert time.monotonic() - t0 < 8.0
+        assert future.result().values[0].integer_value == 42
+        spinning.join(15)
+    finally:
+        node.shutdown()
+
+
 # -- parameter precedence with the real rcl and launch_ros (issue 12 item 1) ---------------------
 def _sim_node_values(args: list[str]) -> dict:
     """sim_node's parameters as rclpy resolves them from ``args`` (rcl's precedence)."""
