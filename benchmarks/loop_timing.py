@@ -12,10 +12,9 @@ p50/p99/max, p99 period error, overruns, skipped deadlines, and the sim -> dampe
 trip p50/p99. Goals here: mean period 1.000 ms, p99 period error <= 0.3 ms, round trip p99 <= 1 ms.
 Every DDS participant uses the project's loopback-only configuration.
 
-By default the nodes run in the realtime deployment of ``panto launch --rt-priority 30 --cpus 0``
-(:func:`panto_ros.launcher.realtime_env`: sim_node SCHED_FIFO 30, damper_node 20, catenary_node
-normal, all on CPU 0), on rclpy ``--cpus 0/1`` (sim_node on CPU 0, its peers on CPU 1:
-:func:`default_cpus`); ``--rt-priority 0 --cpus ''`` runs them on the plain scheduler. The JSON
+By default the nodes run in the realtime deployment of ``panto launch --rt-priority 30 --cpus 0/1``
+(:func:`panto_ros.launcher.realtime_env`: sim_node SCHED_FIFO 30 alone on CPU 0, damper_node 20
+and catenary_node normal on CPU 1: :func:`default_cpus`; ``--cpus 0`` puts all on CPU 0); ``--rt-priority 0 --cpus ''`` runs them on the plain scheduler. The JSON
 says what the host applied (``sim_policy``, ``sim_cpus``): an unprivileged run falls back to the
 normal scheduler with a warning.
 
@@ -65,12 +64,16 @@ def _scheduling_of(pid: int, after_s: float) -> dict[str, object]:
 
 
 def default_cpus(backend: str, n_cpus: int) -> str:
-    """The placement measured best for each backend on this 2-vCPU VM (README, "Realtime on
-    rclpy"): the DDS graph on one vCPU (``'0'``: its hand-offs stay on one CPU, 0.1 cpu-s/s
-    inside the RT budget); rclpy's sim_node alone on CPU 0 and its peers on CPU 1 (``'0/1'``):
-    the three rclpy nodes need ~0.94 cpu-s/s, at the RT budget of one CPU, and on one CPU the
-    round trip p99 was 1.3-12 ms against 0.55-1.05 ms split.  One CPU only: ``'0'``."""
-    return '0/1' if backend == 'rclpy' and n_cpus >= 2 else '0'
+    """The placement measured best on this 2-vCPU VM (README, "Realtime on rclpy"): sim_node alone
+    on CPU 0, its peers on CPU 1 (``'0/1'``), for both backends.  The rclpy graph needs
+    ~0.94 cpu-s/s, the RT budget of one CPU (round trip p99 1.3-12 ms on one CPU against
+    0.52-1.30 ms split).  The DDS graph fits one CPU (its default until session 6: at high
+    steal, waking the other vCPU cost more), but in session 6 (steal 0.04-0.15 %) split it
+    held a round trip p99 of 0.40-0.48 ms in 4 of 4 runs, against 0.44-2.24 ms (above 1 ms
+    in 4 of 8) on ``'0'`` in the same hour.  ``backend``
+    is kept for a placement that differs again.  One CPU only: ``'0'``."""
+    del backend
+    return '0/1' if n_cpus >= 2 else '0'
 
 
 def main() -> None:
