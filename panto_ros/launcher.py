@@ -43,6 +43,9 @@ READY_TIMEOUT_S = 30.0
 EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
+#: ``--bench-lockstep``: the bridge's stale-target watchdog [s] (calibrated to a loaded one-vCPU
+#: host: sim_node's lockstep stalls there reached ~0.3 s while rogue participants started).
+LOCKSTEP_BENCH_TARGET_TIMEOUT_S = 1.0
 #: The bench's time watchdogs that ``hil.launch.py watchdog_s:=S`` sets to S (a slow or shared
 #: host): the relaxed ones and the bench heartbeat's (0.5 s in config/bench.yaml).
 BENCH_WATCHDOG_KEYS = (*EMULATED_HIL_WATCHDOGS, 'watchdog.heartbeat_timeout_s')
@@ -227,6 +230,10 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
+                if params.get('lockstep'):
+                    # bench stepped per request: it stands still while sim_node waits, so a
+                    # stale target only tells that the simulator is gone (then stop the bench)
+                    params['target_timeout_s'] = LOCKSTEP_BENCH_TARGET_TIMEOUT_S
                 loops.append('bench emulator')
             loops.append(name)
             procs.append(Proc(name, _node_cmd(module, params)))

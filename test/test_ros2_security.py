@@ -207,3 +207,128 @@ def rogue_scenario(tmp_path: Path, keystore: Path, attacker: Path, backend: str,
     print(f'legit samples/s before {rate_before:.0f}, during the rogues {rate_rogue:.0f}; '
           f'rogue outputs: { {k: v.strip().splitlines()[-1] for k, v in outputs.items()} }')
 
+
+
+# ---- the legitimate HIL run is unaffected (issue 14, "How we will know") -------------------------
+
+HIL_S = 2.0                      # [s] sim time of each HIL run
+
+
+def _hil_bag(bag: Path) -> tuple[dict[int, float], dict[str, str]]:
+    """Contact force by sim-time stamp [ns -> N] and the last bench status of a run's bag."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    force, status = {}, {}
+    with Reader(bag) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic == '/panto/contact/force':
+                m = ts.deserialize_cdr(raw, conn.msgtype)
+                force[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m.wrench.force.z
+            elif conn.topic == '/panto/bench/status':
+                m = ts.deserialize_cdr(raw, conn.msgtype)
+                status = {kv.key: kv.value for kv in m.status[0].values}
+    return force, status
+
+
+def _hil_run(tmp_path: Path, name: str, env: dict[str, str], keystore: Path | None = None,
+             rogues: dict[str, tuple[dict[str, str], str]] | None = None
+             ) -> tuple[int, dict[int, float], dict[str, str], dict[str, tuple[int, str]]]:
+    """``panto launch hil`` in lockstep with the bench stepped per request (emulated), secured
+    with ``keystore``; ``rogues``: name -> (environment, enclave), each started with the graph,
+    publishing 30 mm for ROGUE_S once the run's sim time is past 0. Returns the launch's exit
+    code, the contact force by stamp, the last bench status, each rogue's (exit code, output)."""
+    out = tmp_path / name
+    cmd = [sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--mode', 'lockstep',
+           '--bench-lockstep', '--duration', str(HIL_S), '--no-progress', '--can-trace', '',
+           '--out', str(out)] + (['--secure', str(keystore)] if keystore else [])
+    launch = Proc(cmd, env, tmp_path, name)
+    procs = {}
+    try:
+        for rogue, (extra, enclave) in (rogues or {}).items():
+            renv = dict(env)
+            for k in ('ROS_SECURITY_ENABLE', 'ROS_SECURITY_STRATEGY', 'ROS_SECURITY_KEYSTORE'):
+                renv.pop(k, None)
+            renv.update(extra)
+            args = ['--ros-args', '--enclave', enclave] if enclave else []
+            procs[rogue] = Proc([sys.executable, str(Path(__file__).resolve().parent
+                                                     / '_rogue_publisher.py'), str(ROGUE_S),
+                                 str(ROGUE_X), str(out / '.sim_progress'), *args], renv,
+                                tmp_path, f'{name}_{rogue}')
+        code = launch.wait(300.0)
+        results = {r: (p.wait(30.0), p.output()) for r, p in procs.items()}
+    finally:
+        for p in (launch, *procs.values()):
+            p.kill()
+    force, status = _hil_bag(out / 'bag') if (out / 'bag').exists() else ({}, {})
+    return code, force, status, results
+
+
+def _rms(a, b=None) -> float:
+    import numpy as np
+    a = np.asarray(a, float)
+    d = a - (a.mean() if b is None else np.asarray(b, float))
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> None:
+    """Two unsecured lockstep HIL runs (their difference is the run-to-run spread), the secured
+    run while the three rogues of :func:`rogue_scenario` publish 30 mm, and the control: the same
+    no-certificate rogue against an unsecured run (pairing must latch it)."""
+    pytest.importorskip('rosbags')
+    from panto_ros import security
+    sec_env = security.ros_security_env(keystore)
+    env = env_of()
+    rogues = {'no_certificate': ({}, ''),
+              'no_write_permission': (sec_env, '/panto/rogue'),
+              'forged_permissions': (dict(sec_env, ROS_SECURITY_KEYSTORE=str(attacker)),
+                                     '/panto/rogue')}
+    runs = {}
+    for name, ks, rg in (('plain_a', None, None), ('plain_b', None, None),
+                         ('secured', keystore, rogues),
+                         ('plain_rogue', None, {'no_certificate': rogues['no_certificate']})):
+        t0 = time.monotonic()
+        runs[name] = _hil_run(tmp_path, name, env, ks, rg)
+        print(f'{name}: exit {runs[name][0]}, {len(runs[name][1])} steps, '
+              f'{time.monotonic() - t0:.1f} s')
+    n = int(round(HIL_S * 1000))
+    for name in ('plain_a', 'plain_b', 'secured'):
+        code, force, status, _ = runs[name]
+        log = (tmp_path / name / 'damper_bridge_node.log').read_text(errors='replace')
+        assert code == 0 and len(force) == n, (name, code, len(force), log[-3000:])
+        assert status.get('pairing.rejected') == '0' and not status.get('pairing.rogue'), status
+    stamps = sorted(runs['plain_a'][1])
+    assert sorted(runs['plain_b'][1]) == stamps == sorted(runs['secured'][1])
+    F = {name: [runs[name][1][s] for s in stamps] for name in ('plain_a', 'plain_b', 'secured')}
+    # the rogues published during the secured run (its sim time advanced while they did) and
+    # never reached the bench; security refused the stranger and the forger
+    code, _, status, res = runs['secured']
+    assert res['no_write_permission'][0] == 4, res['no_write_permission']
+    for rogue in ('no_certificate', 'forged_permissions'):
+        rc, out = res[rogue]
+        assert rc == 0 and 'ROGUE sent' in out, (rogue, out)
+        words = out.split('ROGUE sent ')[1].split()
+        sent, matched, during = int(words[0]), int(words[2]), int(words[4])
+        assert sent > 100 and matched == 0, (rogue, out)
+        assert during >= 100, (rogue, out)          # >= 0.5 s of it while the run was RUNNING
+    assert int(status['security.rejected']) >= 2, status
+    assert ('unauthenticated participant' in status['security.rejected_participants']
+            and 'invalid permissions' in status['security.rejected_participants']), status
+    # control: the same rogue without security reaches the bridge and pairing latches it
+    code, force, status, res = runs['plain_rogue']
+    log = (tmp_path / 'plain_rogue' / 'damper_bridge_node.log').read_text(errors='replace')
+    rc, out = res['no_certificate']
+    assert rc == 0 and int(out.split('ROGUE sent ')[1].split()[2]) >= 1, out
+    assert code == 3 and 'rogue_kinematics_writer' in log and len(force) < n, (code, len(force),
+                                                                               log[-2000:])
+    spread = _rms(F['plain_a'], F['plain_b'])
+    diff = _rms(F['secured'], F['plain_a'])
+    sigma = {name: _rms(f) for name, f in F.items()}
+    print(f'contact force sigma [N]: {sigma}; RMS(secured - plain_a) {diff:.3g} N, '
+          f'RMS(plain_b - plain_a) {spread:.3g} N; control stopped after {len(force)} steps')
+    # lockstep with a seeded bench: the spread is zero, and so must the security's effect be
+    assert diff <= spread + 1e-9, (diff, spread)
+
+
+def test_secured_hil_run_is_unaffected_by_rogues(tmp_path, keystores) -> None:
+    hil_comparison(tmp_path, *keystores, lambda **extra: ros_env('rclpy', **extra))

@@ -47,6 +47,9 @@ INJECT_TIMES = {
 
 def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     """The bench's options of ``panto launch hil``: CAN trace and fault injection."""
+    p.add_argument('--bench-lockstep', action='store_true',
+                   help='hil, emulated bench, --mode lockstep: the bench steps once per request on '
+                        'its own clock (a repeatable run; damper_bridge_node lockstep)')
     p.add_argument('--can-trace', default=None, metavar='FILE',
                    help=f'hil: record every CAN frame (format by extension: .log candump, .asc, '
                         f".blf, .csv, .trc); default OUT/{DEFAULT_TRACE}; '' = none")
@@ -91,8 +94,9 @@ def hil_processes(args: argparse.Namespace, out: str = '') -> list[tuple[str, st
     ----------
     args : argparse.Namespace
         ``panto launch`` arguments: ``bench_interface``, ``bench_channel``,
-        ``emulator_delay`` [s], ``compensation``, ``case``, ``params_file``, ``can_trace`` and
-        the ``inject_*`` options of :func:`add_hil_arguments`.
+        ``emulator_delay`` [s], ``compensation``, ``case``, ``params_file``, ``can_trace``,
+        ``bench_lockstep`` (with ``mode``) and the ``inject_*`` options of
+        :func:`add_hil_arguments`.
     out : str
         Output folder of the run (the default CAN trace goes there).
 
@@ -104,8 +108,9 @@ def hil_processes(args: argparse.Namespace, out: str = '') -> list[tuple[str, st
     Raises
     ------
     ParameterError
-        A bench interface without a channel, a negative emulator delay, fault injection on a
-        real bench, or an injection value out of range.
+        A bench interface without a channel, a negative emulator delay, fault injection or a
+        lockstep bench on a real bench, a lockstep bench in realtime mode, or an injection
+        value out of range.
     """
     interface = getattr(args, 'bench_interface', '') or ''
     channel = getattr(args, 'bench_channel', '') or ''
@@ -119,6 +124,13 @@ def hil_processes(args: argparse.Namespace, out: str = '') -> list[tuple[str, st
     if trace:
         bridge['trace.path'] = os.path.abspath(trace)
     inject = _injection(args)
+    lockstep = bool(getattr(args, 'bench_lockstep', False))
+    if lockstep and getattr(args, 'mode', 'lockstep') != 'lockstep':
+        raise ParameterError('--bench-lockstep', getattr(args, 'mode', ''),
+                             'a bench stepped per request needs --mode lockstep')
+    if lockstep and interface:
+        raise ParameterError('--bench-lockstep', interface, 'a real bench keeps wall time: '
+                             'only the emulated bench (no --bench-interface) steps per request')
     if interface:
         if not channel:
             raise ParameterError('--bench-channel', channel,
@@ -129,6 +141,8 @@ def hil_processes(args: argparse.Namespace, out: str = '') -> list[tuple[str, st
         bridge.update({'can.interface': interface, 'can.channel': channel})
         return [('damper_bridge_node', BRIDGE_NODE_MODULE, bridge)]
     bridge.update(inject)
+    if lockstep:
+        bridge['lockstep'] = True
     bridge.update({'can.interface': 'virtual', 'can.channel': EMBEDDED_CHANNEL,
                    'emulator.enabled': True,
                    'emulator.can.interface': 'virtual', 'emulator.can.channel': EMBEDDED_CHANNEL,

@@ -31,6 +31,20 @@ End of a run: when ``/panto/sim/status`` says DONE (or the kinematics writer has
 missing kinematics are the normal end -- the bridge deactivates (controlled stop) and logs INFO;
 only a loss while the simulation still runs is an ERROR.
 
+Lockstep bench (``lockstep: true``, the in-process emulator only; ``panto launch hil --mode
+lockstep --bench-lockstep``): the bridge and the emulator keep their own clock, advanced one
+period per cycle, instead of wall time, and while the bridge is ACTIVE a cycle runs only for a
+kinematics sample with a new stamp -- the bench answers each request of a lockstep sim_node with
+the force measured after one cycle, as :func:`panto_ros.bench.hil.run_hil_lockstep` does in one
+process, so a HIL run over DDS is repeatable to the bit (the emulator's noise is seeded). Before
+ACTIVE (hold, soft start) and after a fault the cycles run at the loop's 1 kHz, each one period
+of bench time; nothing runs before the first request. A request sim_node re-sends
+(``resend_s``) gets the same answer again. Every bridge and emulator check runs, on the bench's
+clock (limits, soft start, feedback/heartbeat/command watchdogs, CRC and alive counters,
+pairing, fault latch -> SAFE_STOP); the stale-target watchdog (``target_timeout_s``), the
+pairing check and the fault exit stay on wall time. A real bench keeps wall time: ``lockstep``
+without ``emulator.enabled`` is refused (exit 2).
+
 ``trace.path`` (e.g. ``run/bench_can.log``) records every CAN frame of the run
 (:mod:`panto_ros.bench.trace`).
 
@@ -52,7 +66,7 @@ from panto_ros.bench.pairing import WriterPairing
 from panto_ros.bench.emulator import EMULATOR_SCHEMA, BenchEmulator
 from panto_ros.bench.launch import EMULATOR_PREFIX, split_node_parameters
 from panto_ros.bench.params import Spec, unflatten
-from panto_ros.errors import BenchOperationError, BenchTimeoutError
+from panto_ros.errors import BenchOperationError, BenchTimeoutError, ParameterError
 from panto_ros.middleware import create_node, run_main, set_stamp, topics
 from panto_ros.nodes.common import diagnostic, header_ns, wrench_z
 from panto_ros.security import RejectionLog
@@ -63,11 +77,17 @@ NODE_PARAMETERS = {
     'status_rate_hz': 10.0,        # bench status, temperature, fault, delay topics [Hz]
     'auto_activate': True,         # activate (soft start) on the first target
     'fault_exit_s': 1.0,           # exit (code 3) this long after a latched fault; < 0: never [s]
+    'lockstep': False,             # emulated bench only: one cycle per kinematics request (below)
 }
 #: Exit code of the node after a latched bench fault.
 FAULT_EXIT_CODE = 3
 #: Cycles between two checks of the kinematics writers (0.1 s at 1 kHz).
 PAIRING_CHECK_CYCLES = 100
+#: Lockstep bench: at most this many cycles of hold / soft start per loop cycle.
+LOCKSTEP_BURST_CYCLES = 50
+#: Lockstep bench: how long one side waits for the other's frames [s] (a virtual bus in this
+#: process delivers within microseconds; a stall beyond this shows as the bridge's watchdogs).
+LOCKSTEP_RX_TIMEOUT_S = 0.5
 
 
 def declared_parameters() -> dict[str, Any]:
@@ -97,6 +117,10 @@ def body(args: Sequence[str] | None) -> int:
             emu = BenchEmulator(unflatten(emu_p))
             node.logger.info(f'bench emulator running in-process on {emu_p.get("can.interface")}/'
                              f'{emu_p.get("can.channel")}')
+        lockstep = bool(node.get_parameter('lockstep'))
+        if lockstep and emu_p is None:
+            raise ParameterError('lockstep', True, 'needs the in-process bench emulator '
+                                 '(emulator.enabled: true): a real bench keeps wall time')
         bridge = BenchBridge(unflatten(bridge_p))
         period = float(bridge_p['cycle_period_s'])
         target_timeout = float(node.get_parameter('target_timeout_s'))
@@ -156,6 +180,8 @@ def body(args: Sequence[str] | None) -> int:
         k_emu = [None]
 
         def tick(k: int) -> bool:
+            if lockstep:
+                return lockstep_tick(k)
             ok = cycle(k)
             if emu is not None:
                 emu.wait_for_rx(bridge.tx_frame_count, 0.002)
@@ -194,9 +220,50 @@ def body(args: Sequence[str] | None) -> int:
 
         fault_exit_s = float(node.get_parameter('fault_exit_s'))
 
-        def cycle(k: int) -> bool:
+        # lockstep: cycles run on the bench's clock; the last answer (stamp, message), and the
+        # stamp and arrival of the request it answered
+        answer: dict[str, Any] = {'stamp': None, 'msg': None}
+        bench_clock = {'k': 0, 'stamp': None, 'wall': 0.0}
+
+        def lockstep_tick(k: int) -> bool:
+            with lock:
+                x, stamp, wall = target['x'], target['stamp'], target['wall']
+            answered = not bridge.faults and (x is None or (
+                bridge.state is BridgeState.ACTIVE and stamp == bench_clock['stamp']
+                and time.perf_counter() - wall <= target_timeout))
+            if answered:            # nothing new to answer: the bench's clock stands still
+                if not supervise_graph(k, time.perf_counter() - t0):
+                    node.request_shutdown()
+                    return False
+                if x is not None and wall != bench_clock['wall']:    # a re-sent request
+                    pubs[topics.DAMPER_FORCE.name].publish(answer['msg'])
+                    bench_clock['wall'] = wall
+                return not stop.is_set()
+            # hold and soft start toward the first request run in bursts: the bench's clock
+            # need not wait for the wall's (the target stands still meanwhile)
+            for _ in range(LOCKSTEP_BURST_CYCLES):
+                ok = cycle(k, bench_clock['k'] * period)
+                # in-process virtual bus: the frames arrive unless the host stalls the rx thread
+                emu.wait_for_rx(bridge.tx_frame_count, LOCKSTEP_RX_TIMEOUT_S)
+                emu.step(period)
+                bridge.wait_for_rx(emu.tx_frame_count, LOCKSTEP_RX_TIMEOUT_S)
+                bench_clock['k'] += 1
+                if answer['stamp'] == stamp and bridge.state is BridgeState.ACTIVE:
+                    bench_clock.update(stamp=stamp, wall=wall)
+                    break
+                if (not ok or bridge.faults or stale_latched[0] or bridge.state is
+                        BridgeState.ACTIVE or time.perf_counter() - wall > target_timeout):
+                    break
+            return ok
+
+        def cycle(k: int, bench_t: float | None = None) -> bool:
+            """One bridge cycle at wall time, or at ``bench_t`` [s] of the bench's clock."""
             t = time.perf_counter() - t0
-            if not supervise_graph(k, t):
+            if bench_t is not None:
+                t_wall, t = t, bench_t
+            else:
+                t_wall = t
+            if not supervise_graph(k, t_wall):
                 bridge.update(t, bridge.force.stroke_m if bridge.force else 0.0, 0.0)
                 node.request_shutdown()
                 return False
@@ -230,7 +297,9 @@ def body(args: Sequence[str] | None) -> int:
             bridge.update(t, x, 0.0 if stale else xd)
             f = bridge.force
             if bridge.state is BridgeState.ACTIVE and f is not None and f.valid:
-                pubs[topics.DAMPER_FORCE.name].publish(wrench_z(W, stamp, f.force_n, frame_id='bench'))
+                msg = wrench_z(W, stamp, f.force_n, frame_id='bench')
+                pubs[topics.DAMPER_FORCE.name].publish(msg)
+                answer.update(stamp=stamp, msg=msg)
             return not stop.is_set()
 
         loop = PeriodicLoop(period, tick, name='bench-1kHz', idle=loop_inputs.spin_once).start()
