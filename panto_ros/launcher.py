@@ -43,9 +43,15 @@ READY_TIMEOUT_S = 30.0
 EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
-#: ``--bench-lockstep``: the bridge's stale-target watchdog [s] (calibrated to a loaded one-vCPU
-#: host: sim_node's lockstep stalls there reached ~0.3 s while rogue participants started).
-LOCKSTEP_BENCH_TARGET_TIMEOUT_S = 1.0
+#: ``--bench-lockstep``: the bridge's stale-target watchdog [s]. The bench stands still between
+#: requests, so this only decides how soon a vanished simulator's bench is stopped: below
+#: sim_node's own lockstep watchdog of the HIL graph (:func:`hil_lockstep_timeout`, 3 s), well
+#: above the stalls of a lockstep sim_node on a loaded host (a stale target deactivates the
+#: bench and the next request ramps it again: the run would no longer be repeatable).
+LOCKSTEP_BENCH_TARGET_TIMEOUT_S = 2.0
+#: ``--bench-lockstep``: sim_node's wait for its first answer [s] (the soft start's 2000 cycles
+#: of bench time: 12.6 s on a loaded one-vCPU host, where a lockstep rig managed ~110 cycles/s).
+LOCKSTEP_BENCH_START_TIMEOUT_S = 60.0
 #: The bench's time watchdogs that ``hil.launch.py watchdog_s:=S`` sets to S (a slow or shared
 #: host): the relaxed ones and the bench heartbeat's (0.5 s in config/bench.yaml).
 BENCH_WATCHDOG_KEYS = (*EMULATED_HIL_WATCHDOGS, 'watchdog.heartbeat_timeout_s')
@@ -240,6 +246,9 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S,
                                                 'lockstep_timeout_s': hil_lockstep_timeout(),
                                                 'resend_s': HIL_RESEND_S}
+    if args.graph == 'hil' and getattr(args, 'bench_lockstep', False):
+        # the bench's soft start runs on its own clock, as fast as the host steps it
+        watchdog['start_timeout_s'] = LOCKSTEP_BENCH_START_TIMEOUT_S
     if getattr(args, 'realtime_timeout', None) is not None:
         watchdog = {'realtime_timeout_s': float(args.realtime_timeout)}
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(

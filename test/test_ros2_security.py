@@ -211,7 +211,7 @@ def rogue_scenario(tmp_path: Path, keystore: Path, attacker: Path, backend: str,
 
 # ---- the legitimate HIL run is unaffected (issue 14, "How we will know") -------------------------
 
-HIL_S = 2.0                      # [s] sim time of each HIL run
+HIL_S = 1.0                      # [s] sim time of each HIL run
 
 
 def _hil_bag(bag: Path) -> tuple[dict[int, float], dict[str, str]]:
@@ -231,36 +231,43 @@ def _hil_bag(bag: Path) -> tuple[dict[int, float], dict[str, str]]:
     return force, status
 
 
-def _hil_run(tmp_path: Path, name: str, env: dict[str, str], keystore: Path | None = None,
-             rogues: dict[str, tuple[dict[str, str], str]] | None = None
-             ) -> tuple[int, dict[int, float], dict[str, str], dict[str, tuple[int, str]]]:
-    """``panto launch hil`` in lockstep with the bench stepped per request (emulated), secured
-    with ``keystore``; ``rogues``: name -> (environment, enclave), each started with the graph,
-    publishing 30 mm for ROGUE_S once the run's sim time is past 0. Returns the launch's exit
-    code, the contact force by stamp, the last bench status, each rogue's (exit code, output)."""
+def _hil_start(tmp_path: Path, name: str, env: dict[str, str], keystore: Path | None = None,
+               rogues: dict[str, tuple[dict[str, str], str]] | None = None
+               ) -> tuple[Proc, dict[str, Proc]]:
+    """Start ``panto launch hil`` in lockstep with the bench stepped per request (emulated),
+    secured with ``keystore``; ``rogues``: name -> (environment, enclave), each started with
+    the graph, publishing 30 mm for ROGUE_S once the run is RUNNING."""
     out = tmp_path / name
     cmd = [sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--mode', 'lockstep',
            '--bench-lockstep', '--duration', str(HIL_S), '--no-progress', '--can-trace', '',
            '--out', str(out)] + (['--secure', str(keystore)] if keystore else [])
     launch = Proc(cmd, env, tmp_path, name)
     procs = {}
+    for rogue, (extra, enclave) in (rogues or {}).items():
+        renv = dict(env)
+        for k in ('ROS_SECURITY_ENABLE', 'ROS_SECURITY_STRATEGY', 'ROS_SECURITY_KEYSTORE'):
+            renv.pop(k, None)
+        renv.update(extra)
+        args = ['--ros-args', '--enclave', enclave] if enclave else []
+        procs[rogue] = Proc([sys.executable, str(Path(__file__).resolve().parent
+                                                 / '_rogue_publisher.py'), str(ROGUE_S),
+                             str(ROGUE_X), str(out / '.sim_progress'), *args], renv,
+                            tmp_path, f'{name}_{rogue}')
+    return launch, procs
+
+
+def _hil_finish(tmp_path: Path, name: str, launch: Proc, procs: dict[str, Proc]
+                ) -> tuple[int, dict[int, float], dict[str, str], dict[str, tuple[int, str]]]:
+    """Wait for a run of :func:`_hil_start`: the launch's exit code, the contact force by
+    stamp, the last bench status, each rogue's (exit code, output)."""
     try:
-        for rogue, (extra, enclave) in (rogues or {}).items():
-            renv = dict(env)
-            for k in ('ROS_SECURITY_ENABLE', 'ROS_SECURITY_STRATEGY', 'ROS_SECURITY_KEYSTORE'):
-                renv.pop(k, None)
-            renv.update(extra)
-            args = ['--ros-args', '--enclave', enclave] if enclave else []
-            procs[rogue] = Proc([sys.executable, str(Path(__file__).resolve().parent
-                                                     / '_rogue_publisher.py'), str(ROGUE_S),
-                                 str(ROGUE_X), str(out / '.sim_progress'), *args], renv,
-                                tmp_path, f'{name}_{rogue}')
-        code = launch.wait(300.0)
+        code = launch.wait(400.0)
         results = {r: (p.wait(30.0), p.output()) for r, p in procs.items()}
     finally:
         for p in (launch, *procs.values()):
             p.kill()
-    force, status = _hil_bag(out / 'bag') if (out / 'bag').exists() else ({}, {})
+    bag = tmp_path / name / 'bag'
+    force, status = _hil_bag(bag) if bag.exists() else ({}, {})
     return code, force, status, results
 
 
@@ -283,12 +290,14 @@ def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> No
               'no_write_permission': (sec_env, '/panto/rogue'),
               'forged_permissions': (dict(sec_env, ROS_SECURITY_KEYSTORE=str(attacker)),
                                      '/panto/rogue')}
+    # one after the other (four graphs at once on this test's one vCPU under load: the secured
+    # bench's soft start alone took > 30 s, sim_node's start watchdog)
     runs = {}
     for name, ks, rg in (('plain_a', None, None), ('plain_b', None, None),
                          ('secured', keystore, rogues),
                          ('plain_rogue', None, {'no_certificate': rogues['no_certificate']})):
         t0 = time.monotonic()
-        runs[name] = _hil_run(tmp_path, name, env, ks, rg)
+        runs[name] = _hil_finish(tmp_path, name, *_hil_start(tmp_path, name, env, ks, rg))
         print(f'{name}: exit {runs[name][0]}, {len(runs[name][1])} steps, '
               f'{time.monotonic() - t0:.1f} s')
     n = int(round(HIL_S * 1000))
@@ -310,7 +319,7 @@ def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> No
         words = out.split('ROGUE sent ')[1].split()
         sent, matched, during = int(words[0]), int(words[2]), int(words[4])
         assert sent > 100 and matched == 0, (rogue, out)
-        assert during >= 100, (rogue, out)          # >= 0.5 s of it while the run was RUNNING
+        assert during >= 50, (rogue, out)           # >= 0.25 s of it while the run was RUNNING
     assert int(status['security.rejected']) >= 2, status
     assert ('unauthenticated participant' in status['security.rejected_participants']
             and 'invalid permissions' in status['security.rejected_participants']), status

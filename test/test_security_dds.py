@@ -19,7 +19,7 @@ pytest.importorskip('can')
 pytest.importorskip('cryptography')
 
 from panto_ros import security  # noqa: E402
-from test_ros2_security import keystores, rogue_scenario, secured_env  # noqa: E402,F401
+from test_ros2_security import hil_comparison, keystores, rogue_scenario, secured_env  # noqa: E402,F401
 
 if os.environ.get('PANTO_REQUIRE_DDS_SECURITY') == '1' and not security.dds_binding_can_secure():
     raise RuntimeError('PANTO_REQUIRE_DDS_SECURITY=1 but the cyclonedds binding cannot secure')
@@ -31,3 +31,7 @@ pytestmark = [pytest.mark.dds, pytest.mark.skipif(
 
 def test_secured_dds_bench_moves_only_on_its_simulator(tmp_path, secured_env) -> None:
     rogue_scenario(tmp_path, *secured_env, 'dds', lambda **extra: helpers.child_env(**extra))
+
+
+def test_secured_dds_hil_run_is_unaffected_by_rogues(tmp_path, keystores) -> None:
+    hil_comparison(tmp_path, *keystores, lambda **extra: helpers.child_env(**extra))
