@@ -245,3 +245,13 @@ def test_dds_backend_names_the_writer_of_each_sample() -> None:
         a.close()
         b.close()
         reader.shutdown()
+
+
+def test_lockstep_bench_without_the_emulator_is_refused_naming_the_parameter() -> None:
+    """A real bench keeps wall time: ``lockstep`` needs the in-process emulator (exit 2)."""
+    res = subprocess.run([sys.executable, '-m', 'panto_ros.nodes.damper_bridge_node', '--ros-args',
+                          '-p', 'lockstep:=true', '-p', 'can.interface:=virtual',
+                          '-p', 'can.channel:=panto_test_lockstep'], env=helpers.child_env(),
+                         capture_output=True, text=True, timeout=120, cwd=str(helpers.REPO))
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert 'lockstep' in res.stderr and 'emulator' in res.stderr, res.stderr

@@ -108,3 +108,27 @@ def test_hil_graph_is_not_pinned_to_fewer_cpus_than_its_1khz_loops(tmp_path, arg
 def test_hil_graph_may_be_pinned_to_one_cpu_per_loop(tmp_path) -> None:
     procs = launcher.build_graph(_args('hil', '--cpus', '0-2', '--rt-priority', '30'), str(tmp_path))
     assert all(p.env['PANTO_CPUS'] == '0-2' for p in procs)
+
+
+def test_bench_lockstep_steps_the_emulated_bench_per_request(tmp_path) -> None:
+    procs = launcher.build_graph(_args('hil', '--bench-lockstep'), str(tmp_path))
+    bridge = _params(next(p for p in procs if p.name == 'damper_bridge_node'))
+    sim = _params(procs[-1])
+    assert bridge['lockstep'] == 'true' and bridge['emulator.enabled'] == 'true'
+    assert float(bridge['target_timeout_s']) == launcher.LOCKSTEP_BENCH_TARGET_TIMEOUT_S
+    assert sim['mode'] == 'lockstep'
+    assert float(sim['start_timeout_s']) == launcher.LOCKSTEP_BENCH_START_TIMEOUT_S
+    # below sim_node's own lockstep watchdog of the HIL graph: the bench stops first
+    assert launcher.LOCKSTEP_BENCH_TARGET_TIMEOUT_S < float(sim['lockstep_timeout_s'])
+    plain = launcher.build_graph(_args('hil'), str(tmp_path))
+    assert 'lockstep' not in _params(next(p for p in plain if p.name == 'damper_bridge_node'))
+    assert 'start_timeout_s' not in _params(plain[-1])
+
+
+@pytest.mark.parametrize('argv, why', [
+    (('--mode', 'realtime'), 'needs --mode lockstep'),
+    (('--bench-interface', 'socketcan', '--bench-channel', 'can0'), 'real bench keeps wall time')])
+def test_bench_lockstep_is_refused_in_realtime_and_on_a_real_bench(tmp_path, argv, why) -> None:
+    from panto_ros.errors import ParameterError
+    with pytest.raises(ParameterError, match=f'--bench-lockstep.*{why}'):
+        launcher.build_graph(_args('hil', '--bench-lockstep', *argv), str(tmp_path))

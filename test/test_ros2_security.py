@@ -18,6 +18,15 @@ Truths: the 30 mm target would show in the strokes the bridge commands and measu
 rejected and latched as ``rogue_kinematics_writer``), the rogues' own matched counts, and which
 shared objects the bridge process has mapped (``/proc/PID/maps``). Without security the same
 rogue is caught by pairing: test_bench_node.py. Skipped where no ROS 2 is sourced.
+
+**The legitimate HIL run is unaffected** (:func:`hil_comparison`): whole ``panto launch hil``
+graphs in lockstep with the emulated bench stepped per request (``--bench-lockstep``: a run is
+repeatable to the bit, the emulator's noise is seeded), the contact force read from each run's
+bag. Two unsecured runs give the run-to-run spread; the secured run, while the same three
+rogues join once it is RUNNING and publish 30 mm, must give the same contact force within that
+spread; the control -- the no-certificate rogue against an unsecured graph -- must be latched
+by pairing (the run ends in the safe state), which proves the rogue reaches an unprotected
+bench and the comparison can fail.
 """
 from __future__ import annotations
 
@@ -339,5 +348,6 @@ def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> No
     assert diff <= spread + 1e-9, (diff, spread)
 
 
+@pytest.mark.slow
 def test_secured_hil_run_is_unaffected_by_rogues(tmp_path, keystores) -> None:
     hil_comparison(tmp_path, *keystores, lambda **extra: ros_env('rclpy', **extra))

@@ -33,5 +33,6 @@ def test_secured_dds_bench_moves_only_on_its_simulator(tmp_path, secured_env) ->
     rogue_scenario(tmp_path, *secured_env, 'dds', lambda **extra: helpers.child_env(**extra))
 
 
+@pytest.mark.slow
 def test_secured_dds_hil_run_is_unaffected_by_rogues(tmp_path, keystores) -> None:
     hil_comparison(tmp_path, *keystores, lambda **extra: helpers.child_env(**extra))
