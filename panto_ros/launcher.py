@@ -50,7 +50,8 @@ SIM_REALTIME_TIMEOUT_HIL_S = 0.1
 #: bench and the next request ramps it again: the run would no longer be repeatable).
 LOCKSTEP_BENCH_TARGET_TIMEOUT_S = 2.0
 #: ``--bench-lockstep``: sim_node's wait for its first answer [s] (the soft start's 2000 cycles
-#: of bench time: 12.6 s on a loaded one-vCPU host, where a lockstep rig managed ~110 cycles/s).
+#: of bench time took 12.6-31 s on a loaded one-vCPU host, 65-160 cycles/s: each cycle hands CAN
+#: frames between threads; calibrated to twice the slowest).
 LOCKSTEP_BENCH_START_TIMEOUT_S = 60.0
 #: The bench's time watchdogs that ``hil.launch.py watchdog_s:=S`` sets to S (a slow or shared
 #: host): the relaxed ones and the bench heartbeat's (0.5 s in config/bench.yaml).

@@ -19,7 +19,8 @@ pytest.importorskip('can')
 pytest.importorskip('cryptography')
 
 from panto_ros import security  # noqa: E402
-from test_ros2_security import hil_comparison, keystores, rogue_scenario, secured_env  # noqa: E402,F401
+from test_ros2_security import (hil_comparison, keystores, rogue_scenario,  # noqa: E402,F401
+                                secured_env)
 
 if os.environ.get('PANTO_REQUIRE_DDS_SECURITY') == '1' and not security.dds_binding_can_secure():
     raise RuntimeError('PANTO_REQUIRE_DDS_SECURITY=1 but the cyclonedds binding cannot secure')
