@@ -36,9 +36,10 @@ lockstep --bench-lockstep``): the bridge and the emulator keep their own clock, 
 period per cycle, instead of wall time, and while the bridge is ACTIVE a cycle runs only for a
 kinematics sample with a new stamp -- the bench answers each request of a lockstep sim_node with
 the force measured after one cycle, as :func:`panto_ros.bench.hil.run_hil_lockstep` does in one
-process, so a HIL run over DDS is repeatable to the bit (the emulator's noise is seeded). Before
-ACTIVE (hold, soft start) and after a fault the cycles run at the loop's 1 kHz, each one period
-of bench time; nothing runs before the first request. A request sim_node re-sends
+process, so a HIL run over DDS is repeatable to the bit (the emulator's noise is seeded). Hold
+and soft start toward the first request run in bursts of up to ``LOCKSTEP_BURST_CYCLES`` cycles
+per loop cycle (the target stands still meanwhile); after a fault or a stale target one cycle
+per loop cycle; nothing runs before the first request. A request sim_node re-sends
 (``resend_s``) gets the same answer again. Every bridge and emulator check runs, on the bench's
 clock (limits, soft start, feedback/heartbeat/command watchdogs, CRC and alive counters,
 pairing, fault latch -> SAFE_STOP); the stale-target watchdog (``target_timeout_s``), the
@@ -241,8 +242,8 @@ def body(args: Sequence[str] | None) -> int:
                 return not stop.is_set()
             # hold and soft start toward the first request run in bursts: the bench's clock
             # need not wait for the wall's (the target stands still meanwhile)
-            for _ in range(LOCKSTEP_BURST_CYCLES):
-                ok = cycle(k, bench_clock['k'] * period)
+            for i in range(LOCKSTEP_BURST_CYCLES):
+                ok = cycle(k, bench_clock['k'] * period, supervise=i == 0)
                 # in-process virtual bus: the frames arrive unless the host stalls the rx thread
                 emu.wait_for_rx(bridge.tx_frame_count, LOCKSTEP_RX_TIMEOUT_S)
                 emu.step(period)
@@ -256,14 +257,15 @@ def body(args: Sequence[str] | None) -> int:
                     break
             return ok
 
-        def cycle(k: int, bench_t: float | None = None) -> bool:
-            """One bridge cycle at wall time, or at ``bench_t`` [s] of the bench's clock."""
+        def cycle(k: int, bench_t: float | None = None, supervise: bool = True) -> bool:
+            """One bridge cycle at wall time, or at ``bench_t`` [s] of the bench's clock;
+            ``supervise``: the graph checks of :func:`supervise_graph` first."""
             t = time.perf_counter() - t0
             if bench_t is not None:
                 t_wall, t = t, bench_t
             else:
                 t_wall = t
-            if not supervise_graph(k, t_wall):
+            if supervise and not supervise_graph(k, t_wall):
                 bridge.update(t, bridge.force.stroke_m if bridge.force else 0.0, 0.0)
                 node.request_shutdown()
                 return False
