@@ -43,6 +43,16 @@ READY_TIMEOUT_S = 30.0
 EMULATED_HIL_WATCHDOGS = {'watchdog.feedback_timeout_s': 0.05, 'watchdog.cycle_overrun_s': 0.05,
                           'emulator.watchdog.command_timeout_s': 0.1, 'target_timeout_s': 0.1}
 SIM_REALTIME_TIMEOUT_HIL_S = 0.1
+#: ``--bench-lockstep``: the bridge's stale-target watchdog [s]. The bench stands still between
+#: requests, so this only decides how soon a vanished simulator's bench is stopped: below
+#: sim_node's own lockstep watchdog of the HIL graph (:func:`hil_lockstep_timeout`, 3 s), well
+#: above the stalls of a lockstep sim_node on a loaded host (a stale target deactivates the
+#: bench and the next request ramps it again: the run would no longer be repeatable).
+LOCKSTEP_BENCH_TARGET_TIMEOUT_S = 2.0
+#: ``--bench-lockstep``: sim_node's wait for its first answer [s] (the soft start's 2000 cycles
+#: of bench time took 12.6-31 s on a loaded one-vCPU host, 65-160 cycles/s: each cycle hands CAN
+#: frames between threads; calibrated to twice the slowest).
+LOCKSTEP_BENCH_START_TIMEOUT_S = 60.0
 #: The bench's time watchdogs that ``hil.launch.py watchdog_s:=S`` sets to S (a slow or shared
 #: host): the relaxed ones and the bench heartbeat's (0.5 s in config/bench.yaml).
 BENCH_WATCHDOG_KEYS = (*EMULATED_HIL_WATCHDOGS, 'watchdog.heartbeat_timeout_s')
@@ -227,12 +237,19 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
+                if params.get('lockstep'):
+                    # bench stepped per request: it stands still while sim_node waits, so a
+                    # stale target only tells that the simulator is gone (then stop the bench)
+                    params['target_timeout_s'] = LOCKSTEP_BENCH_TARGET_TIMEOUT_S
                 loops.append('bench emulator')
             loops.append(name)
             procs.append(Proc(name, _node_cmd(module, params)))
     watchdog = {} if args.graph != 'hil' else {'realtime_timeout_s': SIM_REALTIME_TIMEOUT_HIL_S,
                                                 'lockstep_timeout_s': hil_lockstep_timeout(),
                                                 'resend_s': HIL_RESEND_S}
+    if args.graph == 'hil' and getattr(args, 'bench_lockstep', False):
+        # the bench's soft start runs on its own clock, as fast as the host steps it
+        watchdog['start_timeout_s'] = LOCKSTEP_BENCH_START_TIMEOUT_S
     if getattr(args, 'realtime_timeout', None) is not None:
         watchdog = {'realtime_timeout_s': float(args.realtime_timeout)}
     procs.append(Proc('sim_node', _node_cmd('panto_ros.nodes.sim_node', dict(

@@ -18,6 +18,15 @@ Truths: the 30 mm target would show in the strokes the bridge commands and measu
 rejected and latched as ``rogue_kinematics_writer``), the rogues' own matched counts, and which
 shared objects the bridge process has mapped (``/proc/PID/maps``). Without security the same
 rogue is caught by pairing: test_bench_node.py. Skipped where no ROS 2 is sourced.
+
+**The legitimate HIL run is unaffected** (:func:`hil_comparison`): whole ``panto launch hil``
+graphs in lockstep with the emulated bench stepped per request (``--bench-lockstep``: a run is
+repeatable to the bit, the emulator's noise is seeded), the contact force read from each run's
+bag. Two unsecured runs give the run-to-run spread; the secured run, while the same three
+rogues join once it is RUNNING and publish 30 mm, must give the same contact force within that
+spread; the control -- the no-certificate rogue against an unsecured graph -- must be latched
+by pairing (the run ends in the safe state), which proves the rogue reaches an unprotected
+bench and the comparison can fail.
 """
 from __future__ import annotations
 
@@ -207,3 +216,138 @@ def rogue_scenario(tmp_path: Path, keystore: Path, attacker: Path, backend: str,
     print(f'legit samples/s before {rate_before:.0f}, during the rogues {rate_rogue:.0f}; '
           f'rogue outputs: { {k: v.strip().splitlines()[-1] for k, v in outputs.items()} }')
 
+
+
+# ---- the legitimate HIL run is unaffected (issue 14, "How we will know") -------------------------
+
+HIL_S = 1.0                      # [s] sim time of each HIL run
+
+
+def _hil_bag(bag: Path) -> tuple[dict[int, float], dict[str, str]]:
+    """Contact force by sim-time stamp [ns -> N] and the last bench status of a run's bag."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    force, status = {}, {}
+    with Reader(bag) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic == '/panto/contact/force':
+                m = ts.deserialize_cdr(raw, conn.msgtype)
+                force[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m.wrench.force.z
+            elif conn.topic == '/panto/bench/status':
+                m = ts.deserialize_cdr(raw, conn.msgtype)
+                status = {kv.key: kv.value for kv in m.status[0].values}
+    return force, status
+
+
+def _hil_start(tmp_path: Path, name: str, env: dict[str, str], keystore: Path | None = None,
+               rogues: dict[str, tuple[dict[str, str], str]] | None = None
+               ) -> tuple[Proc, dict[str, Proc]]:
+    """Start ``panto launch hil`` in lockstep with the bench stepped per request (emulated),
+    secured with ``keystore``; ``rogues``: name -> (environment, enclave), each started with
+    the graph, publishing 30 mm for ROGUE_S once the run is RUNNING."""
+    out = tmp_path / name
+    cmd = [sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--mode', 'lockstep',
+           '--bench-lockstep', '--duration', str(HIL_S), '--no-progress', '--can-trace', '',
+           '--out', str(out)] + (['--secure', str(keystore)] if keystore else [])
+    launch = Proc(cmd, env, tmp_path, name)
+    procs = {}
+    for rogue, (extra, enclave) in (rogues or {}).items():
+        renv = dict(env)
+        for k in ('ROS_SECURITY_ENABLE', 'ROS_SECURITY_STRATEGY', 'ROS_SECURITY_KEYSTORE'):
+            renv.pop(k, None)
+        renv.update(extra)
+        args = ['--ros-args', '--enclave', enclave] if enclave else []
+        procs[rogue] = Proc([sys.executable, str(Path(__file__).resolve().parent
+                                                 / '_rogue_publisher.py'), str(ROGUE_S),
+                             str(ROGUE_X), str(out / '.sim_progress'), *args], renv,
+                            tmp_path, f'{name}_{rogue}')
+    return launch, procs
+
+
+def _hil_finish(tmp_path: Path, name: str, launch: Proc, procs: dict[str, Proc]
+                ) -> tuple[int, dict[int, float], dict[str, str], dict[str, tuple[int, str]]]:
+    """Wait for a run of :func:`_hil_start`: the launch's exit code, the contact force by
+    stamp, the last bench status, each rogue's (exit code, output)."""
+    try:
+        code = launch.wait(400.0)
+        results = {r: (p.wait(30.0), p.output()) for r, p in procs.items()}
+    finally:
+        for p in (launch, *procs.values()):
+            p.kill()
+    bag = tmp_path / name / 'bag'
+    force, status = _hil_bag(bag) if bag.exists() else ({}, {})
+    return code, force, status, results
+
+
+def _rms(a, b=None) -> float:
+    import numpy as np
+    a = np.asarray(a, float)
+    d = a - (a.mean() if b is None else np.asarray(b, float))
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> None:
+    """Two unsecured lockstep HIL runs (their difference is the run-to-run spread), the secured
+    run while the three rogues of :func:`rogue_scenario` publish 30 mm, and the control: the same
+    no-certificate rogue against an unsecured run (pairing must latch it)."""
+    pytest.importorskip('rosbags')
+    from panto_ros import security
+    sec_env = security.ros_security_env(keystore)
+    env = env_of()
+    rogues = {'no_certificate': ({}, ''),
+              'no_write_permission': (sec_env, '/panto/rogue'),
+              'forged_permissions': (dict(sec_env, ROS_SECURITY_KEYSTORE=str(attacker)),
+                                     '/panto/rogue')}
+    # one after the other (four graphs at once on this test's one vCPU under load: the secured
+    # bench's soft start alone took > 30 s, sim_node's start watchdog)
+    runs = {}
+    for name, ks, rg in (('plain_a', None, None), ('plain_b', None, None),
+                         ('secured', keystore, rogues),
+                         ('plain_rogue', None, {'no_certificate': rogues['no_certificate']})):
+        t0 = time.monotonic()
+        runs[name] = _hil_finish(tmp_path, name, *_hil_start(tmp_path, name, env, ks, rg))
+        print(f'{name}: exit {runs[name][0]}, {len(runs[name][1])} steps, '
+              f'{time.monotonic() - t0:.1f} s')
+    n = int(round(HIL_S * 1000))
+    for name in ('plain_a', 'plain_b', 'secured'):
+        code, force, status, _ = runs[name]
+        log = (tmp_path / name / 'damper_bridge_node.log').read_text(errors='replace')
+        assert code == 0 and len(force) == n, (name, code, len(force), log[-3000:])
+        assert status.get('pairing.rejected') == '0' and not status.get('pairing.rogue'), status
+    stamps = sorted(runs['plain_a'][1])
+    assert sorted(runs['plain_b'][1]) == stamps == sorted(runs['secured'][1])
+    F = {name: [runs[name][1][s] for s in stamps] for name in ('plain_a', 'plain_b', 'secured')}
+    # the rogues published during the secured run (its sim time advanced while they did) and
+    # never reached the bench; security refused the stranger and the forger
+    code, _, status, res = runs['secured']
+    assert res['no_write_permission'][0] == 4, res['no_write_permission']
+    for rogue in ('no_certificate', 'forged_permissions'):
+        rc, out = res[rogue]
+        assert rc == 0 and 'ROGUE sent' in out, (rogue, out)
+        words = out.split('ROGUE sent ')[1].split()
+        sent, matched, during = int(words[0]), int(words[2]), int(words[4])
+        assert sent > 100 and matched == 0, (rogue, out)
+        assert during >= 50, (rogue, out)           # >= 0.25 s of it while the run was RUNNING
+    assert int(status['security.rejected']) >= 2, status
+    assert ('unauthenticated participant' in status['security.rejected_participants']
+            and 'invalid permissions' in status['security.rejected_participants']), status
+    # control: the same rogue without security reaches the bridge and pairing latches it
+    code, force, status, res = runs['plain_rogue']
+    log = (tmp_path / 'plain_rogue' / 'damper_bridge_node.log').read_text(errors='replace')
+    rc, out = res['no_certificate']
+    assert rc == 0 and int(out.split('ROGUE sent ')[1].split()[2]) >= 1, out
+    assert code == 3 and 'rogue_kinematics_writer' in log and len(force) < n, (code, len(force),
+                                                                               log[-2000:])
+    spread = _rms(F['plain_a'], F['plain_b'])
+    diff = _rms(F['secured'], F['plain_a'])
+    sigma = {name: _rms(f) for name, f in F.items()}
+    print(f'contact force sigma [N]: {sigma}; RMS(secured - plain_a) {diff:.3g} N, '
+          f'RMS(plain_b - plain_a) {spread:.3g} N; control stopped after {len(force)} steps')
+    # lockstep with a seeded bench: the spread is zero, and so must the security's effect be
+    assert diff <= spread + 1e-9, (diff, spread)
+
+
+@pytest.mark.slow
+def test_secured_hil_run_is_unaffected_by_rogues(tmp_path, keystores) -> None:
+    hil_comparison(tmp_path, *keystores, lambda **extra: ros_env('rclpy', **extra))
