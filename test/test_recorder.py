@@ -212,3 +212,39 @@ def test_step_gaps_count_missing_steps_duplicates_and_backwards_stamps() -> None
     raw = store.serialize_cdr(Clock(clock=Time(sec=7, nanosec=123456789)), 'rosgraph_msgs/msg/Clock')
     assert cdr_stamp_ns(raw) == 7_123_456_789
     assert cdr_stamp_ns(b'\x00\x01\x00\x00') is None
+
+
+def test_a_second_writers_samples_are_recorded_but_not_counted_as_lost_steps(tmp_path: Path) -> None:
+    """A rogue kinematics publisher stamping with the wall clock (seen in the secured-HIL test)
+    was counted as ~1.8e12 lost steps. The step stream is the first writer's; another writer's
+    samples are written to the bag, counted apart (``foreign``) and in the bag's metadata."""
+    from rosbags.highlevel import AnyReader
+    store = get_typestore(Stores.ROS2_JAZZY)
+    Wrench = store.types['geometry_msgs/msg/WrenchStamped']
+    Header, Time = store.types['std_msgs/msg/Header'], store.types['builtin_interfaces/msg/Time']
+    Vec = store.types['geometry_msgs/msg/Vector3']
+    W = store.types['geometry_msgs/msg/Wrench']
+
+    def msg(stamp_ns: int) -> bytes:
+        m = Wrench(header=Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9), frame_id=''),
+                   wrench=W(force=Vec(x=0.0, y=1.0, z=0.0), torque=Vec(x=0.0, y=0.0, z=0.0)))
+        return bytes(store.serialize_cdr(m, 'geometry_msgs/msg/WrenchStamped'))
+
+    rec = recorder_node.BagRecorder(tmp_path / 'bag', recorder_node.parse_topic_list(['/panto/damper/force']))
+    rec.open()
+    sim, rogue = 'a' * 32, 'b' * 32
+    wall = 1_797_455_186_041_000_000
+    for k in range(1, 201):
+        if k != 50:                                            # one step really missing
+            rec.write('/panto/damper/force', k, msg(k * 1_000_000), sim)
+        if k % 20 == 0:
+            rec.write('/panto/damper/force', k, msg(wall + k), rogue)
+    assert rec.lost == {'/panto/damper/force': 1}
+    assert rec.foreign == {'/panto/damper/force': 10}
+    assert rec.written_until_ns() == 200 * 1_000_000
+    rec.close()
+    with AnyReader([tmp_path / 'bag']) as reader:
+        assert sum(1 for _ in reader.messages()) == 199 + 10      # every sample is in the bag
+    import yaml
+    custom = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
+    assert custom['panto_ros.foreign:/panto/damper/force'] == '10' and custom['panto_ros.lost_steps'] == '1'

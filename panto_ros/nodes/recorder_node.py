@@ -202,6 +202,14 @@ class BagRecorder:
         #: Gap counters of the stamped 1 kHz topics (one message per simulation step).
         self.gaps: dict[str, StepGaps] = {t.name: StepGaps() for t in self.recorded
                                           if t.name in step and t.type in HEADER_FIRST_TYPES}
+        #: The writer (publisher id) whose stamps each step topic's gaps count: the first one
+        #: seen, as the bridge's pairing rule.  Another writer's samples are recorded but
+        #: counted in :attr:`foreign`, not as steps: a rogue kinematics publisher with
+        #: wall-clock stamps had been counted as 1.8e12 lost steps and had moved
+        #: ``written_until_ns`` to the wall clock.  (rclpy up to Jazzy passes no publisher id:
+        #: there every sample counts, as before.)
+        self.stream_writer: dict[str, str] = {}
+        self.foreign: dict[str, int] = dict.fromkeys(self.gaps, 0)
 
     def open(self) -> None:
         """Create the bag and one connection per topic.
@@ -239,7 +247,8 @@ class BagRecorder:
             raise RecordingError(f'cannot create bag {self.path}: {err}') from err
         self._append = _fast_append(self._writer)
 
-    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
+    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview,
+              writer_id: str = '') -> None:
         """Append one serialized message.
 
         Parameters
@@ -250,6 +259,8 @@ class BagRecorder:
             Log (receive) time [ns since the epoch].
         data : bytes
             CDR bytes with encapsulation header.
+        writer_id : str
+            The sample's publisher id ('' = unknown; see :attr:`stream_writer`).
         """
         with self._lock:
             if self._closed:
@@ -261,9 +272,13 @@ class BagRecorder:
             self.counts[topic] += 1
             gaps = self.gaps.get(topic)
             if gaps is not None:
-                stamp = cdr_stamp_ns(data)
-                if stamp is not None:
-                    gaps.add(stamp)
+                owner = self.stream_writer.setdefault(topic, writer_id)
+                if writer_id and owner and writer_id != owner:
+                    self.foreign[topic] += 1
+                else:
+                    stamp = cdr_stamp_ns(data)
+                    if stamp is not None:
+                        gaps.add(stamp)
             now = time.monotonic()
             if self._dirty_since is None:
                 self._dirty_since = now
@@ -323,6 +338,9 @@ class BagRecorder:
                 for name, n in lost.items():
                     if n:
                         self._writer.set_custom_data(f'panto_ros.lost:{name}', str(n))
+                for name, n in self.foreign.items():
+                    if n:
+                        self._writer.set_custom_data(f'panto_ros.foreign:{name}', str(n))
                 self._writer.close()
             except Exception as err:
                 raise RecordingError(f'closing bag {self.path} failed: {err}') from err
@@ -449,6 +467,7 @@ def _run(args: Sequence[str] | None) -> int:
             values['unmatched'] = ','.join(name for name, sub in subs.items()
                                            if sub.matched_count() == 0)
             values.update({f'lost:{k}': v for k, v in lost.items() if v})
+            values.update({f'foreign:{k}': v for k, v in recorder.foreign.items() if v})
             status_pub.publish(diagnostic(
                 node, max(recorder.written_until_ns(), 0), 'panto/recorder', 1 if n_lost else 0,
                 f'lost {n_lost} step(s)' if n_lost else 'recording', values))
@@ -457,7 +476,7 @@ def _run(args: Sequence[str] | None) -> int:
         subs: dict[str, Any] = {}
         for topic in recorded:
             def on_message(data: bytes, info: MessageInfo, _name: str = topic.name) -> None:
-                recorder.write(_name, info.received_timestamp_ns, data)
+                recorder.write(_name, info.received_timestamp_ns, data, info.publisher_id)
 
             subs[topic.name] = node.create_subscription(topic.type, topic.name, on_message,
                                      qos=_subscription_qos(topic.qos, depth), raw=True,
@@ -473,10 +492,13 @@ def _run(args: Sequence[str] | None) -> int:
             with _signals_deferred():
                 recorder.close()
             lost = {k: v for k, v in recorder.lost.items() if v}
+            foreign = {k: v for k, v in recorder.foreign.items() if v}
             summary = (f'recorded {recorder.total} messages on '
                        f'{sum(1 for n in recorder.counts.values() if n)} topics to '
                        f'{recorder.path}; lost {sum(lost.values())} step(s)'
-                       + (f' ({", ".join(f"{k}: {v}" for k, v in lost.items())})' if lost else ''))
+                       + (f' ({", ".join(f"{k}: {v}" for k, v in lost.items())})' if lost else '')
+                       + (f'; samples of a second writer: {", ".join(f"{k}: {v}" for k, v in foreign.items())}'
+                          if foreign else ''))
             # After SIGINT/SIGTERM rclpy's context may be shut down already: its logger would
             # fail to publish to /rosout ("Failed to publish log message to rosout"), so the
             # last line goes to the console once shutdown was requested.
