@@ -594,13 +594,35 @@ class Replay:
         r = self.runs[k]
         setup = self._setup(r, params) if params is not self.params else self.setups[k]
         t0 = time.perf_counter()
-        res = run_sim(setup, None, h=h)
+        series = self._run_compiled(setup, h)
+        if series is None:
+            res = run_sim(setup, None, h=h)
+            series = res.series
         self.sim_time += time.perf_counter() - t0
         self.n_sim += 1
         self.n_steps += int(round(setup.duration / h))
-        ts = res.series['t']
-        return {name: band_limit(r.t, np.interp(r.t, ts, res.series[var]))
+        ts = series['t']
+        return {name: band_limit(r.t, np.interp(r.t, ts, series[var]))
                 for name, (var, _) in CHANNELS.items()}
+
+    def _run_compiled(self, setup: Any, h: float) -> dict[str, np.ndarray] | None:
+        """The run by the compiled batch kernel (:mod:`panto_ros.sim.compiled`, one case):
+        the same numbers as :func:`panto_ros.sim.runner.run` (coupling ``auto``; ``test_batch``
+        checks <= 1e-9, bit-equal here) at 10-20x less CPU.  None when numba is missing or
+        disabled, or the kernel does not cover the set-up (the caller then runs the scalar
+        stepper; a run that leaves the kinematics table falls back to the numpy batch, the
+        same numbers, slower)."""
+        from panto_ros.sim import compiled as jit
+        if not jit.enabled():
+            return None
+        from panto_ros.model.damper import make_damper
+        from panto_ros.sim.batch import run_batch
+        model = make_damper(None, setup.params)
+        if not jit.covers([setup], [model]):
+            return None
+        res = run_batch([setup], [model], h=h, coupling='auto')
+        return {'t': res.t, **{var: np.ascontiguousarray(res.field(var)[:, 0])
+                               for var, _ in CHANNELS.values()}}
 
 
 # ---------------------------------------------------------------------------------------------

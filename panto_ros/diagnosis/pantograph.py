@@ -360,28 +360,75 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             t = _test(ref_s, _score(name, mf, keys), floor)
         tests[name] = t
 
-    # forward selection over the round-1 winners
+    # forward selection: every round re-tests every candidate not yet chosen on top of the
+    # chosen ones (refitted jointly), not only the round-1 winners -- a second effect is often
+    # masked in round 1 by the first one's misfit.  When no candidate is accepted in round 1
+    # but one fails the BIC bar only (its held-out drop and size pass: the residual of the
+    # other, missing effect leaves it few effective samples), it is taken *provisionally*:
+    # kept only if a second candidate is then accepted on top of it and it passes the same
+    # test against that second one alone (backward step, below).
     acc = sorted([n for n in fits if tests[n]['accepted']],
                  key=lambda n: -tests[n]['held_drop_N2'])
     chosen: list[str] = []
     rounds: list[dict[str, Any]] = [{'round': 1, 'tests': {n: tests[n] for n in fits}}]
     ambiguous: list[dict[str, Any]] = []
+    dropped: list[dict[str, Any]] = []
+    provisional = None
     final = base
+    if not acc:
+        near = sorted([n for n in fits if _bic_only(tests[n], floor)],
+                      key=lambda n: -tests[n]['held_drop_N2'])
+        if near and len(fits) > 1:
+            provisional = near[0]
+            n0 = replay.n_sim
+            fits[provisional].exact_se()
+            fits[provisional].n_sim += replay.n_sim - n0
+            t = _test(ref_s, _score(provisional, fits[provisional],
+                                    [p.key for p in dp.CANDIDATES[provisional].params]), floor)
+            tests[provisional] = rounds[0]['tests'][provisional] = t
+            if _bic_only(t, floor):
+                t['provisional'] = True
+                acc = [provisional]
+            else:
+                provisional = None
     if acc:
         chosen, final = [acc[0]], fits[acc[0]]
+        while len(chosen) < len(fits):
+            final, picked, tried = _next_round(replay, data, base_specs, fixed, fits, chosen,
+                                               final, floor)
+            rounds.append({'round': len(chosen) + 1, 'tests': tried})
+            if picked is None:
+                break
+            chosen.append(picked)
+        # backward step: with two picks, each against the other one alone (its round-1 fit)
+        if len(chosen) == 2:
+            back = {}
+            for i, name in enumerate(chosen):
+                other = chosen[1 - i]
+                t = _test(_score(other, fits[other]),
+                          _score('+'.join(chosen), final,
+                                 [p.key for p in dp.CANDIDATES[name].params]), floor)
+                back[name] = t
+            rounds.append({'round': 'backward', 'tests': back})
+            gone = [n for n in chosen if not back[n]['accepted']]
+            if len(gone) == 2 or (gone and gone[0] == provisional):
+                # the provisional pick is not confirmed: back to what the rule accepts alone
+                keep = [n for n in chosen if n not in gone and tests[n]['accepted']
+                        and not tests[n].get('provisional')]
+                dropped = [{'name': n, 'test': back[n]} for n in chosen if n not in keep]
+                chosen = keep
+                final = fits[keep[0]] if keep else base
+            elif gone:
+                dropped = [{'name': gone[0], 'test': back[gone[0]]}]
+                chosen = [n for n in chosen if n != gone[0]]
+                final = fits[chosen[0]]
+        elif provisional is not None and len(chosen) < 2:
+            dropped = [{'name': provisional, 'test': tests[provisional]}]
+            chosen, final = [], base
         for other in acc[1:]:
-            specs = base_specs + [p for n in chosen + [other] for p in dp.CANDIDATES[n].params]
-            start = {**final.values, **fits[other].values}
-            start.update({p.key: final.values[p.key] for n in chosen
-                          for p in dp.CANDIDATES[n].params})
-            joint = dp._fit_model(replay, data, '+'.join(chosen + [other]), specs, start, fixed)
-            t = _test(_score('current', final),
-                      _score(other, joint, [p.key for p in dp.CANDIDATES[other].params]), floor)
-            rounds.append({'round': len(chosen) + 1, 'tests': {other: t}})
-            if t['accepted']:
-                chosen.append(other)
-                final = joint
-            elif tests[other]['held_drop_N2'] >= selection.AMBIGUOUS_RATIO * \
+            if other in chosen:
+                continue
+            if chosen and tests[other]['held_drop_N2'] >= selection.AMBIGUOUS_RATIO * \
                     tests[chosen[0]]['held_drop_N2']:
                 pair = (chosen[0], other)
                 ambiguous.append({
@@ -520,7 +567,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         'selection': {'rule': {'min_delta_bic': selection.MIN_DELTA_BIC,
                                'min_share': selection.MIN_SHARE,
                                'min_floor': selection.MIN_FLOOR, 'min_z': selection.MIN_Z},
-                      'rounds': rounds, 'chosen': chosen},
+                      'rounds': rounds, 'chosen': chosen, 'provisional': provisional,
+                      'dropped_on_retest': dropped},
         'significance_rule': rule.as_dict(),
         'split': {'method': 'fitting.block_split', 'every': dp.HELD_OUT_EVERY, 'seed': seed,
                   'n_train': int(sum(m.sum() for m in data.train)),
@@ -544,6 +592,55 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
         json.dump(jsonable(result), fh, indent=2, allow_nan=True)
     return result
+
+
+
+
+def _bic_only(t: Mapping[str, Any], floor: float) -> bool:
+    """A test that failed on the BIC bar alone (0 < dBIC < the bar; held-out drop and size
+    pass): a candidate for a provisional pick (see the forward selection)."""
+    need = max(selection.MIN_SHARE * t['explainable_N2'], selection.MIN_FLOOR * floor)
+    return (not t['accepted'] and 0.0 < t['delta_bic_improvement'] < selection.MIN_DELTA_BIC
+            and t['held_drop_N2'] >= need and t['z_size'] >= selection.MIN_Z)
+
+
+def _next_round(replay: Any, data: Any, base_specs: Sequence[Any], fixed: Mapping[str, float],
+                fits: Mapping[str, Any], chosen: Sequence[str], final: Any,
+                floor: float) -> tuple[Any, str | None, dict[str, dict[str, Any]]]:
+    """One forward-selection round after the first: every fitted candidate not in ``chosen``
+    is refitted jointly with the chosen ones (start: the current model's values and the
+    candidate's own round-1 values) and tested against the current model
+    (:func:`selection.test`); the accepted one with the largest held-out drop is added.
+
+    Returns (the new current model, the name added or None, the tests of the round)."""
+    tried: dict[str, dict[str, Any]] = {}
+    joints: dict[str, Any] = {}
+    coarse_ref = final.state['stage_costs'][0] if final.state.get('stage_costs') else None
+    for other in fits:
+        if other in chosen:
+            continue
+        specs = list(base_specs) + [p for n in list(chosen) + [other]
+                                    for p in dp.CANDIDATES[n].params]
+        start = {**fits[other].values, **final.values}
+        start.update({p.key: fits[other].values[p.key] for p in dp.CANDIDATES[other].params})
+        joint = dp._fit_model(replay, data, '+'.join(list(chosen) + [other]), specs, start,
+                              fixed, coarse_ref=coarse_ref)
+        keys = [p.key for p in dp.CANDIDATES[other].params]
+        ref = _score('current', final)
+        t = _test(ref, _score(other, joint, keys), floor)
+        if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
+                t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
+            n0 = replay.n_sim       # the z criterion decides: a fresh difference Jacobian
+            joint.exact_se()
+            joint.n_sim += replay.n_sim - n0
+            t = _test(ref, _score(other, joint, keys), floor)
+        tried[other] = t
+        joints[other] = joint
+    ok = [n for n in tried if tried[n]['accepted']]
+    if not ok:
+        return final, None, tried
+    best = max(ok, key=lambda n: tried[n]['held_drop_N2'])
+    return joints[best], best, tried
 
 
 def dataclass_replace(obj: Any, **kw: Any) -> Any:
