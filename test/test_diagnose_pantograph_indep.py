@@ -162,3 +162,68 @@ def test_line_spacing_finds_the_generators_span_and_dropper_bays():
                                              'collector_height': r['collector_height']}]), 0)
     none = line_spacing(still, 65.0, 65.0 / 6.0)
     assert none['L_c'] is None and not none['differs']
+
+
+def _diagnose_set(tmp_path, tr, seed, noise=1.0):
+    """The benchmark's full run set (raising, 200 and 120 km/h, lowering), every candidate."""
+    from panto_ros.analysis.recording import read_pantograph_runs
+    from panto_ros.diagnosis.pantograph import diagnose_pantograph
+    ip.write_set(tr, str(tmp_path / 'data'), seed, noise=noise)
+    return diagnose_pantograph(read_pantograph_runs(str(tmp_path / 'data' / 'runs.yaml')),
+                               tmp_path / 'out', seed=seed, figures=False)
+
+
+@pytest.mark.slow
+def test_two_effects_at_once_are_both_named(tmp_path):
+    # truth: the generator's own aero uplift (c2 v^2 on the head) and hinge friction; the
+    # friction is masked in round 1 by the missing uplift, so it must be re-tested on top
+    res = _diagnose_set(tmp_path, ip.truth_for('aero_uplift+hinge_friction'), seed=31)
+    named = [c for c in res['causes'] if c != 'unexplained']
+    assert sorted(named) == ['aero_uplift', 'hinge_friction'], res['selection']['rounds']
+    assert res['params']['actuator.aero_c2'] == pytest.approx(0.00095, rel=0.25)
+    assert not res['baseline_refit']['catenary_differs']
+    assert any(r['round'] == 'backward' for r in res['selection']['rounds'])
+    with open(tmp_path / 'out' / 'model.yaml', encoding='utf-8') as fh:
+        text = fh.read()
+    assert 'aero_c2' in text and 'hinge_friction' in text
+
+
+@pytest.mark.slow
+def test_a_lag_masked_by_uplift_is_taken_provisionally_and_confirmed(tmp_path):
+    # truth: the generator's own actuator lag (first order with dead time on the command) and
+    # aero uplift; neither passes round 1 alone against the baseline, the lag fails on BIC only
+    res = _diagnose_set(tmp_path, ip.truth_for('actuator_lag+aero_uplift'), seed=30)
+    named = [c for c in res['causes'] if c != 'unexplained']
+    assert sorted(named) == ['actuator_lag', 'aero_uplift'], res['selection']['rounds']
+    p = res['params']
+    assert p['actuator.aero_c2'] == pytest.approx(0.00095, rel=0.25)
+    assert p['actuator.tau'] + p['actuator.dead_time'] == pytest.approx(1.3, rel=0.25)
+
+
+@pytest.mark.parametrize('scale, seed', [(0.6, 41), (1.5, 42)])
+def test_lag_split_finds_the_dead_time_of_the_lowering_release(scale, seed, tmp_path):
+    # truth: the generator's own first-order lag with dead time on the lowering command
+    # (0.6x and 1.5x the typical 1.0 s / 0.3 s); the joint fit alone had traded tau against the
+    # dead time (tau 0.74x, dead time 1.86x at 0.6x typical)
+    from panto_ros.analysis import diagnose_pantograph as dp
+    from panto_ros.analysis.recording import read_pantograph_runs
+    from panto_ros.diagnosis.pantograph import lag_split
+    from panto_ros.model.params import load_params
+    ip.write_set(ip.truth_for('actuator_lag', scale), str(tmp_path), seed,
+                 runs=(('lowering', 0.0, 4.0),))
+    runs = dp.validate_runs(read_pantograph_runs(str(tmp_path / 'runs.yaml')))
+    data = dp._make_data(runs, seed)
+    rep = dp.Replay(runs, load_params())
+    s = lag_split(rep, data, dp._initial_F_u(data, 70.0),
+                  {'actuator.tau': 0.5, 'actuator.dead_time': 0.2})
+    dead = 0.3 * scale
+    assert s['dead_time'] == pytest.approx(dead, rel=0.1)
+    lo, hi = s['dead_time_ci95']
+    assert lo <= dead <= hi and lo <= s['dead_time'] <= hi
+    assert len(s['profile']) >= 3 and s['n_sim'] > 0
+    # no lowering run: nothing to split
+    ip.write_set(ip.truth_for('actuator_lag', scale), str(tmp_path / 'op'), seed,
+                 runs=(('operating', 0.0, 2.0),))
+    runs = dp.validate_runs(read_pantograph_runs(str(tmp_path / 'op' / 'runs.yaml')))
+    assert lag_split(dp.Replay(runs, load_params()), dp._make_data(runs, seed), 70.0,
+                     {'actuator.tau': 0.5, 'actuator.dead_time': 0.2}) is None

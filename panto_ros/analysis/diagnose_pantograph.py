@@ -87,6 +87,7 @@ import os
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -677,11 +678,17 @@ def band_limit(t: np.ndarray, y: np.ndarray, f_hz: float = EVAL_BAND_HZ) -> np.n
     y : ndarray, shape (n,)
         Signal (any unit).
     """
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import sosfiltfilt
     fs = 1.0 / float(np.median(np.diff(t)))
-    fc = min(f_hz, 0.45 * fs)
-    sos = butter(4, fc, fs=fs, output='sos')
-    return sosfiltfilt(sos, y)
+    return sosfiltfilt(_band_sos(min(f_hz, 0.45 * fs), fs).copy(), y)
+
+
+@lru_cache(maxsize=32)
+def _band_sos(fc: float, fs: float) -> np.ndarray:
+    """The filter of :func:`band_limit` (designed once per corner and rate: a design costs
+    more than filtering a run)."""
+    from scipy.signal import butter
+    return butter(4, fc, fs=fs, output='sos')
 
 
 def _pair_scores(data: _Data, sims: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:

@@ -91,7 +91,13 @@ class BatchStepper:
                              '(same geometry, masses and mounting)')
         self.models, self.h, self.t0, self.n, self.N = models, float(h), float(t0), 0, len(models)
         self.table = tab
-        self._R = np.ascontiguousarray(tab.arrays().T)    # (n - 1, 16): one row per cell
+        # (n - 1, 16): one row per cell; the transposed copy is made once per table (it cost
+        # ~5 ms a batch, more than a 1 s single-case compiled run); never written to
+        R = getattr(tab, '_batch_rows', None)
+        if R is None:
+            R = np.ascontiguousarray(tab.arrays().T)
+            tab._batch_rows = R
+        self._R = R
         self._a0, self._inv_da, self._n_last = tab.a0, tab.inv_da, tab.n - 1
         self._exact = tab.kin.eval
         M = models
