@@ -164,13 +164,14 @@ def test_line_spacing_finds_the_generators_span_and_dropper_bays():
     assert none['L_c'] is None and not none['differs']
 
 
-def _diagnose_set(tmp_path, tr, seed, noise=1.0):
+def _diagnose_set(tmp_path, tr, seed, noise=1.0, split_seed=None):
     """The benchmark's full run set (raising, 200 and 120 km/h, lowering), every candidate."""
     from panto_ros.analysis.recording import read_pantograph_runs
     from panto_ros.diagnosis.pantograph import diagnose_pantograph
     ip.write_set(tr, str(tmp_path / 'data'), seed, noise=noise)
     return diagnose_pantograph(read_pantograph_runs(str(tmp_path / 'data' / 'runs.yaml')),
-                               tmp_path / 'out', seed=seed, figures=False)
+                               tmp_path / 'out', figures=False,
+                               seed=seed if split_seed is None else split_seed)
 
 
 @pytest.mark.slow
@@ -191,10 +192,16 @@ def test_two_effects_at_once_are_both_named(tmp_path):
 @pytest.mark.slow
 def test_a_lag_masked_by_uplift_is_taken_provisionally_and_confirmed(tmp_path):
     # truth: the generator's own actuator lag (first order with dead time on the command) and
-    # aero uplift; neither passes round 1 alone against the baseline, the lag fails on BIC only
-    res = _diagnose_set(tmp_path, ip.truth_for('actuator_lag+aero_uplift'), seed=30)
+    # aero uplift; in this set (the development benchmark's set 24 of seed 2026) neither passes
+    # round 1 alone against the baseline, the lag fails on BIC only
+    res = _diagnose_set(tmp_path, ip.truth_for('actuator_lag+aero_uplift'), seed=2050,
+                        split_seed=0)
     named = [c for c in res['causes'] if c != 'unexplained']
     assert sorted(named) == ['actuator_lag', 'aero_uplift'], res['selection']['rounds']
+    assert res['selection']['provisional'] == 'actuator_lag'
+    assert not res['selection']['rounds'][0]['tests']['actuator_lag']['accepted']
+    back = [r for r in res['selection']['rounds'] if r['round'] == 'backward'][0]['tests']
+    assert back['actuator_lag']['accepted'] and back['aero_uplift']['accepted']
     p = res['params']
     assert p['actuator.aero_c2'] == pytest.approx(0.00095, rel=0.25)
     assert p['actuator.tau'] + p['actuator.dead_time'] == pytest.approx(1.3, rel=0.25)

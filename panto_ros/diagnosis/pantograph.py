@@ -25,12 +25,22 @@ Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model 
 4. **Effects**: each candidate (``actuator_lag``, ``aero_uplift``, ``hinge_friction``) is
    fitted with the baseline parameters and tested against the baseline
    (:func:`selection.test`: BIC on the candidate residual's effective size >= 10, held-out drop
-   >= 25 % of the *explainable* residual and >= 10 % of the floor, size >= 3 s.e.).  Forward
-   selection: the accepted one with the largest drop is the first cause; each other candidate
-   accepted in round 1 is refitted jointly with the causes so far and tested against them
-   (round 2, 3: limited to candidates accepted in round 1, to bound the cost).  Two round-1
-   winners within :data:`~panto_ros.diagnosis.selection.AMBIGUOUS_RATIO` of each other, of
-   which the second fails once the first is in, are an ``ambiguous`` pair.
+   >= 25 % of the *explainable* residual and >= 10 % of the floor, size >= 3 s.e.).  The
+   actuator lag's dead time comes from the lowering release first (:func:`lag_split`: profile
+   likelihood over a dead-time grid on the window in which the head is still on the wire);
+   its 95 % interval bounds the dead time in every fit of the lag, so the joint fit cannot
+   trade it against tau to absorb the raising's model-structure error.
+   Forward selection: the accepted one with the largest drop is the first cause; every round
+   then refits *every* other candidate jointly with the causes so far and tests it against
+   the current model (:func:`_next_round`; a second effect is often masked in round 1 by the
+   first one's misfit).  When nothing passes round 1 but a candidate fails the BIC bar only
+   (the residual of a missing second effect leaves it few effective samples), it is taken
+   provisionally (``selection.provisional``) and kept only if a second candidate is then
+   accepted on top of it *and* it passes the same test against that second one alone (the
+   **backward step**, run for every pair of picks: each against the other's round-1 fit; a
+   pick that fails is dropped, ``selection.dropped_on_retest``).  Two round-1 winners within
+   :data:`~panto_ros.diagnosis.selection.AMBIGUOUS_RATIO` of each other, of which the second
+   fails once the first is in, are an ``ambiguous`` pair.
 5. **Verdict** (:func:`judge`): per run and channel, the final model's held-out NRMSE^2 against
    its floor; the residual is ``unexplained`` when the total excess is > 30 % of the floor,
    > :data:`PRACTICAL_NRMSE2` in absolute terms, and some pair is > 100 % above its floor;
