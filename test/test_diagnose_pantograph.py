@@ -127,6 +127,10 @@ def test_replay_shares_the_table_without_changing_the_result(params):
         for chan, var, tol in (('contact_force', 'F_c', 1e-9), ('collector_height', 'y_h', 1e-12)):
             expect = dp.band_limit(t, np.interp(t, ref['t'], ref[var]))
             np.testing.assert_allclose(sims[k][chan], expect, rtol=tol, atol=tol)
+    # with numba the replay runs through the compiled kernel (sim/compiled.py); the truth
+    # above is the scalar stepper either way
+    from panto_ros.sim import compiled as jit
+    assert rp.n_compiled == (rp.n_sim if jit.enabled() else 0)
     # parameters that cannot affect a run are not re-simulated (cache): aero at 0 km/h
     n = rp.n_sim
     rp.simulate({**values, 'actuator.aero_c2': 0.002})

@@ -513,6 +513,8 @@ class Replay:
         self.setups = [self._setup(r, params) for r in runs]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in runs]
         self.n_sim = 0
+        self.n_compiled = 0
+        """Runs of :attr:`n_sim` done by the compiled kernel (:meth:`_run_compiled`)."""
         self.n_steps = 0
         self.sim_time = 0.0
 
@@ -599,6 +601,8 @@ class Replay:
         if series is None:
             res = run_sim(setup, None, h=h)
             series = res.series
+        else:
+            self.n_compiled += 1
         self.sim_time += time.perf_counter() - t0
         self.n_sim += 1
         self.n_steps += int(round(setup.duration / h))

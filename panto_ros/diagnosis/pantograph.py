@@ -318,6 +318,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                     'nrmse_held_out_refit_line': cfit.nrmse_held,
                     'n_sim': lrep.n_sim})
         replay.n_sim += lrep.n_sim
+        replay.n_compiled += lrep.n_compiled
         replay.sim_time += lrep.sim_time
         if t['accepted']:
             fixed = dict(cat['params'])
@@ -348,6 +349,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             split = lag_split(replay, data, F_u0, start)
             if split is not None:
                 replay.n_sim += split['n_sim']
+                replay.n_compiled += split['n_compiled']
                 # the dead time from the lowering release, bounded to its profile interval;
                 # tau starts where the pre-fit's total delay stays
                 tau_p, dead_p = cand.params
@@ -617,7 +619,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                   'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
                   'channels': sorted(r.channels), 'notes': list(r.notes)} for r in mruns],
         'model_file': model_path, 'h': h,
-        'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
+        'timing': {'n_sim': replay.n_sim, 'n_compiled': replay.n_compiled,
+                   'n_steps': replay.n_steps,
                    'sim_time_s': replay.sim_time},
     }
     files = ['diagnosis.json', 'report.md', 'model.yaml']
@@ -738,6 +741,7 @@ def lag_split(replay: Any, data: Any, F_u0: float,
     return {'tau': tau_hat, 'dead_time': d_hat, 'dead_time_ci95': [lo, hi],
             'profile': [[float(d), pts[d][0], pts[d][1]] for d in ds], 'n_eff': n_eff,
             'window_s': [max(float(short.t[0]), 0.0), t_end], 'n_sim': srep.n_sim,
+            'n_compiled': srep.n_compiled,
             'method': 'least squares on the lowering contact force from the command until it '
                       'falls below 15 % of F_u (the head on the wire), F_u held at the static '
                       'estimate; profile likelihood over a grid of dead times (step '
