@@ -479,7 +479,9 @@ class Replay:
     depend on (it holds geometry, masses and mounting).  Each run's result is cached by the
     values of the parameters that can affect it, so a finite-difference column of a parameter
     that cannot affect a run (``aero_c2`` at 0 km/h, ``tau`` with a constant command) costs
-    nothing.
+    nothing.  With numba, each run goes through the compiled kernel of
+    :mod:`panto_ros.sim.compiled` as a one-case batch (:meth:`_run_compiled`: the same numbers,
+    10-20x less CPU); otherwise through the scalar :func:`panto_ros.sim.runner.run`.
 
     Parameters
     ----------
