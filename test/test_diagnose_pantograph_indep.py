@@ -204,7 +204,12 @@ def test_a_lag_masked_by_uplift_is_taken_provisionally_and_confirmed(tmp_path):
     assert back['actuator_lag']['accepted'] and back['aero_uplift']['accepted']
     p = res['params']
     assert p['actuator.aero_c2'] == pytest.approx(0.00095, rel=0.25)
-    assert p['actuator.tau'] + p['actuator.dead_time'] == pytest.approx(1.3, rel=0.25)
+    assert p['actuator.tau'] == pytest.approx(1.0, rel=0.25)
+    assert p['actuator.dead_time'] == pytest.approx(0.3, rel=0.25)
+    # the dead time's interval is the lowering release's profile, it holds the fit and the truth
+    d = [s for s in res['sizes'] if s['param'] == 'actuator.dead_time'][0]
+    assert d['ci95'] == d['ci95_profile'] and d['ci95'][0] <= d['value'] <= d['ci95'][1]
+    assert d['ci95'][0] <= 0.3 <= d['ci95'][1]
 
 
 @pytest.mark.parametrize('scale, seed', [(0.6, 41), (1.5, 42)])

@@ -48,8 +48,10 @@ Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model 
    appended to ``causes``.
 
 ``diagnosis.json`` keeps every key of the former engine and adds ``causes``, ``sizes`` (95 %
-intervals), ``ambiguous``, ``unexplained``, ``verdict``, ``noise``, ``selection`` and, in
-``baseline_refit``, ``catenary`` and ``verdict``.
+intervals; the dead time's is its profile interval, ``ci95_profile``, with the joint fit's
+``ci95_joint`` beside it), ``ambiguous``, ``unexplained``, ``verdict``, ``noise``,
+``selection`` (``rounds`` with the ``backward`` step, ``provisional``, ``dropped_on_retest``),
+``timing.n_compiled`` and, in ``baseline_refit``, ``catenary`` and ``verdict``.
 """
 from __future__ import annotations
 
@@ -583,10 +585,12 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                           'ci95': [v - Z95 * s, v + Z95 * s]})
             split = fits[n].evidence.get('lag_split') if n in fits else None
             if p.key == 'actuator.dead_time' and split:
-                # the interval that bounds the fit: the lowering release's profile likelihood
+                # the interval that bounds the fit -- the lowering release's profile
+                # likelihood -- is the size's interval; the joint fit's s.e. (inflated when
+                # it sits on a bound) is kept as ci95_joint
+                sizes[-1]['ci95_joint'] = sizes[-1]['ci95']
                 sizes[-1]['ci95_profile'] = list(split['dead_time_ci95'])
-                sizes[-1]['ci95'] = [min(sizes[-1]['ci95'][0], split['dead_time_ci95'][0]),
-                                     max(sizes[-1]['ci95'][1], split['dead_time_ci95'][1])]
+                sizes[-1]['ci95'] = list(split['dead_time_ci95'])
     model_path = os.path.join(out_dir, 'model.yaml')
     overrides = dict(refit)
     overrides.update(fixed)
@@ -824,7 +828,15 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
         head.append(f'- ambiguous: {a["pair"][0]} / {a["pair"][1]}; separate with '
                     f'{a["separating_excitation"]}')
     for s in res['sizes']:
+        prof = s.get('ci95_profile')
         head.append(f'- {s["param"]} = {s["value"]:.4g} {s["unit"]} (95 %: {s["ci95"][0]:.4g} '
-                    f'.. {s["ci95"][1]:.4g})')
+                    f'.. {s["ci95"][1]:.4g}'
+                    + ('; the profile-likelihood interval of the lowering release, which bounds '
+                       'the fit' if prof else '') + ')')
+    for n in res['selection'].get('dropped_on_retest', ()):
+        head.append(f'- dropped on the backward step: {n["name"]} ({n["test"]["reason"]})')
+    if res['selection'].get('provisional'):
+        head.append(f'- {res["selection"]["provisional"]} failed round 1 on the BIC bar only '
+                    'and was taken provisionally (kept only if confirmed by the backward step)')
     lines = text.split('\n')
     return '\n'.join(lines[:2] + head + lines[2:])
