@@ -87,6 +87,7 @@ import os
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -478,7 +479,9 @@ class Replay:
     depend on (it holds geometry, masses and mounting).  Each run's result is cached by the
     values of the parameters that can affect it, so a finite-difference column of a parameter
     that cannot affect a run (``aero_c2`` at 0 km/h, ``tau`` with a constant command) costs
-    nothing.
+    nothing.  With numba, each run goes through the compiled kernel of
+    :mod:`panto_ros.sim.compiled` as a one-case batch (:meth:`_run_compiled`: the same numbers,
+    10-20x less CPU); otherwise through the scalar :func:`panto_ros.sim.runner.run`.
 
     Parameters
     ----------
@@ -512,6 +515,8 @@ class Replay:
         self.setups = [self._setup(r, params) for r in runs]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in runs]
         self.n_sim = 0
+        self.n_compiled = 0
+        """Runs of :attr:`n_sim` done by the compiled kernel (:meth:`_run_compiled`)."""
         self.n_steps = 0
         self.sim_time = 0.0
 
@@ -594,13 +599,37 @@ class Replay:
         r = self.runs[k]
         setup = self._setup(r, params) if params is not self.params else self.setups[k]
         t0 = time.perf_counter()
-        res = run_sim(setup, None, h=h)
+        series = self._run_compiled(setup, h)
+        if series is None:
+            res = run_sim(setup, None, h=h)
+            series = res.series
+        else:
+            self.n_compiled += 1
         self.sim_time += time.perf_counter() - t0
         self.n_sim += 1
         self.n_steps += int(round(setup.duration / h))
-        ts = res.series['t']
-        return {name: band_limit(r.t, np.interp(r.t, ts, res.series[var]))
+        ts = series['t']
+        return {name: band_limit(r.t, np.interp(r.t, ts, series[var]))
                 for name, (var, _) in CHANNELS.items()}
+
+    def _run_compiled(self, setup: Any, h: float) -> dict[str, np.ndarray] | None:
+        """The run by the compiled batch kernel (:mod:`panto_ros.sim.compiled`, one case):
+        the same numbers as :func:`panto_ros.sim.runner.run` (coupling ``auto``; ``test_batch``
+        checks <= 1e-9, bit-equal here) at 10-20x less CPU.  None when numba is missing or
+        disabled, or the kernel does not cover the set-up (the caller then runs the scalar
+        stepper; a run that leaves the kinematics table falls back to the numpy batch, the
+        same numbers, slower)."""
+        from panto_ros.sim import compiled as jit
+        if not jit.enabled():
+            return None
+        from panto_ros.model.damper import make_damper
+        from panto_ros.sim.batch import run_batch
+        model = make_damper(None, setup.params)
+        if not jit.covers([setup], [model]):
+            return None
+        res = run_batch([setup], [model], h=h, coupling='auto')
+        return {'t': res.t, **{var: np.ascontiguousarray(res.field(var)[:, 0])
+                               for var, _ in CHANNELS.values()}}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -655,11 +684,17 @@ def band_limit(t: np.ndarray, y: np.ndarray, f_hz: float = EVAL_BAND_HZ) -> np.n
     y : ndarray, shape (n,)
         Signal (any unit).
     """
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import sosfiltfilt
     fs = 1.0 / float(np.median(np.diff(t)))
-    fc = min(f_hz, 0.45 * fs)
-    sos = butter(4, fc, fs=fs, output='sos')
-    return sosfiltfilt(sos, y)
+    return sosfiltfilt(_band_sos(min(f_hz, 0.45 * fs), fs).copy(), y)
+
+
+@lru_cache(maxsize=32)
+def _band_sos(fc: float, fs: float) -> np.ndarray:
+    """The filter of :func:`band_limit` (designed once per corner and rate: a design costs
+    more than filtering a run)."""
+    from scipy.signal import butter
+    return butter(4, fc, fs=fs, output='sos')
 
 
 def _pair_scores(data: _Data, sims: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:

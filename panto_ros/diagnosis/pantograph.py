@@ -25,12 +25,22 @@ Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model 
 4. **Effects**: each candidate (``actuator_lag``, ``aero_uplift``, ``hinge_friction``) is
    fitted with the baseline parameters and tested against the baseline
    (:func:`selection.test`: BIC on the candidate residual's effective size >= 10, held-out drop
-   >= 25 % of the *explainable* residual and >= 10 % of the floor, size >= 3 s.e.).  Forward
-   selection: the accepted one with the largest drop is the first cause; each other candidate
-   accepted in round 1 is refitted jointly with the causes so far and tested against them
-   (round 2, 3: limited to candidates accepted in round 1, to bound the cost).  Two round-1
-   winners within :data:`~panto_ros.diagnosis.selection.AMBIGUOUS_RATIO` of each other, of
-   which the second fails once the first is in, are an ``ambiguous`` pair.
+   >= 25 % of the *explainable* residual and >= 10 % of the floor, size >= 3 s.e.).  The
+   actuator lag's dead time comes from the lowering release first (:func:`lag_split`: profile
+   likelihood over a dead-time grid on the window in which the head is still on the wire);
+   its 95 % interval bounds the dead time in every fit of the lag, so the joint fit cannot
+   trade it against tau to absorb the raising's model-structure error.
+   Forward selection: the accepted one with the largest drop is the first cause; every round
+   then refits *every* other candidate jointly with the causes so far and tests it against
+   the current model (:func:`_next_round`; a second effect is often masked in round 1 by the
+   first one's misfit).  When nothing passes round 1 but a candidate fails the BIC bar only
+   (the residual of a missing second effect leaves it few effective samples), it is taken
+   provisionally (``selection.provisional``) and kept only if a second candidate is then
+   accepted on top of it *and* it passes the same test against that second one alone (the
+   **backward step**, run for every pair of picks: each against the other's round-1 fit; a
+   pick that fails is dropped, ``selection.dropped_on_retest``).  Two round-1 winners within
+   :data:`~panto_ros.diagnosis.selection.AMBIGUOUS_RATIO` of each other, of which the second
+   fails once the first is in, are an ``ambiguous`` pair.
 5. **Verdict** (:func:`judge`): per run and channel, the final model's held-out NRMSE^2 against
    its floor; the residual is ``unexplained`` when the total excess is > 30 % of the floor,
    > :data:`PRACTICAL_NRMSE2` in absolute terms, and some pair is > 100 % above its floor;
@@ -38,8 +48,10 @@ Steps (:func:`diagnose_pantograph`; replay, split, fitter, candidates and model 
    appended to ``causes``.
 
 ``diagnosis.json`` keeps every key of the former engine and adds ``causes``, ``sizes`` (95 %
-intervals), ``ambiguous``, ``unexplained``, ``verdict``, ``noise``, ``selection`` and, in
-``baseline_refit``, ``catenary`` and ``verdict``.
+intervals; the dead time's is its profile interval, ``ci95_profile``, with the joint fit's
+``ci95_joint`` beside it), ``ambiguous``, ``unexplained``, ``verdict``, ``noise``,
+``selection`` (``rounds`` with the ``backward`` step, ``provisional``, ``dropped_on_retest``),
+``timing.n_compiled`` and, in ``baseline_refit``, ``catenary`` and ``verdict``.
 """
 from __future__ import annotations
 
@@ -308,6 +320,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                     'nrmse_held_out_refit_line': cfit.nrmse_held,
                     'n_sim': lrep.n_sim})
         replay.n_sim += lrep.n_sim
+        replay.n_compiled += lrep.n_compiled
         replay.sim_time += lrep.sim_time
         if t['accepted']:
             fixed = dict(cat['params'])
@@ -321,8 +334,9 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     coarse_ref = base.state['stage_costs'][0] if base.state.get('stage_costs') else None
     fits: dict[str, Any] = {}
     blind: dict[str, str] = {}
+    cands = dict(dp.CANDIDATES)     # per diagnosis: actuator_lag's dead-time bounds may narrow
     for name in names:
-        cand = dp.CANDIDATES[name]
+        cand = cands[name]
         if not any(cand.affects(r, su) for r, su in zip(mruns, replay.setups)):
             blind[name] = (f'{name} cannot change any of these runs ({dp.BLIND_REASON[name]}): '
                            'not identifiable')
@@ -333,6 +347,28 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             start = dp.STARTERS[name](replay, data, base, ev, F_u0)
         else:
             start = {**b0, **ev['initial']}
+        if name == 'actuator_lag':
+            split = lag_split(replay, data, F_u0, start)
+            if split is not None:
+                replay.n_sim += split['n_sim']
+                replay.n_compiled += split['n_compiled']
+                # the dead time from the lowering release, bounded to its profile interval;
+                # tau starts where the pre-fit's total delay stays
+                tau_p, dead_p = cand.params
+                lo, hi = split['dead_time_ci95']
+                hi = max(hi, lo + 1e-3)     # a bound pair the fit can step in
+                cand = cands[name] = dataclass_replace(cand, params=(tau_p, dataclass_replace(
+                    dead_p, lower=lo, upper=hi, initial=split['dead_time'],
+                    bounds_source='95 % profile-likelihood interval of the lowering release '
+                                  '(diagnosis.pantograph.lag_split)')))
+                total = start['actuator.tau'] + start['actuator.dead_time']
+                start['actuator.dead_time'] = split['dead_time']
+                start['actuator.tau'] = float(np.clip(total - split['dead_time'],
+                                                      tau_p.lower, tau_p.upper))
+                ev['lag_split'] = split
+                ev['text'].append(
+                    f'lowering release: dead time {split["dead_time"]:.3f} s (95 % profile '
+                    f'interval {lo:.3f}-{hi:.3f} s), tau {split["tau"]:.3f} s on that window')
         start = {**start, **fixed}
         mf = dp._fit_model(replay, data, name, base_specs + list(cand.params), start, fixed,
                            coarse_ref=coarse_ref)
@@ -350,7 +386,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     ref_s = _score('baseline', base)
     tests: dict[str, dict[str, Any]] = {}
     for name, mf in fits.items():
-        keys = [p.key for p in dp.CANDIDATES[name].params]
+        keys = [p.key for p in cands[name].params]
         t = _test(ref_s, _score(name, mf, keys), floor)
         if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
                 t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
@@ -360,28 +396,75 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             t = _test(ref_s, _score(name, mf, keys), floor)
         tests[name] = t
 
-    # forward selection over the round-1 winners
+    # forward selection: every round re-tests every candidate not yet chosen on top of the
+    # chosen ones (refitted jointly), not only the round-1 winners -- a second effect is often
+    # masked in round 1 by the first one's misfit.  When no candidate is accepted in round 1
+    # but one fails the BIC bar only (its held-out drop and size pass: the residual of the
+    # other, missing effect leaves it few effective samples), it is taken *provisionally*:
+    # kept only if a second candidate is then accepted on top of it and it passes the same
+    # test against that second one alone (backward step, below).
     acc = sorted([n for n in fits if tests[n]['accepted']],
                  key=lambda n: -tests[n]['held_drop_N2'])
     chosen: list[str] = []
     rounds: list[dict[str, Any]] = [{'round': 1, 'tests': {n: tests[n] for n in fits}}]
     ambiguous: list[dict[str, Any]] = []
+    dropped: list[dict[str, Any]] = []
+    provisional = None
     final = base
+    if not acc:
+        near = sorted([n for n in fits if _bic_only(tests[n], floor)],
+                      key=lambda n: -tests[n]['held_drop_N2'])
+        if near and len(fits) > 1:
+            provisional = near[0]
+            n0 = replay.n_sim
+            fits[provisional].exact_se()
+            fits[provisional].n_sim += replay.n_sim - n0
+            t = _test(ref_s, _score(provisional, fits[provisional],
+                                    [p.key for p in cands[provisional].params]), floor)
+            tests[provisional] = rounds[0]['tests'][provisional] = t
+            if _bic_only(t, floor):
+                t['provisional'] = True
+                acc = [provisional]
+            else:
+                provisional = None
     if acc:
         chosen, final = [acc[0]], fits[acc[0]]
+        while len(chosen) < len(fits):
+            final, picked, tried = _next_round(replay, data, base_specs, fixed, fits, chosen,
+                                               final, floor, cands)
+            rounds.append({'round': len(chosen) + 1, 'tests': tried})
+            if picked is None:
+                break
+            chosen.append(picked)
+        # backward step: with two picks, each against the other one alone (its round-1 fit)
+        if len(chosen) == 2:
+            back = {}
+            for i, name in enumerate(chosen):
+                other = chosen[1 - i]
+                t = _test(_score(other, fits[other]),
+                          _score('+'.join(chosen), final,
+                                 [p.key for p in cands[name].params]), floor)
+                back[name] = t
+            rounds.append({'round': 'backward', 'tests': back})
+            gone = [n for n in chosen if not back[n]['accepted']]
+            if len(gone) == 2 or (gone and gone[0] == provisional):
+                # the provisional pick is not confirmed: back to what the rule accepts alone
+                keep = [n for n in chosen if n not in gone and tests[n]['accepted']
+                        and not tests[n].get('provisional')]
+                dropped = [{'name': n, 'test': back[n]} for n in chosen if n not in keep]
+                chosen = keep
+                final = fits[keep[0]] if keep else base
+            elif gone:
+                dropped = [{'name': gone[0], 'test': back[gone[0]]}]
+                chosen = [n for n in chosen if n != gone[0]]
+                final = fits[chosen[0]]
+        elif provisional is not None and len(chosen) < 2:
+            dropped = [{'name': provisional, 'test': tests[provisional]}]
+            chosen, final = [], base
         for other in acc[1:]:
-            specs = base_specs + [p for n in chosen + [other] for p in dp.CANDIDATES[n].params]
-            start = {**final.values, **fits[other].values}
-            start.update({p.key: final.values[p.key] for n in chosen
-                          for p in dp.CANDIDATES[n].params})
-            joint = dp._fit_model(replay, data, '+'.join(chosen + [other]), specs, start, fixed)
-            t = _test(_score('current', final),
-                      _score(other, joint, [p.key for p in dp.CANDIDATES[other].params]), floor)
-            rounds.append({'round': len(chosen) + 1, 'tests': {other: t}})
-            if t['accepted']:
-                chosen.append(other)
-                final = joint
-            elif tests[other]['held_drop_N2'] >= selection.AMBIGUOUS_RATIO * \
+            if other in chosen:
+                continue
+            if chosen and tests[other]['held_drop_N2'] >= selection.AMBIGUOUS_RATIO * \
                     tests[chosen[0]]['held_drop_N2']:
                 pair = (chosen[0], other)
                 ambiguous.append({
@@ -398,7 +481,7 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     ic_base = information_criteria(base.fit.rss, base.fit.n, base.fit.k, n_eff=base.fit.n_eff)
     ranking = []
     for name, mf in fits.items():
-        cand = dp.CANDIDATES[name]
+        cand = cands[name]
         ic = information_criteria(mf.fit.rss, mf.fit.n, mf.fit.k, n_eff=base.fit.n_eff)
         t = tests[name]
         ranking.append({
@@ -419,8 +502,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
             'nfev': mf.fit.nfev})
     for name, why in blind.items():
         ranking.append({
-            'name': name, 'description': dp.CANDIDATES[name].description, 'params': {},
-            'param_se': {}, 'units': {p.key: p.unit for p in dp.CANDIDATES[name].params},
+            'name': name, 'description': cands[name].description, 'params': {},
+            'param_se': {}, 'units': {p.key: p.unit for p in cands[name].params},
             'baseline_params': {}, 'baseline_param_se': {}, 'nrmse_train': base.nrmse_train,
             'nrmse_held_out': base.nrmse_held, 'nrmse_val': base.nrmse_held, 'gain': 0.0,
             'aic': math.nan, 'bic': math.nan, 'delta_bic': 0.0, 'z_size': 0.0,
@@ -495,11 +578,19 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     eff_units: dict[str, str] = {}
     sizes = []
     for n in chosen:
-        for p in dp.CANDIDATES[n].params:
+        for p in cands[n].params:
             v, s = final.values[p.key], idx(final, p.key)
             eff_params[p.key], eff_units[p.key] = v, p.unit
             sizes.append({'effect': n, 'param': p.key, 'value': v, 'se': s, 'unit': p.unit,
                           'ci95': [v - Z95 * s, v + Z95 * s]})
+            split = fits[n].evidence.get('lag_split') if n in fits else None
+            if p.key == 'actuator.dead_time' and split:
+                # the interval that bounds the fit -- the lowering release's profile
+                # likelihood -- is the size's interval; the joint fit's s.e. (inflated when
+                # it sits on a bound) is kept as ci95_joint
+                sizes[-1]['ci95_joint'] = sizes[-1]['ci95']
+                sizes[-1]['ci95_profile'] = list(split['dead_time_ci95'])
+                sizes[-1]['ci95'] = list(split['dead_time_ci95'])
     model_path = os.path.join(out_dir, 'model.yaml')
     overrides = dict(refit)
     overrides.update(fixed)
@@ -520,7 +611,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
         'selection': {'rule': {'min_delta_bic': selection.MIN_DELTA_BIC,
                                'min_share': selection.MIN_SHARE,
                                'min_floor': selection.MIN_FLOOR, 'min_z': selection.MIN_Z},
-                      'rounds': rounds, 'chosen': chosen},
+                      'rounds': rounds, 'chosen': chosen, 'provisional': provisional,
+                      'dropped_on_retest': dropped},
         'significance_rule': rule.as_dict(),
         'split': {'method': 'fitting.block_split', 'every': dp.HELD_OUT_EVERY, 'seed': seed,
                   'n_train': int(sum(m.sum() for m in data.train)),
@@ -531,7 +623,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
                   'speed_kmh': r.speed_kmh, 'duration_s': r.duration, 'samples': int(r.t.size),
                   'channels': sorted(r.channels), 'notes': list(r.notes)} for r in mruns],
         'model_file': model_path, 'h': h,
-        'timing': {'n_sim': replay.n_sim, 'n_steps': replay.n_steps,
+        'timing': {'n_sim': replay.n_sim, 'n_compiled': replay.n_compiled,
+                   'n_steps': replay.n_steps,
                    'sim_time_s': replay.sim_time},
     }
     files = ['diagnosis.json', 'report.md', 'model.yaml']
@@ -544,6 +637,168 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     with open(os.path.join(out_dir, 'diagnosis.json'), 'w', encoding='utf-8') as fh:
         json.dump(jsonable(result), fh, indent=2, allow_nan=True)
     return result
+
+
+
+
+LAG_SPLIT_DEAD_STEP_S = 0.02
+"""Dead-time step of the profile likelihood of :func:`lag_split` [s] (D: a tenth of the
+0.2-0.6 s of parameters.md §5)."""
+LAG_SPLIT_TAIL_S = 0.3
+"""The lowering run is simulated to this long after the window's end [s] (the evaluation
+filter's edge lies beyond the window; three periods of its 20 Hz corner at 0.15 s would do)."""
+CHI2_95 = 3.84
+"""95 % quantile of chi^2 with one degree of freedom (the profile-likelihood interval)."""
+
+
+def lag_split(replay: Any, data: Any, F_u0: float,
+              start: Mapping[str, float] | None = None) -> dict[str, Any] | None:
+    """Dead time and tau of the actuator lag from the lowering release, with a profile CI.
+
+    While the head is still on the wire in a lowering run, the contact force is the uplift
+    level seen through the frame-head modes (quasi-static ``F_c = lam (A + F_u) - A``, Eq. 16
+    scaled by the actuator level), so the window from the command to the first sample below
+    15 % of the initial force holds the lag's two numbers apart: the dead time is where the
+    force leaves F_u, tau how fast it then falls.  Elsewhere (the raising's impacts, the fall
+    after the head leaves the wire) the model's structure is least certain, and the joint fit
+    trades the two against each other (their sum stays right).
+
+    Here, on that window only (every sample of it, training or held out: it is often one
+    held-out block; the leak is one number on < 2 % of the held-out samples), simulated on a
+    copy of the run cut :data:`LAG_SPLIT_TAIL_S` after the window (a tenth of the cost), F_u
+    held at the static estimate, C0 nominal (the head hardly moves): the **profile
+    likelihood** over a global grid of dead times from 0 to the window's end (step
+    :data:`LAG_SPLIT_DEAD_STEP_S`, tau refitted at each by a bounded scalar search over
+    0.01-5 s), refined around its minimum; the 95 % interval is where
+    ``n_eff ln(RSS(d) / RSS_min) <= 3.84`` (n_eff of the optimum's residual).  ``start`` is
+    not used (the grid is global); kept for the starter's signature.
+
+    Returns ``{'tau', 'dead_time', 'dead_time_ci95', 'profile': [[d, tau, rss], ...], 'n_eff',
+    'window_s', 'n_sim', 'method'}`` or None without a usable lowering run with contact force.
+    """
+    from dataclasses import replace as dc_replace
+    from scipy.optimize import minimize_scalar
+    from panto_ros.analysis.fitting import effective_n
+    low = [k for k, c in data.pairs
+           if c == 'contact_force' and data.runs[k].scenario == 'lowering']
+    if not low:
+        return None
+    k = low[0]
+    r = data.runs[k]
+    F = np.asarray(r.channels['contact_force'], dtype=float)
+    F0 = float(np.median(F[:max(3, int(np.searchsorted(r.t, 0.02)))]))
+    below = np.flatnonzero((F < 0.15 * F0) & (r.t > 0.0))
+    if not F0 > 0.0 or not below.size:
+        return None
+    t_end = float(r.t[below[0]])
+    cut = r.t <= t_end + LAG_SPLIT_TAIL_S
+    short = dc_replace(r, t=r.t[cut], channels={'contact_force': F[cut]})
+    win = (short.t >= 0.0) & (short.t <= t_end)
+    if np.count_nonzero(win) < 20 or short.duration < 4.0 * replay.h:
+        return None
+    meas = dp.band_limit(short.t, short.channels['contact_force'])
+    key = (0, 'contact_force')
+    sd = dp._Data([short], [win], [~win], [key], {key: float(np.std(meas)) or 1.0},
+                  {key: meas})
+    srep = dp.Replay([short], replay.params, h=replay.h, table=replay._table)
+    prob = dp._Problem(srep, sd, [key])
+    tau_p, dead_p = dp.CANDIDATES['actuator_lag'].params
+    fixed = {'actuator.F_u': F_u0}
+
+    def rss(tau: float, dead: float) -> tuple[float, np.ndarray]:
+        e = prob.weigh(prob.raw({**fixed, 'actuator.tau': tau, 'actuator.dead_time': dead}))
+        return float(e @ e), e
+
+    def profile(d: float) -> tuple[float, float]:
+        res = minimize_scalar(lambda lt: rss(math.exp(lt), d)[0],
+                              bounds=(math.log(0.01), math.log(tau_p.upper)), method='bounded',
+                              options={'xatol': 0.01})
+        return float(math.exp(res.x)), float(res.fun)
+
+    step = LAG_SPLIT_DEAD_STEP_S
+    d_top = min(t_end, dead_p.upper)
+    pts = {float(d): profile(float(d)) for d in np.arange(0.0, d_top + 0.5 * step, step)}
+    d0 = min(pts, key=lambda d: pts[d][1])
+    for d in d0 + step * np.array([-0.75, -0.5, -0.25, 0.25, 0.5, 0.75]):
+        if 0.0 <= d <= d_top:
+            pts[float(d)] = profile(float(d))
+    d_hat = min(pts, key=lambda d: pts[d][1])
+    tau_hat, c_min = pts[d_hat]
+    n_eff = effective_n(rss(tau_hat, d_hat)[1])
+    ds = np.array(sorted(pts))
+    chi = np.array([n_eff * math.log(pts[d][1] / c_min) if c_min > 0 else 0.0 for d in ds])
+    i = int(np.searchsorted(ds, d_hat))
+
+    def crossing(j_in: int, j_out: int) -> float:
+        a, b = chi[j_in], chi[j_out]
+        w = (CHI2_95 - a) / (b - a) if b > a else 1.0
+        return float(ds[j_in] + min(max(w, 0.0), 1.0) * (ds[j_out] - ds[j_in]))
+
+    j = i
+    while j > 0 and chi[j - 1] <= CHI2_95:
+        j -= 1
+    lo = crossing(j, j - 1) if j > 0 else float(ds[0])
+    j = i
+    while j < ds.size - 1 and chi[j + 1] <= CHI2_95:
+        j += 1
+    hi = crossing(j, j + 1) if j < ds.size - 1 else float(ds[-1])
+    return {'tau': tau_hat, 'dead_time': d_hat, 'dead_time_ci95': [lo, hi],
+            'profile': [[float(d), pts[d][0], pts[d][1]] for d in ds], 'n_eff': n_eff,
+            'window_s': [max(float(short.t[0]), 0.0), t_end], 'n_sim': srep.n_sim,
+            'n_compiled': srep.n_compiled,
+            'method': 'least squares on the lowering contact force from the command until it '
+                      'falls below 15 % of F_u (the head on the wire), F_u held at the static '
+                      'estimate; profile likelihood over a grid of dead times (step '
+                      f'{step:g} s, refined to {step / 4:g} s; tau refitted at each), 95 % where '
+                      f'n_eff ln(RSS/RSS_min) <= {CHI2_95:g}'}
+
+
+def _bic_only(t: Mapping[str, Any], floor: float) -> bool:
+    """A test that failed on the BIC bar alone (0 < dBIC < the bar; held-out drop and size
+    pass): a candidate for a provisional pick (see the forward selection)."""
+    need = max(selection.MIN_SHARE * t['explainable_N2'], selection.MIN_FLOOR * floor)
+    return (not t['accepted'] and 0.0 < t['delta_bic_improvement'] < selection.MIN_DELTA_BIC
+            and t['held_drop_N2'] >= need and t['z_size'] >= selection.MIN_Z)
+
+
+def _next_round(replay: Any, data: Any, base_specs: Sequence[Any], fixed: Mapping[str, float],
+                fits: Mapping[str, Any], chosen: Sequence[str], final: Any,
+                floor: float, cands: Mapping[str, Any]
+                ) -> tuple[Any, str | None, dict[str, dict[str, Any]]]:
+    """One forward-selection round after the first: every fitted candidate not in ``chosen``
+    is refitted jointly with the chosen ones (start: the current model's values and the
+    candidate's own round-1 values) and tested against the current model
+    (:func:`selection.test`); the accepted one with the largest held-out drop is added.
+
+    Returns (the new current model, the name added or None, the tests of the round)."""
+    tried: dict[str, dict[str, Any]] = {}
+    joints: dict[str, Any] = {}
+    coarse_ref = final.state['stage_costs'][0] if final.state.get('stage_costs') else None
+    for other in fits:
+        if other in chosen:
+            continue
+        specs = list(base_specs) + [p for n in list(chosen) + [other]
+                                    for p in cands[n].params]
+        start = {**fits[other].values, **final.values}
+        start.update({p.key: fits[other].values[p.key] for p in cands[other].params})
+        joint = dp._fit_model(replay, data, '+'.join(list(chosen) + [other]), specs, start,
+                              fixed, coarse_ref=coarse_ref)
+        keys = [p.key for p in cands[other].params]
+        ref = _score('current', final)
+        t = _test(ref, _score(other, joint, keys), floor)
+        if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
+                t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
+            n0 = replay.n_sim       # the z criterion decides: a fresh difference Jacobian
+            joint.exact_se()
+            joint.n_sim += replay.n_sim - n0
+            t = _test(ref, _score(other, joint, keys), floor)
+        tried[other] = t
+        joints[other] = joint
+    ok = [n for n in tried if tried[n]['accepted']]
+    if not ok:
+        return final, None, tried
+    best = max(ok, key=lambda n: tried[n]['held_drop_N2'])
+    return joints[best], best, tried
 
 
 def dataclass_replace(obj: Any, **kw: Any) -> Any:
@@ -573,7 +828,15 @@ def _report(res: dict[str, Any], rule: SignificanceRule) -> str:
         head.append(f'- ambiguous: {a["pair"][0]} / {a["pair"][1]}; separate with '
                     f'{a["separating_excitation"]}')
     for s in res['sizes']:
+        prof = s.get('ci95_profile')
         head.append(f'- {s["param"]} = {s["value"]:.4g} {s["unit"]} (95 %: {s["ci95"][0]:.4g} '
-                    f'.. {s["ci95"][1]:.4g})')
+                    f'.. {s["ci95"][1]:.4g}'
+                    + ('; the profile-likelihood interval of the lowering release, which bounds '
+                       'the fit' if prof else '') + ')')
+    for n in res['selection'].get('dropped_on_retest', ()):
+        head.append(f'- dropped on the backward step: {n["name"]} ({n["test"]["reason"]})')
+    if res['selection'].get('provisional'):
+        head.append(f'- {res["selection"]["provisional"]} failed round 1 on the BIC bar only '
+                    'and was taken provisionally (kept only if confirmed by the backward step)')
     lines = text.split('\n')
     return '\n'.join(lines[:2] + head + lines[2:])
