@@ -22,7 +22,7 @@ Scores (one JSON object on the last line):
 * ``seconds_per_diagnosis`` -- of these records, and of a 60 s record (``--long``).
 
 Usage: python benchmarks/diagnose_accuracy.py [--n 150] [--duration 20] [--seed 2026] [--long 3]
-       [--only none,single,two,out] [--rows rows.json]
+       [--only none,single,two,out] [--rows rows.json] [--summarise rows.json]
 """
 from __future__ import annotations
 
@@ -130,6 +130,19 @@ def score(rows: list[dict]) -> dict:
     }
 
 
+def _write_rows(path: str, rows: list[dict]) -> None:
+    tmp = path + '.tmp'
+    with open(tmp, 'w', encoding='utf-8') as fh:
+        json.dump(rows, fh, indent=1, default=float)
+    os.replace(tmp, path)
+
+
+def summarise(path: str) -> dict:
+    """The scores of the rows written by an earlier (possibly stopped) run."""
+    with open(path, encoding='utf-8') as fh:
+        return score(json.load(fh))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--n', type=int, default=150)
@@ -140,7 +153,12 @@ def main() -> None:
     ap.add_argument('--only', default=None,
                     help='comma-separated kinds to run (none, two, single, out, or effect names); '
                          'every record is still drawn, so a record is the same as in the full run')
+    ap.add_argument('--summarise', default=None, metavar='ROWS',
+                    help='print the scores of the rows file of an earlier run (nothing is run)')
     a = ap.parse_args()
+    if a.summarise:
+        print(json.dumps(summarise(a.summarise)))
+        return
     rng = np.random.default_rng(a.seed)
     rows = []
     kinds = plan(a.n)
@@ -160,6 +178,8 @@ def main() -> None:
         rows.append(r)
         print(f"{i + 1:3d}/{len(kinds)} {kind:18s} -> {r['cause']:18s} {r['causes']} "
               f"law_differs={r['law_differs']} {r['seconds']:.1f}s", file=sys.stderr, flush=True)
+        if a.rows:    # after every record: a run stopped for host time keeps what it measured
+            _write_rows(a.rows, rows)
     res = score(rows)
     longs = []
     for j in range(a.long):
@@ -171,8 +191,7 @@ def main() -> None:
     res['goals'] = GOALS
     res['pantograph_sets'] = 'see benchmarks/diagnose_accuracy_pantograph.py (24 sets of test/_indep_pantograph.py)'
     if a.rows:
-        with open(a.rows, 'w', encoding='utf-8') as fh:
-            json.dump(rows, fh, indent=1, default=float)
+        _write_rows(a.rows, rows)
     print(json.dumps(res, default=lambda o: None if isinstance(o, float) and math.isnan(o) else o))
 
 

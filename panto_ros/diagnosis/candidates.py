@@ -26,9 +26,16 @@ import numpy as np
 from panto_ros.analysis.fitting import Fit, fit_least_squares
 from panto_ros.diagnosis import forms
 
-ORDER = ('temperature_viscosity', 'coulomb_friction', 'gas_spring', 'series_compliance',
-         'fluid_inertia', 'sensor_delay')
-"""Effects in model-file order (inner first)."""
+ORDER = ('temperature_viscosity', 'coulomb_friction', 'velocity_squared_probe', 'gas_spring',
+         'series_compliance', 'fluid_inertia', 'sensor_delay')
+"""Effects in model-file order (inner first); ``velocity_squared_probe`` is no effect of the
+model file but a *probe* (:data:`PROBES`)."""
+
+PROBES = ('velocity_squared_probe',)
+"""Terms that are never a cause: a generic ``c_v2 xdot |xdot|`` force (turbulent flow through a
+leak or orifice outside the valve laws) with which the verdict re-tests the named effects when
+structure remains (a friction standing in for a velocity-squared term); see
+:mod:`panto_ros.diagnosis.damper`."""
 
 EFFECT_PARAMS = {
     'coulomb_friction': ('F_fric', 'v_eps'),
@@ -37,6 +44,7 @@ EFFECT_PARAMS = {
     'sensor_delay': ('tau_s',),
     'series_compliance': ('c_s',),
     'temperature_viscosity': ('b',),
+    'velocity_squared_probe': ('c_v2',),
 }
 SIZE_PARAM = {'coulomb_friction': 'F_fric', 'gas_spring': 'F_gas0', 'fluid_inertia': 'm_f',
               'sensor_delay': 'tau_s', 'series_compliance': 'c_s', 'temperature_viscosity': 'b'}
@@ -130,6 +138,8 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     F = D.law.force(m.family, vals, x, v, visc)
     if 'coulomb_friction' in eff:
         F = F + p['F_fric'] * np.tanh(v / p['v_eps'])
+    if 'velocity_squared_probe' in eff:
+        F = F + p['c_v2'] * v * np.abs(v)
     if 'gas_spring' in eff:
         F = F + p['F_gas0'] + p['k_gas'] * x
     if 'fluid_inertia' in eff:
@@ -153,6 +163,7 @@ def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
         'tau_s': (0.0, 0.05, 0.002),        # 0-50 ms (ParamSpec allows 0.1 s)
         'c_s': (0.0, 2.0e-5, 1e-6),         # ParamSpec FIT of series_compliance
         'b': (0.0, 0.1, 0.01),              # ParamSpec of temperature_viscosity
+        'c_v2': (-1.0e6, 1.0e6, 1.0e4),     # probe [N s^2/m^2]: 1e4 is ~100 N at 0.1 m/s
     }[name]
 
 
@@ -192,8 +203,9 @@ def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
     elif new == 'series_compliance':
         cands = [0.0] + list(C_S_GRID)
         p['c_s'] = min(cands, key=lambda c: _rss(m.copy(c_s=c), D, idx))
-    elif new in ('coulomb_friction', 'gas_spring', 'fluid_inertia', 'temperature_viscosity'):
-        zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0}
+    elif new in ('coulomb_friction', 'gas_spring', 'fluid_inertia', 'temperature_viscosity',
+                 'velocity_squared_probe'):
+        zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0, 'c_v2': 0.0}
         lin = [k for k in EFFECT_PARAMS[new] if k in zero]
         for k in lin:
             p[k] = zero[k]

@@ -51,8 +51,49 @@ FORM_STARTS = 3
 V_BAND_SIGMAS = 3.0
 """Samples with |xdot| below this many standard deviations of the rate noise are not judged
 (errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
+KNEE_SPAN = 3.0
+"""Compression samples slower than this many transition velocities are not judged when the
+knee turns the rate noise into more force noise than the force sensor's (:func:`knee_amplifies`)."""
 MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
+
+
+def knee_amplifies(vals: Mapping[str, float], nzs: Mapping[str, np.ndarray],
+                   nz: Mapping[str, Any]) -> bool:
+    """True when a relief knee's slope F_const / v_t [N s/m] times the rate noise [m/s]
+    exceeds the force noise [N]: below a few v_t the residual then measures the rate noise
+    through the knee, not the law (its floor is the knee's, and a structure elsewhere is
+    diluted in it).  Replaces a fixed 3 mm/s bound (a 3.1 mm/s knee on a differentiated
+    stroke carried 20x the force noise and hid a velocity-squared term)."""
+    sv = float(np.std(nzs['v']))
+    return vals['F_const'] / max(vals['v_t'], 1e-12) * sv > float(nz['force_N'])
+
+
+def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
+                 n_eff_of: Callable, floor_held: Callable) -> list[dict[str, Any]]:
+    """Re-test every named effect of the final model with each probe of
+    :data:`candidates.PROBES` in the model (a generic term outside the candidate list, never a
+    cause): the model with probe and effect against the model with the probe alone, the rule
+    of :func:`selection.test`.  An effect that fails only stood in for structure that no
+    candidate explains (a friction fitted to the mean of a velocity-squared term); it is
+    returned as dropped (``name``, ``reason``), the rest stays.  Called only when the verdict
+    found structure left (:mod:`.verdict`)."""
+    gone: list[dict[str, Any]] = []
+    for probe in C.PROBES:
+        with_p = fit_one(fin, probe)
+        if with_p is None or with_p.diverged:
+            continue
+        for e in fin.model.effects:
+            if e in C.PROBES:
+                continue
+            red = fit_without(with_p, e)
+            ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
+            t = selection.test(red, with_p, ne, floor_held(red))
+            if not t['accepted'] and not red.diverged:
+                gone.append({'name': e, 'dropped': (f'dropped on the probe re-test: with a '
+                             f'{probe} term in the model, {e} is no longer accepted ('
+                             f"{t['reason']}); it stood in for structure no candidate explains")})
+    return gone
 
 
 def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
@@ -342,11 +383,31 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
     floor_fin_ms = float(np.mean(floor_fin[held_j]))
     v_low = v_band
-    if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
-        v_low = max(v_low, 3.0 * m_fin.values['v_t'])
+    if m_fin.family in ('tanh', 'min') and knee_amplifies(m_fin.values, nzs, nz):
+        v_low = max(v_low, KNEE_SPAN * m_fin.values['v_t'])
     floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                     + C.predict(m_fin, D, None, nzs) - F_fin)
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
+
+    # -- robustness of the named effects to structure outside the candidate list -------------
+    if ver['unexplained'] and m_fin.effects:
+        tick('probe re-test')
+        gone = probe_retest(fin, fit_one, fit_without, n_eff_of, floor_held)
+        if gone:
+            names_gone = {g['name'] for g in gone}
+            sel['dropped'] = list(sel['dropped']) + gone
+            sel['chosen'] = [c for c in sel['chosen'] if c['name'] not in names_gone]
+            red = fin
+            for g in gone:
+                red = fit_without(red, g['name'])
+            fin = sel['final'] = red
+            m_fin = fin.model
+            F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
+            floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
+            floor_fin_ms = float(np.mean(floor_fin[held_j]))
+            floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
+                            + C.predict(m_fin, D, None, nzs) - F_fin)
+            ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']
