@@ -71,28 +71,41 @@ def knee_amplifies(vals: Mapping[str, float], nzs: Mapping[str, np.ndarray],
 
 def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
                  n_eff_of: Callable, floor_held: Callable) -> list[dict[str, Any]]:
-    """Re-test every named effect of the final model with each probe of
+    """Re-test the named effects of the final model with each probe of
     :data:`candidates.PROBES` in the model (a generic term outside the candidate list, never a
-    cause): the model with probe and effect against the model with the probe alone, the rule
-    of :func:`selection.test`.  An effect that fails only stood in for structure that no
-    candidate explains (a friction fitted to the mean of a velocity-squared term); it is
-    returned as dropped (``name``, ``reason``), the rest stays.  Called only when the verdict
-    found structure left (:mod:`.verdict`)."""
+    cause), when the probe itself passes :func:`selection.test` over the final model: the
+    model with probe and effect against the model with the probe alone, the same rule.  An
+    effect that fails only stood in for structure that no candidate explains (a friction
+    fitted to the mean of a velocity-squared term).  As in the backward step
+    (:func:`selection.backward`) the weakest failing effect is dropped and the rest re-tested
+    (two effects that can stand in for each other, a delay and a series spring, would each
+    fail beside the other).  Returns the dropped effects (``name``, ``dropped``: the reason).
+    Called only when the verdict found structure left (:mod:`.verdict`)."""
     gone: list[dict[str, Any]] = []
     for probe in C.PROBES:
         with_p = fit_one(fin, probe)
         if with_p is None or with_p.diverged:
             continue
-        for e in fin.model.effects:
-            if e in C.PROBES:
-                continue
-            red = fit_without(with_p, e)
-            ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
-            t = selection.test(red, with_p, ne, floor_held(red))
-            if not t['accepted'] and not red.diverged:
-                gone.append({'name': e, 'dropped': (f'dropped on the probe re-test: with a '
-                             f'{probe} term in the model, {e} is no longer accepted ('
-                             f"{t['reason']}); it stood in for structure no candidate explains")})
+        ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
+        if not selection.test(fin, with_p, ne, floor_held(fin))['accepted']:
+            continue
+        while True:
+            fails = []
+            for e in with_p.model.effects:
+                if e in C.PROBES:
+                    continue
+                red = fit_without(with_p, e)
+                ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
+                t = selection.test(red, with_p, ne, floor_held(red))
+                if not t['accepted'] and not red.diverged:
+                    fails.append((t['delta_bic_improvement'], e, t, red))
+            if not fails:
+                break
+            _, e, t, red = min(fails, key=lambda q: q[0])
+            gone.append({'name': e, 'dropped': (f'dropped on the probe re-test: with a {probe} '
+                         f"term in the model, {e} is no longer accepted ({t['reason']}); it "
+                         'stood in for structure no candidate explains')})
+            with_p = red
     return gone
 
 
