@@ -24,6 +24,7 @@ The b-c-d law is Eq. 42 (``bcd_level`` times the orifice law of
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -54,6 +55,12 @@ class Law:
         self.v_r = float(params.damper.v_ref)
         self.z0 = float(self.bl.z0) if self.kind != 'linear' else float('inf')
         self.has_forms = self.kind == 'simplified'
+        t = self.bl.table if self.kind != 'linear' else None
+        # strokes below this [m] are ahead of the first rod orifice's edge: there the zone
+        # weight is exactly 0 and the project's law takes its a-b-only path
+        # (panto_ros.model.damper._before_zone)
+        self.edge = (float(t.bounds[0]) - (0.5 * t.d1 if t.covering == 'circular' else 0.0)
+                     if t is not None else math.inf)
         if self.has_forms:
             from panto_ros.model.damper import k11_of, orifice_areas
             _, A_f, A_n = orifice_areas(params.damper)
@@ -73,6 +80,25 @@ class Law:
             A = A + np.clip((b + 0.5 * w - x) / w, 0.0, 1.0) * self.A1
         return self.k11 * (1.0 + self.A_f2 / (A * A))
 
+    def project_force(self, theta: tuple[float, ...], x: np.ndarray, v: np.ndarray,
+                      visc: float | np.ndarray = 1.0) -> np.ndarray:
+        """:meth:`BaseLaw.force` of the project, evaluated apart on the samples ahead of the
+        first rod orifice (where the law needs no orifice geometry) and on the rest: the same
+        numbers, but the covered-orifice geometry (six circular segments per sample, most of
+        a fit's time) is computed only where the stroke reaches b-c-d."""
+        if self.kind == 'linear':
+            return self.bl.force(theta, x, v, visc)
+        x = np.asarray(x, dtype=float)
+        inz = x >= self.edge
+        n_in = int(np.count_nonzero(inz))
+        if n_in == 0 or n_in == x.size:
+            return self.bl.force(theta, x, v, visc)
+        out = np.empty(x.shape)
+        arr = np.ndim(visc) > 0
+        for m in (inz, ~inz):
+            out[m] = self.bl.force(theta, x[m], v[m], visc[m] if arr else visc)
+        return out
+
     def force(self, family: str, vals: dict[str, float], x: np.ndarray, v: np.ndarray,
               visc: float | np.ndarray = 1.0) -> np.ndarray:
         """F [N] of the base law of ``family`` (see the module docstring).
@@ -84,11 +110,11 @@ class Law:
         """
         if not self.has_forms:
             theta = tuple(vals[n] for n in self.names)
-            return self.bl.force(theta, x, v, visc)
+            return self.project_force(theta, x, v, visc)
         C0, F_c, bcd = vals['C0'], vals['F_const'], vals['bcd_level']
         n_e = vals.get('n_e', 1.0)
         w_cov = vals.get('w_cov', 0.0)
-        f_proj = self.bl.force((C0, F_c, bcd), x, v, visc)
+        f_proj = self.project_force((C0, F_c, bcd), x, v, visc)
         C = C0 * visc
         if n_e == 1.0 and w_cov <= 0.0:
             f_ext = f_proj
