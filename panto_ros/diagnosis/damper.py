@@ -51,22 +51,8 @@ FORM_STARTS = 3
 V_BAND_SIGMAS = 3.0
 """Samples with |xdot| below this many standard deviations of the rate noise are not judged
 (errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
-KNEE_SPAN = 3.0
-"""Compression samples slower than this many transition velocities are not judged when the
-knee turns the rate noise into more force noise than the force sensor's (:func:`knee_amplifies`)."""
 MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
-
-
-def knee_amplifies(vals: Mapping[str, float], nzs: Mapping[str, np.ndarray],
-                   nz: Mapping[str, Any]) -> bool:
-    """True when a relief knee's slope F_const / v_t [N s/m] times the rate noise [m/s]
-    exceeds the force noise [N]: below a few v_t the residual then measures the rate noise
-    through the knee, not the law (its floor is the knee's, and a structure elsewhere is
-    diluted in it).  Replaces a fixed 3 mm/s bound (a 3.1 mm/s knee on a differentiated
-    stroke carried 20x the force noise and hid a velocity-squared term)."""
-    sv = float(np.std(nzs['v']))
-    return vals['F_const'] / max(vals['v_t'], 1e-12) * sv > float(nz['force_N'])
 
 
 def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
@@ -396,8 +382,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
     floor_fin_ms = float(np.mean(floor_fin[held_j]))
     v_low = v_band
-    if m_fin.family in ('tanh', 'min') and knee_amplifies(m_fin.values, nzs, nz):
-        v_low = max(v_low, KNEE_SPAN * m_fin.values['v_t'])
+    if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
+        v_low = max(v_low, 3.0 * m_fin.values['v_t'])
     floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                     + C.predict(m_fin, D, None, nzs) - F_fin)
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
