@@ -156,3 +156,8 @@ def test_velocity_squared_term_is_unexplained_not_a_named_effect(c2, C_scale, F_
     d = _diagnose(r)
     assert d['cause'] == 'unexplained', (d['causes'], d['unexplained'])
     assert not [c for c in d['causes'] if c in gen.IN_LIST], d['causes']
+    # the friction that had stood in is listed as dropped by the probe, and said so in report.md
+    dropped = d['dropped_on_retest']
+    assert any('probe re-test' in g['reason'] for g in dropped), dropped
+    from panto_ros.diagnosis.report import damper_report
+    assert '**Dropped:** `coulomb_friction`' in damper_report(d)

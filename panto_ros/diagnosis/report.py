@@ -47,6 +47,8 @@ def damper_report(d: Mapping[str, Any]) -> str:
         L.append('')
         L.append('All causes, largest contribution first: ' + ', '.join(f'`{c}`' for c in d['causes']) + '.')
     L += ['', f"**Baseline:** {b['verdict']}.", '']
+    for g in d.get('dropped_on_retest', []):
+        L += [f"**Dropped:** `{g['name']}` -- {g['reason']}.", '']
     for a in d['ambiguous']:
         L.append(f"**Ambiguous:** `{a['pair'][0]}` and `{a['pair'][1]}` explain nearly the same "
                  f"residual (held-out drops {_fmt(a['held_drop_N2'][0])} and "
