@@ -136,3 +136,28 @@ def test_backward_step_drops_a_pick_that_a_later_one_made_redundant():
     assert [c['name'] for c in out['chosen']] == ['B']
     assert [c['name'] for c in out['dropped']] == ['A']
     assert out['final'].rss_train == 10.0 and out['final'].k == 3
+
+
+@pytest.mark.parametrize('c2, C_scale, F_scale, n_e, noise, with_xdot, seed', [
+    # a friction had taken the mean of the v^2 term in both directions and was named first
+    (2.2e4, 1.1370597547793309, 1.0444395347321125, 1.012288755842761, 2.696002497084415,
+     True, 381934151),
+])
+def test_velocity_squared_term_is_unexplained_not_a_named_effect(c2, C_scale, F_scale, n_e,
+                                                                noise, with_xdot, seed):
+    """A velocity-squared term (turbulent flow outside the valve laws) is in no candidate list:
+    the law forms take part of it, and what they leave must be reported `unexplained`; no
+    in-list effect may be named (the probe re-test drops an effect that only stood in).
+    (Record 78 of the development seed 2026 of benchmarks/diagnose_accuracy.py with a larger
+    c2: there the verdict's excess was within 1 % of its 30 % bar.)"""
+    r = gen.generate({'velocity_squared': c2}, seed=seed, duration=DURATION, family='constant',
+                     C_scale=C_scale, F_scale=F_scale, n_e=n_e, excitation='sines',
+                     with_xdot=with_xdot, noise=noise)
+    d = _diagnose(r)
+    assert d['cause'] == 'unexplained', (d['causes'], d['unexplained'])
+    assert not [c for c in d['causes'] if c in gen.IN_LIST], d['causes']
+    # the friction that had stood in is listed as dropped by the probe, and said so in report.md
+    dropped = d['dropped_on_retest']
+    assert any('probe re-test' in g['reason'] for g in dropped), dropped
+    from panto_ros.diagnosis.report import damper_report
+    assert '**Dropped:** `coulomb_friction`' in damper_report(d)

@@ -55,6 +55,46 @@ MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
 
 
+def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
+                 n_eff_of: Callable, floor_held: Callable) -> list[dict[str, Any]]:
+    """Re-test the named effects of the final model with each probe of
+    :data:`candidates.PROBES` in the model (a generic term outside the candidate list, never a
+    cause), when the probe itself passes :func:`selection.test` over the final model: the
+    model with probe and effect against the model with the probe alone, the same rule.  An
+    effect that fails only stood in for structure that no candidate explains (a friction
+    fitted to the mean of a velocity-squared term).  As in the backward step
+    (:func:`selection.backward`) the weakest failing effect is dropped and the rest re-tested
+    (two effects that can stand in for each other, a delay and a series spring, would each
+    fail beside the other).  Returns the dropped effects (``name``, ``dropped``: the reason).
+    Called only when the verdict found structure left (:mod:`.verdict`)."""
+    gone: list[dict[str, Any]] = []
+    for probe in C.PROBES:
+        with_p = fit_one(fin, probe)
+        if with_p is None or with_p.diverged:
+            continue
+        ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
+        if not selection.test(fin, with_p, ne, floor_held(fin))['accepted']:
+            continue
+        while True:
+            fails = []
+            for e in with_p.model.effects:
+                if e in C.PROBES:
+                    continue
+                red = fit_without(with_p, e)
+                ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
+                t = selection.test(red, with_p, ne, floor_held(red))
+                if not t['accepted'] and not red.diverged:
+                    fails.append((t['delta_bic_improvement'], e, t, red))
+            if not fails:
+                break
+            _, e, t, red = min(fails, key=lambda q: q[0])
+            gone.append({'name': e, 'dropped': (f'dropped on the probe re-test: with a {probe} '
+                         f"term in the model, {e} is no longer accepted ({t['reason']}); it "
+                         'stood in for structure no candidate explains')})
+            with_p = red
+    return gone
+
+
 def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
     """Training samples that exercise each baseline parameter."""
     v, x = sig.v[train], sig.x[train]
@@ -347,6 +387,26 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                     + C.predict(m_fin, D, None, nzs) - F_fin)
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
+
+    # -- robustness of the named effects to structure outside the candidate list -------------
+    if ver['unexplained'] and m_fin.effects:
+        tick('probe re-test')
+        gone = probe_retest(fin, fit_one, fit_without, n_eff_of, floor_held)
+        if gone:
+            names_gone = {g['name'] for g in gone}
+            sel['dropped'] = list(sel['dropped']) + gone
+            sel['chosen'] = [c for c in sel['chosen'] if c['name'] not in names_gone]
+            red = fin
+            for g in gone:
+                red = fit_without(red, g['name'])
+            fin = sel['final'] = red
+            m_fin = fin.model
+            F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
+            floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
+            floor_fin_ms = float(np.mean(floor_fin[held_j]))
+            floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
+                            + C.predict(m_fin, D, None, nzs) - F_fin)
+            ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']
