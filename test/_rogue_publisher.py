@@ -7,8 +7,8 @@ rclpy or dds), in the domain and
 security environment it was given (it imports no test helper, which would pick a domain of its
 own), and prints ``ROGUE sent N matched M`` -- or ``ROGUE WRITER REFUSED: ...`` and exits 4
 when its own middleware refuses the writer. With PROGRESS_FILE (sim_node's ``progress_file``,
-``t duration state``, rewritten at 2 Hz and at once when the run ends) it joins the domain only
-once that run is RUNNING past t = 0 and appends ``during_run D sim_t T0 T1``: D of the N
+``t duration state``, rewritten at 2 Hz and at once when the run ends) it creates its writer only
+once that run is RUNNING past t = 0 (its participant joins at start) and appends ``during_run D sim_t T0 T1``: D of the N
 samples were sent while the file said RUNNING, T0/T1 the sim time [s] it read when it started
 and stopped publishing (exit 5 if the run did not start within 120 s).
 """
@@ -25,15 +25,20 @@ def main(argv: list[str]) -> int:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
     from panto_ros.middleware import create_node, topics
     from panto_ros.nodes.common import joint_state
+    # the participant joins at once (its discovery and, secured, its handshakes take ~0.5-1 s);
+    # the writer only once the run is RUNNING, so that it is never the bridge's first writer.
+    # (Joining late too, a rogue began publishing when a quiet host's 1 s lockstep run was
+    # nearly over: 24 samples during it.)
+    node = create_node('rogue', args=argv[2:], install_signal_handlers=False)
     if progress:
         deadline = time.monotonic() + 120.0
         while _sim_t(progress) <= 0.0:
             if time.monotonic() > deadline:
                 print('ROGUE: the run did not start', flush=True)
+                node.shutdown()
                 return 5
-            time.sleep(0.02)
+            time.sleep(0.005)
         sim_t0 = _sim_t(progress)
-    node = create_node('rogue', args=argv[2:], install_signal_handlers=False)
     try:
         pub = node.create_publisher(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
                                     qos=topics.DAMPER_KINEMATICS.qos)

@@ -220,7 +220,7 @@ def rogue_scenario(tmp_path: Path, keystore: Path, attacker: Path, backend: str,
 
 # ---- the legitimate HIL run is unaffected (issue 14, "How we will know") -------------------------
 
-HIL_S = 1.0                      # [s] sim time of each HIL run
+HIL_S = 2.0                      # [s] sim time of each HIL run
 
 
 def _hil_bag(bag: Path) -> tuple[dict[int, float], dict[str, str]]:
@@ -328,7 +328,9 @@ def hil_comparison(tmp_path: Path, keystore: Path, attacker: Path, env_of) -> No
         words = out.split('ROGUE sent ')[1].split()
         sent, matched, during = int(words[0]), int(words[2]), int(words[4])
         assert sent > 100 and matched == 0, (rogue, out)
-        assert during >= 50, (rogue, out)           # >= 0.25 s of it while the run was RUNNING
+        # publishing while the run was RUNNING, from its first half on (a quiet host runs the
+        # lockstep steps in well under a second: the count of samples is not the measure)
+        assert during >= 10 and float(words[6]) <= 0.5 * HIL_S, (rogue, out)
     assert int(status['security.rejected']) >= 2, status
     assert ('unauthenticated participant' in status['security.rejected_participants']
             and 'invalid permissions' in status['security.rejected_participants']), status
