@@ -63,3 +63,72 @@ def test_wrong_lengths_and_negative_stamps_are_refused() -> None:
         enc.encode(0, [1.0, 2.0], [1.0])
     with pytest.raises(ValueError, match='before the epoch'):
         enc.encode(-1, [1.0, 2.0], [1.0, 2.0])
+
+
+# -- the decoders (1 kHz inputs taken as bytes) against rosbags' serializer -----------------------
+def _rosbags_joint_state(t_ns, frame_id, names, vals, little_endian=True) -> bytes:
+    import numpy as np
+    JS = TS.types['sensor_msgs/msg/JointState']
+    msg = JS(header=_header(t_ns, frame_id), name=list(names),
+             position=np.array(vals[0], dtype=float), velocity=np.array(vals[1], dtype=float),
+             effort=np.array(vals[2], dtype=float))
+    return bytes(TS.serialize_cdr(msg, JS.__msgtype__, little_endian=little_endian))
+
+
+@pytest.mark.parametrize('little_endian', [True, False])
+def test_joint_state_decoder_reads_what_rosbags_wrote_any_names_lengths_and_byte_order(little_endian) -> None:
+    from panto_ros.middleware.cdr import decode_joint_state
+    rng = random.Random(11 + little_endian)
+    for _ in range(300):
+        names = [''.join(rng.choice('abxyz_') for _ in range(rng.randrange(1, 9)))
+                 for _ in range(rng.randrange(0, 5))]
+        frame_id = ''.join(rng.choice('fhead') for _ in range(rng.randrange(0, 7)))
+        vals = [[rng.uniform(-1e6, 1e6) for _ in range(rng.randrange(0, 4))] for _ in range(3)]
+        t_ns = rng.randrange(0, 2**31 * 10**9)
+        for _ in range(2):          # the second message of a stream takes the cached layout
+            got = decode_joint_state(_rosbags_joint_state(t_ns, frame_id, names, vals, little_endian))
+            assert got.stamp_ns == t_ns and got.name == tuple(names)
+            assert [list(got.position), list(got.velocity), list(got.effort)] == vals
+            t_ns += 10**6
+            vals = [[v + 1.0 for v in seq] for seq in vals]
+
+
+def test_joint_state_decoder_does_not_reuse_a_layout_whose_lengths_moved() -> None:
+    """Same byte length, frame_id and names, but the values moved from position to velocity:
+    the cached layout must not be used."""
+    from panto_ros.middleware.cdr import decode_joint_state
+    a = _rosbags_joint_state(1, '', ['s', 'x'], [[1.0, 2.0], [], []])
+    b = _rosbags_joint_state(2, '', ['s', 'x'], [[], [], [3.0, 4.0]])
+    assert len(a) == len(b)
+    assert decode_joint_state(a).position == (1.0, 2.0)
+    got = decode_joint_state(b)
+    assert got.position == () and got.velocity == () and got.effort == (3.0, 4.0)
+
+
+def test_wrench_stamped_decoder_reads_what_rosbags_wrote() -> None:
+    from panto_ros.middleware.cdr import decode_wrench_stamped
+    W = TS.types['geometry_msgs/msg/WrenchStamped']
+    V, Wr = TS.types['geometry_msgs/msg/Vector3'], TS.types['geometry_msgs/msg/Wrench']
+    rng = random.Random(5)
+    for little_endian in (True, False):
+        for _ in range(100):
+            f = [rng.uniform(-1e4, 1e4) for _ in range(6)]
+            frame_id = ''.join(rng.choice('abc') for _ in range(rng.randrange(0, 9)))
+            t_ns = rng.randrange(0, 2**31 * 10**9)
+            raw = bytes(TS.serialize_cdr(W(header=_header(t_ns, frame_id), wrench=Wr(
+                force=V(x=f[0], y=f[1], z=f[2]), torque=V(x=f[3], y=f[4], z=f[5]))),
+                W.__msgtype__, little_endian=little_endian))
+            got = decode_wrench_stamped(raw)
+            assert (got.stamp_ns, got.frame_id, got.force, got.torque) == (t_ns, frame_id, tuple(f[:3]), tuple(f[3:]))
+
+
+@pytest.mark.parametrize('mangle, what', [
+    (lambda b: b[:20], 'truncated|does not fit'), (lambda b: b[:-4], 'truncated'), (lambda b: b'\x00\x07\x00\x00' + b[4:], 'not plain CDR'),
+    (lambda b: b[:12] + b'\xff\xff\x00\x00' + b[16:], 'does not fit'), (lambda b: b'', 'not plain CDR')])
+def test_decoders_refuse_malformed_bytes_naming_what_is_wrong(mangle, what) -> None:
+    from panto_ros.middleware.cdr import decode_joint_state, decode_wrench_stamped
+    js = _rosbags_joint_state(1, 'frame', ['s', 'x'], [[1.0, 2.0], [3.0, 4.0], []])
+    ws = WrenchStampedEncoder('damper').encode(1, 2.0)
+    for decode, raw in ((decode_joint_state, js), (decode_wrench_stamped, ws)):
+        with pytest.raises(ValueError, match=what):
+            decode(mangle(raw))

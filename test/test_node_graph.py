@@ -232,3 +232,4 @@ def test_realtime_run_publishes_status_at_10_hz_and_timing_at_1_hz_into_the_bag(
     # are measured by benchmarks/loop_timing.py
     assert 0.9e-3 < float(last['period_mean']) < 2e-3 and int(last['ticks']) >= 2900
     assert 0.0 < float(last['rtt_p50']) < 0.05
+

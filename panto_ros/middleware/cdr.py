@@ -19,9 +19,10 @@ serializer.
 from __future__ import annotations
 
 import struct
-from typing import Iterable, Sequence
+from typing import Any, Iterable, NamedTuple, Sequence
 
-__all__ = ['JointStateEncoder', 'WrenchStampedEncoder', 'ClockEncoder', 'CDR_HEADER']
+__all__ = ['JointStateEncoder', 'WrenchStampedEncoder', 'ClockEncoder', 'CDR_HEADER',
+           'JointStateView', 'WrenchStampedView', 'decode_joint_state', 'decode_wrench_stamped']
 
 #: Encapsulation header of plain little-endian CDR (CDR_LE, options 0).
 CDR_HEADER = b'\x00\x01\x00\x00'
@@ -172,3 +173,162 @@ class ClockEncoder(_Encoder):
 
     def encode(self, t_ns: int) -> bytes:
         return self._pack(_split_ns(t_ns))
+
+
+# -- decoders: the 1 kHz inputs, taken as bytes -------------------------------------------------
+# rclpy turns a taken message into Python objects in C: measured on this VM 36 us for a
+# JointState and 53 us for a WrenchStamped (``rclpy.serialization.deserialize_message``, 20 000
+# calls), on each hop of sim_node's round trip -- the difference between rclpy's round trip and
+# the DDS backend's (0.08-0.13 ms at the median).  The readers below parse plain CDR (XCDR1, either
+# byte order) with ``struct`` in a few microseconds; they are general (any names, lengths and
+# frame_id), not fixed-layout.  ``test/test_middleware_cdr.py`` checks them against rosbags.
+# Malformed bytes rarely get this far: Cyclone normalizes the CDR of a typed topic on write and
+# on receive (writing a truncated JointState was refused with DDS_RETCODE_BAD_PARAMETER), so the
+# decoders' errors are a second line; the nodes log them and answer nothing for that sample.
+
+
+class JointStateView(NamedTuple):
+    """The fields of a sensor_msgs/msg/JointState that the nodes read; stamp [ns]."""
+
+    stamp_ns: int
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+class WrenchStampedView(NamedTuple):
+    """A geometry_msgs/msg/WrenchStamped: stamp [ns], force and torque (x, y, z) [N, N m]."""
+
+    stamp_ns: int
+    frame_id: str
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float]
+
+
+def _reader(data: bytes | memoryview, what: str) -> tuple[str, memoryview]:
+    """Byte order of an XCDR1 payload ('<' or '>') and the payload after the 4-byte header."""
+    buf = memoryview(data)
+    if len(buf) < 4 or buf[0] != 0 or buf[1] not in (0, 1):
+        kind = bytes(buf[:2]).hex() if len(buf) >= 2 else 'none'
+        raise ValueError(f'{what}: not plain CDR (encapsulation {kind}; XCDR1 big or little '
+                         'endian expected)')
+    return ('<' if buf[1] == 1 else '>'), buf[4:]
+
+
+def _header(e: str, body: memoryview, what: str) -> tuple[int, str, int]:
+    """(stamp [ns], frame_id, offset after it) of a std_msgs/Header at the start of ``body``."""
+    sec, nsec, n = struct.unpack_from(e + 'iII', body, 0)
+    end = 12 + n
+    if n == 0 or end > len(body):
+        raise ValueError(f'{what}: frame_id length {n} does not fit the {len(body)}-byte payload')
+    frame = bytes(body[12:end - 1]).decode('utf-8', errors='replace')
+    return sec * _NS_PER_S + nsec, frame, end
+
+
+def decode_wrench_stamped(data: bytes | memoryview) -> WrenchStampedView:
+    """geometry_msgs/msg/WrenchStamped from its CDR bytes (with the encapsulation header).
+
+    Raises
+    ------
+    ValueError
+        Not XCDR1, or truncated.
+    """
+    what = 'WrenchStamped'
+    e, body = _reader(data, what)
+    try:
+        t_ns, frame, off = _header(e, body, what)
+        off += (-off) % 8
+        v = struct.unpack_from(e + '6d', body, off)
+    except struct.error as err:
+        raise ValueError(f'{what}: truncated ({len(body)}-byte payload): {err}') from None
+    return WrenchStampedView(t_ns, frame, v[:3], v[3:])
+
+
+def decode_joint_state(data: bytes | memoryview) -> JointStateView:
+    """sensor_msgs/msg/JointState from its CDR bytes (with the encapsulation header).
+
+    The layout of the last message decoded is kept: a message with the same length,
+    encapsulation, frame_id and names (a 1 kHz stream) is read with one ``struct.unpack_from``
+    (~5 us here instead of ~15 us for the general walk), its sequence lengths checked in it.
+
+    Raises
+    ------
+    ValueError
+        Not XCDR1, or truncated.
+    """
+    data = bytes(data)
+    c = _JS_LAST[0]
+    if (c is not None and len(data) == c[0] and data[:4] == c[1]
+            and data[12:c[2]] == c[3]):
+        v = c[4].unpack_from(data, 0)
+        lengths = c[5]
+        if v[2:5] == lengths:
+            n1, n2 = lengths[0], lengths[0] + lengths[1]
+            return JointStateView(v[0] * _NS_PER_S + v[1], c[6], v[5:5 + n1], v[5 + n1:5 + n2],
+                                  v[5 + n2:])
+    view, layout = _joint_state_walk(data)
+    _JS_LAST[0] = layout
+    return view
+
+
+_JS_LAST: list = [None]
+"""The last JointState layout: (length, encapsulation, names' end, bytes from the frame_id
+length to the names' end, struct of stamp + sequence lengths + values, lengths, names)."""
+
+
+def _joint_state_walk(data: bytes) -> tuple[JointStateView, tuple]:
+    """The general reader, and the layout that lets the next message of the stream skip it."""
+    what = 'JointState'
+    e, body = _reader(data, what)
+    try:
+        t_ns, _frame, off = _header(e, body, what)
+        off += (-off) % 4
+        (count,) = struct.unpack_from(e + 'I', body, off)
+        off += 4
+        names = []
+        for _ in range(count):
+            off += (-off) % 4
+            (n,) = struct.unpack_from(e + 'I', body, off)
+            if n == 0 or off + 4 + n > len(body):
+                raise ValueError(f'{what}: a joint name of length {n} does not fit')
+            names.append(bytes(body[off + 4:off + 3 + n]).decode('utf-8', errors='replace'))
+            off += 4 + n
+        names_end = 4 + off                  # in ``data`` (after the encapsulation header)
+        seqs, lengths, fields = [], [], []   # fields: (offset in body, struct code)
+        for _ in range(3):
+            off += (-off) % 4
+            (n,) = struct.unpack_from(e + 'I', body, off)
+            fields.append((off, 'I'))
+            off += 4
+            lengths.append(n)
+            if n:
+                off += (-off) % 8
+                seqs.append(struct.unpack_from(f'{e}{n}d', body, off))
+                fields.append((off, f'{n}d'))
+                off += 8 * n
+            else:
+                seqs.append(())
+    except struct.error as err:
+        raise ValueError(f'{what}: truncated ({len(body)}-byte payload): {err}') from None
+    layout = (len(data), data[:4], names_end, data[12:names_end], _lengths_first(e, fields),
+              tuple(lengths), tuple(names))
+    return JointStateView(t_ns, tuple(names), *seqs), layout
+
+
+def _lengths_first(e: str, fields: list[tuple[int, str]]) -> Any:
+    """An unpacker giving (sec, nsec, len1, len2, len3, values...) for a JointState layout."""
+    head = struct.Struct(e + '4xiI')
+    words = [struct.Struct(e + f'{4 + at}xI') for at, code in fields if code == 'I']
+    values = [struct.Struct(e + f'{4 + at}x{code}') for at, code in fields if code != 'I']
+
+    class _Unpacker:
+        @staticmethod
+        def unpack_from(buf: bytes, _offset: int = 0) -> tuple:
+            out = list(head.unpack_from(buf, 0))
+            out += [w.unpack_from(buf, 0)[0] for w in words]
+            for v in values:
+                out += v.unpack_from(buf, 0)
+            return tuple(out)
+
+    return _Unpacker()

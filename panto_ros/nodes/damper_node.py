@@ -19,8 +19,8 @@ from typing import Any, Sequence
 from panto_ros.errors import ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.model.damper import make_damper
-from panto_ros.middleware.cdr import WrenchStampedEncoder
-from panto_ros.nodes.common import MODEL_PARAMETERS, header_ns, model_params
+from panto_ros.middleware.cdr import WrenchStampedEncoder, decode_joint_state
+from panto_ros.nodes.common import MODEL_PARAMETERS, model_params
 from panto_ros.sim.realtime import freeze_startup_objects
 
 PARAMETERS = {
@@ -73,14 +73,21 @@ def body(args: Sequence[str] | None) -> int:
 
         enc = WrenchStampedEncoder('damper')     # one struct.pack per answer (1 kHz)
 
-        def on_kinematics(msg: Any) -> None:
+        def on_kinematics(data: bytes) -> None:
+            # taken as bytes and read with cdr.decode_joint_state (5 us; rclpy's message
+            # conversion cost 36 us of each 1 kHz round trip here)
             try:
-                i = list(msg.name).index('x')
+                msg = decode_joint_state(data)
+            except ValueError as err:
+                node.logger.error(f'damper kinematics: {err}: ignored')
+                return
+            try:
+                i = msg.name.index('x')
                 x, x_dot = msg.position[i], msg.velocity[i]
             except (ValueError, IndexError):
                 node.logger.error("damper kinematics without an 'x' joint: ignored")
                 return
-            t_ns = header_ns(msg)
+            t_ns = msg.stamp_ns
             try:
                 F = logic.force(t_ns, x, x_dot, temperature)
             except ValueError as err:
@@ -89,7 +96,7 @@ def body(args: Sequence[str] | None) -> int:
             pub.publish_cdr(enc.encode(t_ns, F))
 
         node.create_subscription(topics.DAMPER_KINEMATICS.type, topics.DAMPER_KINEMATICS.name,
-                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos)
+                                 on_kinematics, qos=topics.DAMPER_KINEMATICS.qos, raw=True)
         node.logger.info(f'damper_node ready: {model.describe()}')
         freeze_startup_objects()
         node.spin()

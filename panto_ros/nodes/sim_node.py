@@ -40,8 +40,9 @@ from typing import Any, Callable, Sequence
 
 from panto_ros.errors import ModelError, ParameterError
 from panto_ros.middleware import create_node, run_main, topics
-from panto_ros.middleware.cdr import ClockEncoder, JointStateEncoder, WrenchStampedEncoder
-from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, header_ns, model_params,
+from panto_ros.middleware.cdr import (ClockEncoder, JointStateEncoder, WrenchStampedEncoder,
+                                      decode_joint_state, decode_wrench_stamped)
+from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, model_params,
                                     speed_or_none, stamp_ns)
 from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
@@ -138,10 +139,16 @@ def _run(node: Any) -> int:
 
     keep_history = mode == 'lockstep'       # realtime uses only the latest samples
 
-    def on_force(msg: Any) -> None:
-        t_ns = header_ns(msg)
-        F = msg.wrench.force.z
+    # the inputs are taken as bytes and read with cdr.decode_* (5-6 us; rclpy's message
+    # conversion cost 36-53 us per message here, on the round trip's critical path)
+    def on_force(data: bytes) -> None:
         now = time.perf_counter()
+        try:
+            msg = decode_wrench_stamped(data)
+        except ValueError as err:
+            node.logger.error(f'damper force: {err}: ignored')
+            return
+        t_ns, F = msg.stamp_ns, msg.force[2]
         with lock:
             if keep_history:
                 forces[t_ns] = F
@@ -153,10 +160,15 @@ def _run(node: Any) -> int:
                     del rtt[: RTT_CAPACITY // 10]
                 rtt.append(now - w)
 
-    def on_stiffness(msg: Any) -> None:
-        t_ns = header_ns(msg)
+    def on_stiffness(data: bytes) -> None:
         try:
-            k = msg.position[list(msg.name).index('k_c')]
+            msg = decode_joint_state(data)
+        except ValueError as err:
+            node.logger.error(f'catenary stiffness: {err}: ignored')
+            return
+        t_ns = msg.stamp_ns
+        try:
+            k = msg.position[msg.name.index('k_c')]
         except (ValueError, IndexError):
             node.logger.error("catenary stiffness without a 'k_c' joint: ignored")
             return
@@ -169,9 +181,10 @@ def _run(node: Any) -> int:
     # no hand-off from the spinning thread); lockstep: the main thread spins for them
     inputs = node.create_thread_executor() if mode == 'realtime' else None
     node.create_subscription(topics.DAMPER_FORCE.type, topics.DAMPER_FORCE.name, on_force,
-                             qos=topics.DAMPER_FORCE.qos, executor=inputs)
+                             qos=topics.DAMPER_FORCE.qos, executor=inputs, raw=True)
     node.create_subscription(topics.CATENARY_STIFFNESS.type, topics.CATENARY_STIFFNESS.name,
-                             on_stiffness, qos=topics.CATENARY_STIFFNESS.qos, executor=inputs)
+                             on_stiffness, qos=topics.CATENARY_STIFFNESS.qos, executor=inputs,
+                             raw=True)
 
     status = {'state': SimState.STARTING, 'reason': '', 'fault_t': math.nan}
     progress = _ProgressFile(str(node.get_parameter('progress_file')), setup.duration)
