@@ -191,6 +191,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--realtime-timeout', type=float, default=None,
                    help="realtime: sim_node's damper-force watchdog [s] (default: sim_node's 0.02; "
                         f'{SIM_REALTIME_TIMEOUT_HIL_S} for an emulated bench)')
+    p.add_argument('--watchdog-s', type=float, default=None, metavar='S',
+                   help='hil: every time watchdog of the bench (BENCH_WATCHDOG_KEYS: feedback, '
+                        'cycle, heartbeat, target, emulator command) set to S s (0 < S <= 1), for '
+                        "a slow or shared host; hil.launch.py's watchdog_s:=S")
     p.add_argument('--rt-priority', type=int, default=0,
                    help='realtime deployment: SCHED_FIFO priority P of sim_node (damper/bridge P-10, '
                         'catenary and recorder normal); 0 = off')
@@ -214,6 +218,8 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
     common = {'params_file': args.params_file, 'case': args.case}
     dur = -1.0 if args.duration is None else args.duration
     speed = -1.0 if args.speed is None else args.speed
+    if args.graph != 'hil' and getattr(args, 'watchdog_s', None) is not None:
+        raise ParameterError('--watchdog-s', args.watchdog_s, 'only the hil graph has bench watchdogs')
     procs = [Proc('recorder_node', _node_cmd('panto_ros.nodes.recorder_node', {
         'bag_path': os.path.join(out, 'bag'), 'ready_file': os.path.join(out, '.recorder_ready')})),
              Proc('catenary_node', _node_cmd('panto_ros.nodes.catenary_node', dict(
@@ -231,12 +237,18 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
                 raise
             raise ParameterError('bench', getattr(args, 'bench_interface', '') or 'emulated',
                                  str(err)) from None
+        watchdog_s = getattr(args, 'watchdog_s', None)
+        if watchdog_s is not None and not 0.0 < watchdog_s <= 1.0:   # (NaN fails too)
+            raise ParameterError('--watchdog-s', watchdog_s, 'must be in 0 < S <= 1 s')
         for name, module, params in bench:
             if params.get('emulator.enabled'):
                 # Emulated bench on a shared, non-real-time host: three 1 kHz Python loops
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
+            if watchdog_s is not None:
+                params = dict(params, **dict.fromkeys(BENCH_WATCHDOG_KEYS, watchdog_s))
+            if params.get('emulator.enabled'):
                 if params.get('lockstep'):
                     # bench stepped per request: it stands still while sim_node waits, so a
                     # stale target only tells that the simulator is gone (then stop the bench)

@@ -226,6 +226,36 @@ def test_end_of_run_is_info_and_a_loss_mid_run_is_an_error(tmp_path) -> None:
     assert bridge.returncode == 0, (bridge.returncode, log[-5:])
 
 
+def test_end_of_run_is_info_when_the_writer_leaves_inside_a_long_target_timeout(tmp_path) -> None:
+    """A slow host's watchdogs (target_timeout_s 1 s): sim_node says DONE and exits, its writer
+    leaves before the target goes stale. The bridge must still know the run ended normally
+    (it once forgot: unpairing the departed writer cleared the DONE it had seen)."""
+    bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=-1.0', 'target_timeout_s:=1.0')
+    legit = Publisher('sim_node', 0.0)
+    mon = Monitor()
+    sim_status = legit.node.create_publisher(topics.SIM_STATUS.type, topics.SIM_STATUS.name,
+                                             qos=topics.SIM_STATUS.qos)
+    try:
+        sim_status.publish(diagnostic(legit.node, time.time_ns(), 'panto/sim', 0, 'RUNNING',
+                                      {'state': 'RUNNING'}))
+        legit.start()
+        assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
+        sim_status.publish(diagnostic(legit.node, time.time_ns(), 'panto/sim', 0, 'DONE',
+                                      {'state': 'DONE'}))
+        time.sleep(0.2)
+        legit.close()                             # sim_node exits: its writers leave
+        assert mon.wait(lambda: mon.last('state') == 'inactive', 10.0), mon.status[-3:]
+        time.sleep(0.3)
+    finally:
+        legit.close()
+        log = stop_bridge(bridge, logf)
+        mon.node.shutdown()
+    end = [ln for ln in log if 'simulation finished' in ln]
+    assert len(end) == 1 and 'INFO' in end[0], log
+    assert not [ln for ln in log if 'writer left' in ln or 'ERROR' in ln or 'FATAL' in ln], log
+    assert bridge.returncode == 0, (bridge.returncode, log[-5:])
+
+
 def test_dds_backend_names_the_writer_of_each_sample() -> None:
     """MessageInfo.publisher_id is the GUID Subscription.publisher_ids() lists, one per writer."""
     reader = create_node('reader', args=[], install_signal_handlers=False)

@@ -20,6 +20,15 @@ from panto_ros.sim.runner import run  # noqa: E402
 from panto_ros.sim.scenarios import build  # noqa: E402
 
 DURATION = 5.0
+#: The realtime graphs below run three 1 kHz Python loops on a shared 2-vCPU VM without an RT
+#: kernel. Its host stalls them now and then for 50-104 ms (measured in CI runs: a 51.7 ms and a
+#: 104 ms bridge cycle gap, a 100 ms damper-force gap in sim_node), which the emulated bench's
+#: 50-100 ms watchdogs rightly answer with a safe stop. These tests are about the chain and the
+#: fault path, not about this host's latency (benchmarks/hil_latency.py measures that), so they
+#: give every time watchdog of the bench and sim_node's damper-force watchdog this slack; the
+#: stroke-freeze detection counts frames and is unaffected. That the default watchdogs trip is
+#: tested where the fault is made on purpose (test_bench_bus.py, test_node_graph.py).
+HOST_SLACK = ['--watchdog-s', '0.5', '--realtime-timeout', '0.5']
 
 
 @pytest.fixture(scope='module')
@@ -68,7 +77,7 @@ def test_panto_launch_hil_runs_the_full_chain_over_dds_and_can(tmp_path):
     from rosbags.typesys import Stores, get_typestore
     from panto_ros.bench.trace import decode_trace, read_trace
     res = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--duration', '5',
-                          '--mode', 'realtime', '--out', str(tmp_path / 'hil')],
+                          '--mode', 'realtime', *HOST_SLACK, '--out', str(tmp_path / 'hil')],
                          env=helpers.child_env(), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr + (tmp_path / 'hil' / 'sim_node.log').read_text()
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -106,7 +115,8 @@ def test_panto_launch_hil_fault_injection_latches_a_named_fault(tmp_path):
     from panto_ros.bench.trace import decode_trace, read_trace
     out = tmp_path / 'hil'
     res = subprocess.run([sys.executable, '-m', 'panto_ros.cli', 'launch', 'hil', '--duration', '8',
-                          '--mode', 'realtime', '--inject-stroke-freeze', '3', '--out', str(out)],
+                          '--mode', 'realtime', *HOST_SLACK, '--inject-stroke-freeze', '3',
+                          '--out', str(out)],
                          env=helpers.child_env(), capture_output=True, text=True, timeout=300)
     bridge_log = (out / 'damper_bridge_node.log').read_text()
     # sim_node loses the damper force and enters its safe state (exit 3); the bridge exits 3
@@ -116,7 +126,10 @@ def test_panto_launch_hil_fault_injection_latches_a_named_fault(tmp_path):
     assert 'damper_bridge_node exited (3)' in res.stderr or 'damper_bridge_node' in res.stdout + res.stderr
     # the trace keeps the run up to the fault: frozen strokes, then SAFE_STOP commands
     frames = decode_trace(read_trace(str(out / 'bench_can.log')))
-    strokes = [f.signals['MeasStroke'] for f in frames if f.name == 'BENCH_FB1']
-    assert len(strokes) > 3000 and len(set(strokes[-50:])) == 1
+    fb1 = [f for f in frames if f.name == 'BENCH_FB1']
+    strokes = [f.signals['MeasStroke'] for f in fb1]
+    # the freeze came 3 s after ACTIVE: the trace spans more than that (by the frames' own
+    # times: how many frames a stalled host's loop sent in that time is not this test's)
+    assert fb1[-1].timestamp - fb1[0].timestamp > 3.0 and len(set(strokes[-50:])) == 1
     cmds = [f.signals['CmdMode'] for f in frames if f.name == 'HOST_CMD']
     assert cmds[-1] == 2                               # SAFE_STOP

@@ -45,6 +45,24 @@ def test_emulated_hil_gets_the_relaxed_watchdogs_and_sim_timeout(tmp_path) -> No
         assert float(bp[key]) == value
 
 
+@pytest.mark.parametrize('bench', [(), ('--bench-interface', 'socketcan', '--bench-channel', 'can0')])
+def test_watchdog_s_sets_every_time_watchdog_of_the_bench(tmp_path, bench) -> None:
+    """``--watchdog-s`` is hil.launch.py's ``watchdog_s:=``: over the emulated bench's slack and
+    over config/bench.yaml's values for a real bench."""
+    procs = launcher.build_graph(_args('hil', '--mode', 'realtime', '--watchdog-s', '0.4', *bench),
+                                 str(tmp_path))
+    bp = _params(next(p for p in procs if p.name == 'damper_bridge_node'))
+    assert {k: float(bp[k]) for k in launcher.BENCH_WATCHDOG_KEYS} == \
+        dict.fromkeys(launcher.BENCH_WATCHDOG_KEYS, 0.4)
+
+
+@pytest.mark.parametrize('argv', [('hil', '--watchdog-s', '0'), ('hil', '--watchdog-s', '1.5'),
+                                  ('hil', '--watchdog-s', 'nan'), ('sim', '--watchdog-s', '0.5')])
+def test_bad_watchdog_s_is_refused_naming_it(tmp_path, argv) -> None:
+    with pytest.raises(launcher.ParameterError, match='--watchdog-s'):
+        launcher.build_graph(_args(*argv), str(tmp_path))
+
+
 def _env(procs: list[launcher.Proc]) -> dict[str, dict[str, str]]:
     return {p.name: p.env for p in procs}
 

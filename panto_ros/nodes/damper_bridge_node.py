@@ -136,7 +136,9 @@ def body(args: Sequence[str] | None) -> int:
         pairing = WriterPairing(str(bridge_p.get('pairing.writer_id', '')))
         pairing_on = bool(bridge_p.get('pairing.enabled', True))
         kin_sub: list[Any] = []
-        sim = {'state': '', 'fault_t': None}
+        # sim_node's last state; ``ended``: its writer left after DONE (unpaired), so the stale
+        # target that follows is the normal end even though the state was cleared for the next run
+        sim = {'state': '', 'fault_t': None, 'ended': False}
         exit_code = [0]
 
         def on_kinematics(msg: Any, info: Any) -> None:
@@ -154,6 +156,7 @@ def body(args: Sequence[str] | None) -> int:
                 return
             with lock:
                 target.update(x=x, x_dot=xd, stamp=header_ns(msg), wall=time.perf_counter())
+            sim['ended'] = False                      # a (next) run's kinematics
 
         def on_estop(msg: Any) -> None:
             if msg.data:
@@ -204,7 +207,7 @@ def body(args: Sequence[str] | None) -> int:
                 matched = kin_sub[0].publisher_ids()
                 if sim['state'] == 'DONE' and pairing.release(matched):
                     node.logger.info('kinematics writer of the finished run left: unpaired')
-                    sim['state'] = ''
+                    sim.update(state='', ended=True)
                 pairing.check_graph(matched)
             if pairing.fault and BridgeFault.ROGUE_WRITER.value not in bridge.faults:
                 bridge.report_fault(BridgeFault.ROGUE_WRITER, pairing.fault)
@@ -285,7 +288,7 @@ def body(args: Sequence[str] | None) -> int:
                     if k % 1000 == 0:
                         node.logger.warning(f'bench not ready to activate: {err}')
             if stale and bridge.state in (BridgeState.RAMP, BridgeState.ACTIVE) and stamp:
-                if sim['state'] == 'DONE':
+                if sim['state'] == 'DONE' or sim['ended']:
                     node.logger.info('simulation finished (sim_node DONE): bench deactivated '
                                      '(controlled stop)')
                 elif kin_sub and kin_sub[0].matched_count() == 0:
