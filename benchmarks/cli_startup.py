@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -34,7 +35,9 @@ GOAL = 1.0
 HEAVY = ('scipy.signal', 'scipy.optimize', 'matplotlib', 'cyclonedds', 'numba')
 
 
-PYCACHE = tempfile.mkdtemp(prefix='panto-pyc-')
+SCRATCH = tempfile.mkdtemp(prefix='panto-cli-')
+"""Every folder the benchmark writes (runs' outputs, bytecode caches); removed at its end."""
+PYCACHE = os.path.join(SCRATCH, 'pyc')
 """Bytecode cache of the timed processes.  A user's install has one: ``pip install`` compiles
 the package, an editable install writes ``__pycache__`` on first import.  This machine's
 environment sets ``PYTHONDONTWRITEBYTECODE=1`` (and ``.ci/run`` does, to keep the clone clean),
@@ -48,7 +51,7 @@ def _env(cold: bool = False) -> dict:
     env['PYTHONPATH'] = os.path.abspath(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     if cold:
         env['PYTHONDONTWRITEBYTECODE'] = '1'
-        env['PYTHONPYCACHEPREFIX'] = tempfile.mkdtemp(prefix='panto-pyc-cold-')
+        env['PYTHONPYCACHEPREFIX'] = tempfile.mkdtemp(prefix='pyc-cold-', dir=SCRATCH)
     else:
         env.pop('PYTHONDONTWRITEBYTECODE', None)
         env['PYTHONPYCACHEPREFIX'] = PYCACHE
@@ -98,20 +101,27 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeat', type=int, default=5)
     a = ap.parse_args()
-    out_dir = tempfile.mkdtemp(prefix='panto-cli-')
+    try:
+        return _measure(a.repeat)
+    finally:
+        shutil.rmtree(SCRATCH, ignore_errors=True)
+
+
+def _measure(repeat: int) -> int:
+    out_dir = os.path.join(SCRATCH, 'runs')
     cmds = {'help': ['--help'], 'run_operating': ['run', 'operating', '--out', out_dir]}
     times: dict[str, list[float]] = {k: [] for k in cmds}
     ref: list[float] = []
     cold = {'help': _time(['--help'], cold=True),
             'run_operating': _time(['run', 'operating', '--out', os.path.join(out_dir, 'cold')], cold=True)}
     _time(['run', 'operating', '--out', os.path.join(out_dir, 'warm-up')])      # fills PYCACHE
-    for i in range(max(1, a.repeat)):
+    for i in range(max(1, repeat)):
         for k, argv in cmds.items():
             if k == 'run_operating':        # a fresh folder each time (a used one is refused)
                 argv = argv[:-1] + [os.path.join(out_dir, f'run{i}')]
             times[k].append(_time(argv, k))
         ref.append(_time_all_modules())
-    out = {'benchmark': 'cli_startup', 'repeat': max(1, a.repeat), 'cpu_count': os.cpu_count(),
+    out = {'benchmark': 'cli_startup', 'repeat': max(1, repeat), 'cpu_count': os.cpu_count(),
            'load_average_1min': os.getloadavg()[0] if hasattr(os, 'getloadavg') else None}
     ok = True
     for k, ts in times.items():
