@@ -77,8 +77,9 @@ def _rosbags_joint_state(t_ns, frame_id, names, vals, little_endian=True) -> byt
 
 @pytest.mark.parametrize('little_endian', [True, False])
 def test_joint_state_decoder_reads_what_rosbags_wrote_any_names_lengths_and_byte_order(little_endian) -> None:
-    from panto_ros.middleware.cdr import decode_joint_state
+    from panto_ros.middleware.cdr import JointStateDecoder, decode_joint_state
     rng = random.Random(11 + little_endian)
+    decode = JointStateDecoder()
     for _ in range(300):
         names = [''.join(rng.choice('abxyz_') for _ in range(rng.randrange(1, 9)))
                  for _ in range(rng.randrange(0, 5))]
@@ -86,9 +87,10 @@ def test_joint_state_decoder_reads_what_rosbags_wrote_any_names_lengths_and_byte
         vals = [[rng.uniform(-1e6, 1e6) for _ in range(rng.randrange(0, 4))] for _ in range(3)]
         t_ns = rng.randrange(0, 2**31 * 10**9)
         for _ in range(2):          # the second message of a stream takes the cached layout
-            got = decode_joint_state(_rosbags_joint_state(t_ns, frame_id, names, vals, little_endian))
-            assert got.stamp_ns == t_ns and got.name == tuple(names)
-            assert [list(got.position), list(got.velocity), list(got.effort)] == vals
+            raw = _rosbags_joint_state(t_ns, frame_id, names, vals, little_endian)
+            for got in (decode(raw), decode_joint_state(raw)):
+                assert got.stamp_ns == t_ns and got.name == tuple(names)
+                assert [list(got.position), list(got.velocity), list(got.effort)] == vals
             t_ns += 10**6
             vals = [[v + 1.0 for v in seq] for seq in vals]
 
@@ -96,13 +98,41 @@ def test_joint_state_decoder_reads_what_rosbags_wrote_any_names_lengths_and_byte
 def test_joint_state_decoder_does_not_reuse_a_layout_whose_lengths_moved() -> None:
     """Same byte length, frame_id and names, but the values moved from position to velocity:
     the cached layout must not be used."""
-    from panto_ros.middleware.cdr import decode_joint_state
+    from panto_ros.middleware.cdr import JointStateDecoder
+    decode = JointStateDecoder()
     a = _rosbags_joint_state(1, '', ['s', 'x'], [[1.0, 2.0], [], []])
     b = _rosbags_joint_state(2, '', ['s', 'x'], [[], [], [3.0, 4.0]])
-    assert len(a) == len(b)
-    assert decode_joint_state(a).position == (1.0, 2.0)
-    got = decode_joint_state(b)
+    c = _rosbags_joint_state(3, '', ['s', 'x'], [[5.0], [6.0], [9.0]])   # the second length moved
+    d = _rosbags_joint_state(4, '', ['s', 'x'], [[7.0], [], [8.0, 8.5, 8.75]])
+    assert len(a) == len(b) and len(c) == len(d)
+    assert decode(a).position == (1.0, 2.0)
+    got = decode(b)
     assert got.position == () and got.velocity == () and got.effort == (3.0, 4.0)
+    assert decode(c)[2:] == ((5.0,), (6.0,), (9.0,))
+    assert decode(d)[2:] == ((7.0,), (), (8.0, 8.5, 8.75))
+
+
+def test_joint_state_decoders_of_two_streams_keep_their_own_layouts() -> None:
+    """Two interleaved streams of different layouts, one decoder each: every message after the
+    first of its stream is read with the stream's cached layout, and read right."""
+    from panto_ros.middleware import cdr
+    walks = []
+    walk = cdr._joint_state_walk
+
+    def counting_walk(data):
+        walks.append(len(data))
+        return walk(data)
+    kin, cat = cdr.JointStateDecoder(), cdr.JointStateDecoder()
+    cdr._joint_state_walk = counting_walk
+    try:
+        for i in range(5):
+            got = kin(_rosbags_joint_state(i, '', ['s', 'x'], [[1.0, i], [0.0, -i], []]))
+            assert (got.stamp_ns, got.position, got.velocity) == (i, (1.0, i), (0.0, -i))
+            got = cat(_rosbags_joint_state(i, 'catenary', ['k_c', 'y_c'], [[i + 0.5, 2.0], [], []]))
+            assert (got.stamp_ns, got.name, got.position) == (i, ('k_c', 'y_c'), (i + 0.5, 2.0))
+    finally:
+        cdr._joint_state_walk = walk
+    assert len(walks) == 2, walks
 
 
 def test_wrench_stamped_decoder_reads_what_rosbags_wrote() -> None:

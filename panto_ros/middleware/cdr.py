@@ -19,7 +19,7 @@ serializer.
 from __future__ import annotations
 
 import struct
-from typing import Any, Iterable, NamedTuple, Sequence
+from typing import Iterable, NamedTuple, Sequence
 
 __all__ = ['JointStateEncoder', 'WrenchStampedEncoder', 'ClockEncoder', 'CDR_HEADER',
            'JointStateView', 'WrenchStampedView', 'decode_joint_state', 'decode_wrench_stamped']
@@ -248,36 +248,61 @@ def decode_wrench_stamped(data: bytes | memoryview) -> WrenchStampedView:
 def decode_joint_state(data: bytes | memoryview) -> JointStateView:
     """sensor_msgs/msg/JointState from its CDR bytes (with the encapsulation header).
 
-    The layout of the last message decoded is kept: a message with the same length,
-    encapsulation, frame_id and names (a 1 kHz stream) is read with one ``struct.unpack_from``
-    (~5 us here instead of ~15 us for the general walk), its sequence lengths checked in it.
+    The general reader; a 1 kHz stream keeps a :class:`JointStateDecoder` of its own.
 
     Raises
     ------
     ValueError
         Not XCDR1, or truncated.
     """
-    data = bytes(data)
-    c = _JS_LAST[0]
-    if (c is not None and len(data) == c[0] and data[:4] == c[1]
-            and data[12:c[2]] == c[3]):
-        v = c[4].unpack_from(data, 0)
-        lengths = c[5]
-        if v[2:5] == lengths:
-            n1, n2 = lengths[0], lengths[0] + lengths[1]
-            return JointStateView(v[0] * _NS_PER_S + v[1], c[6], v[5:5 + n1], v[5 + n1:5 + n2],
-                                  v[5 + n2:])
-    view, layout = _joint_state_walk(data)
-    _JS_LAST[0] = layout
-    return view
+    return _joint_state_walk(bytes(data))[0]
 
 
-_JS_LAST: list = [None]
-"""The last JointState layout: (length, encapsulation, names' end, bytes from the frame_id
-length to the names' end, struct of stamp + sequence lengths + values, lengths, names)."""
+class JointStateDecoder:
+    """:func:`decode_joint_state` for one stream: the layout of its last message is kept.
+
+    A message with the same length, encapsulation, frame_id and names (a 1 kHz stream) is read
+    with one ``struct.unpack_from`` (~5 us here instead of ~15 us for the general walk), its
+    sequence lengths checked in it. One per subscription: two streams of different layouts
+    sharing a cache would each fall back to the walk on every message.
+    """
+
+    __slots__ = ('_layout',)
+
+    def __init__(self) -> None:
+        self._layout: _JointStateLayout | None = None
+
+    def __call__(self, data: bytes | memoryview) -> JointStateView:
+        data = bytes(data)
+        c = self._layout
+        if (c is not None and len(data) == c.size and data[:4] == c.encapsulation
+                and data[12:c.names_end] == c.frame_and_names):
+            v = c.unpacker.unpack_from(data, 0)
+            if (v[c.at[0]], v[c.at[1]], v[c.at[2]]) == c.lengths:
+                s = c.seqs
+                return JointStateView(v[0] * _NS_PER_S + v[1], c.names, v[s[0]], v[s[1]], v[s[2]])
+        view, self._layout = _joint_state_walk(data)
+        return view
 
 
-def _joint_state_walk(data: bytes) -> tuple[JointStateView, tuple]:
+class _JointStateLayout(NamedTuple):
+    """What :class:`JointStateDecoder` checks and reads of a stream's messages: byte length,
+    encapsulation, the names' end in the bytes, the bytes from the frame_id length to there,
+    one struct of stamp, sequence lengths and values (padding skipped), where the three lengths
+    are in its tuple, their values, the slices of the three sequences, and the names."""
+
+    size: int
+    encapsulation: bytes
+    names_end: int
+    frame_and_names: bytes
+    unpacker: struct.Struct
+    at: tuple[int, int, int]
+    lengths: tuple[int, int, int]
+    seqs: tuple[slice, slice, slice]
+    names: tuple[str, ...]
+
+
+def _joint_state_walk(data: bytes) -> tuple[JointStateView, _JointStateLayout]:
     """The general reader, and the layout that lets the next message of the stream skip it."""
     what = 'JointState'
     e, body = _reader(data, what)
@@ -295,40 +320,30 @@ def _joint_state_walk(data: bytes) -> tuple[JointStateView, tuple]:
             names.append(bytes(body[off + 4:off + 3 + n]).decode('utf-8', errors='replace'))
             off += 4 + n
         names_end = 4 + off                  # in ``data`` (after the encapsulation header)
-        seqs, lengths, fields = [], [], []   # fields: (offset in body, struct code)
+        # one struct over ``data``: the stamp, then each sequence's length and values, with the
+        # bytes between them (frame_id, names, alignment) as padding
+        fmt, pos, item = [e, '4xiI'], 12, 2      # pos: bytes covered; item: tuple index
+        seqs, lengths, at, slices = [], [], [], []
         for _ in range(3):
             off += (-off) % 4
             (n,) = struct.unpack_from(e + 'I', body, off)
-            fields.append((off, 'I'))
-            off += 4
+            fmt.append(f'{4 + off - pos}xI')
+            pos, off = 8 + off, off + 4
+            at.append(item)
+            item += 1
             lengths.append(n)
             if n:
                 off += (-off) % 8
                 seqs.append(struct.unpack_from(f'{e}{n}d', body, off))
-                fields.append((off, f'{n}d'))
-                off += 8 * n
+                fmt.append(f'{4 + off - pos}x{n}d')
+                pos, off = 4 + off + 8 * n, off + 8 * n
             else:
                 seqs.append(())
+            slices.append(slice(item, item + n))
+            item += n
     except struct.error as err:
         raise ValueError(f'{what}: truncated ({len(body)}-byte payload): {err}') from None
-    layout = (len(data), data[:4], names_end, data[12:names_end], _lengths_first(e, fields),
-              tuple(lengths), tuple(names))
+    layout = _JointStateLayout(len(data), data[:4], names_end, data[12:names_end],
+                               struct.Struct(''.join(fmt)), tuple(at), tuple(lengths),
+                               tuple(slices), tuple(names))
     return JointStateView(t_ns, tuple(names), *seqs), layout
-
-
-def _lengths_first(e: str, fields: list[tuple[int, str]]) -> Any:
-    """An unpacker giving (sec, nsec, len1, len2, len3, values...) for a JointState layout."""
-    head = struct.Struct(e + '4xiI')
-    words = [struct.Struct(e + f'{4 + at}xI') for at, code in fields if code == 'I']
-    values = [struct.Struct(e + f'{4 + at}x{code}') for at, code in fields if code != 'I']
-
-    class _Unpacker:
-        @staticmethod
-        def unpack_from(buf: bytes, _offset: int = 0) -> tuple:
-            out = list(head.unpack_from(buf, 0))
-            out += [w.unpack_from(buf, 0)[0] for w in words]
-            for v in values:
-                out += v.unpack_from(buf, 0)
-            return tuple(out)
-
-    return _Unpacker()

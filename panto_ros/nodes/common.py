@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any, Iterable, Mapping
 
 from panto_ros.middleware import set_stamp, stamp_to_ns
+from panto_ros.middleware.cdr import JointStateDecoder
 from panto_ros.model.params import PantographParams, load_params
 
 #: Parameters every physics node declares (``params_file`` '' = the packaged set).
@@ -95,3 +96,33 @@ def diagnostic(node: Any, t_ns: int, name: str, level: int, message: str,
 def header_ns(msg: Any) -> int:
     """Stamp of a stamped message [ns]."""
     return stamp_to_ns(msg.header.stamp)
+
+
+class JointInput:
+    """One joint of a sensor_msgs/JointState input taken as bytes (a 1 kHz stream).
+
+    ``read(data)`` gives ``(stamp [ns], values)``, the joint's entry of each field named in
+    ``fields`` ('position', 'velocity', 'effort'), or None after logging why the sample is
+    ignored (bytes that do not decode, no such joint, a field too short). Each input keeps its
+    own :class:`~panto_ros.middleware.cdr.JointStateDecoder` (its layout cache).
+    """
+
+    _FIELDS = {'position': 2, 'velocity': 3, 'effort': 4}      # in JointStateView
+
+    def __init__(self, logger: Any, what: str, joint: str, fields: tuple[str, ...]) -> None:
+        self._logger, self._what, self._joint = logger, what, joint
+        self._at = tuple(self._FIELDS[f] for f in fields)
+        self._decode = JointStateDecoder()
+
+    def read(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
+        try:
+            msg = self._decode(data)
+        except ValueError as err:
+            self._logger.error(f'{self._what}: {err}: ignored')
+            return None
+        try:
+            i = msg.name.index(self._joint)
+            return msg.stamp_ns, tuple([msg[f][i] for f in self._at])
+        except (ValueError, IndexError):
+            self._logger.error(f"{self._what} without a '{self._joint}' joint: ignored")
+            return None

@@ -19,8 +19,8 @@ from typing import Any, Sequence
 from panto_ros.errors import ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.model.damper import make_damper
-from panto_ros.middleware.cdr import WrenchStampedEncoder, decode_joint_state
-from panto_ros.nodes.common import MODEL_PARAMETERS, model_params
+from panto_ros.middleware.cdr import WrenchStampedEncoder
+from panto_ros.nodes.common import MODEL_PARAMETERS, JointInput, model_params
 from panto_ros.sim.realtime import freeze_startup_objects
 
 PARAMETERS = {
@@ -73,21 +73,15 @@ def body(args: Sequence[str] | None) -> int:
 
         enc = WrenchStampedEncoder('damper')     # one struct.pack per answer (1 kHz)
 
+        kinematics = JointInput(node.logger, 'damper kinematics', 'x', ('position', 'velocity'))
+
         def on_kinematics(data: bytes) -> None:
             # taken as bytes and read with cdr.decode_joint_state (5 us; rclpy's message
             # conversion cost 36 us of each 1 kHz round trip here)
-            try:
-                msg = decode_joint_state(data)
-            except ValueError as err:
-                node.logger.error(f'damper kinematics: {err}: ignored')
+            got = kinematics.read(data)
+            if got is None:
                 return
-            try:
-                i = msg.name.index('x')
-                x, x_dot = msg.position[i], msg.velocity[i]
-            except (ValueError, IndexError):
-                node.logger.error("damper kinematics without an 'x' joint: ignored")
-                return
-            t_ns = msg.stamp_ns
+            t_ns, (x, x_dot) = got
             try:
                 F = logic.force(t_ns, x, x_dot, temperature)
             except ValueError as err:

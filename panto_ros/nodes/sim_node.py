@@ -41,8 +41,8 @@ from typing import Any, Callable, Sequence
 from panto_ros.errors import ModelError, ParameterError
 from panto_ros.middleware import create_node, run_main, topics
 from panto_ros.middleware.cdr import (ClockEncoder, JointStateEncoder, WrenchStampedEncoder,
-                                      decode_joint_state, decode_wrench_stamped)
-from panto_ros.nodes.common import (MODEL_PARAMETERS, diagnostic, model_params,
+                                      decode_wrench_stamped)
+from panto_ros.nodes.common import (MODEL_PARAMETERS, JointInput, diagnostic, model_params,
                                     speed_or_none, stamp_ns)
 from panto_ros.nodes.recorder_link import RecorderLink
 from panto_ros.sim.realtime import PeriodicLoop
@@ -160,18 +160,13 @@ def _run(node: Any) -> int:
                     del rtt[: RTT_CAPACITY // 10]
                 rtt.append(now - w)
 
+    catenary = JointInput(node.logger, 'catenary stiffness', 'k_c', ('position',))
+
     def on_stiffness(data: bytes) -> None:
-        try:
-            msg = decode_joint_state(data)
-        except ValueError as err:
-            node.logger.error(f'catenary stiffness: {err}: ignored')
+        got = catenary.read(data)
+        if got is None:
             return
-        t_ns = msg.stamp_ns
-        try:
-            k = msg.position[msg.name.index('k_c')]
-        except (ValueError, IndexError):
-            node.logger.error("catenary stiffness without a 'k_c' joint: ignored")
-            return
+        t_ns, (k,) = got
         with lock:
             if keep_history:
                 stiffness[t_ns] = k
@@ -405,10 +400,18 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
     timing_every = max(1, int(round(TIMING_PERIOD_S / h)))
     due: list[Callable[[], None]] = []
 
+    # the watchdog counts from the loop's first request: the answer taken above came before the
+    # loop thread started, and on a loaded host that start alone took more than 20 ms (every
+    # `panto launch sim --mode realtime` safe-stopped at t = 0 under a ROS 2 build beside it)
+    first_request = [0.0]
+
     def tick(k: int) -> bool:
         with lock:
             F_d, k_c, F_wall = latest['F_d'], latest['k_c'], latest['F_wall']
-        if time.perf_counter() - F_wall > timeout:
+        now = time.perf_counter()
+        if not first_request[0]:
+            first_request[0] = now
+        elif now - max(F_wall, first_request[0]) > timeout:
             fault.append(f'damper force stale for more than {timeout * 1e3:.0f} ms')
             done.set()
             return False
