@@ -220,6 +220,21 @@ def _score(name: str, mf: Any, size_keys: Sequence[str] = ()) -> selection.Score
                            len(mf.keys), z)
 
 
+def _decisive_test(ref: selection.Score, name: str, mf: Any, keys: list[str], floor: float,
+                   replay: Any) -> dict[str, Any]:
+    """:func:`_test` of candidate ``name``'s fit ``mf`` against ``ref``; when it clears the BIC
+    and practical-size bars, the z criterion decides on a fresh difference Jacobian (its
+    simulations counted on ``mf``)."""
+    t = _test(ref, _score(name, mf, keys), floor)
+    if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
+            t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
+        n0 = replay.n_sim
+        mf.exact_se()
+        mf.n_sim += replay.n_sim - n0
+        t = _test(ref, _score(name, mf, keys), floor)
+    return t
+
+
 def _test(ref: selection.Score, cand: selection.Score, floor: float) -> dict[str, Any]:
     return selection.test(ref, cand, cand.fit.n_eff, floor)
 
@@ -386,15 +401,8 @@ def diagnose_pantograph(runs: Sequence[Mapping[str, Any]], out_dir: str | os.Pat
     ref_s = _score('baseline', base)
     tests: dict[str, dict[str, Any]] = {}
     for name, mf in fits.items():
-        keys = [p.key for p in cands[name].params]
-        t = _test(ref_s, _score(name, mf, keys), floor)
-        if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
-                t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
-            n0 = replay.n_sim       # the z criterion decides: a fresh difference Jacobian
-            mf.exact_se()
-            mf.n_sim += replay.n_sim - n0
-            t = _test(ref_s, _score(name, mf, keys), floor)
-        tests[name] = t
+        tests[name] = _decisive_test(ref_s, name, mf, [p.key for p in cands[name].params],
+                                     floor, replay)
 
     # forward selection: every round re-tests every candidate not yet chosen on top of the
     # chosen ones (refitted jointly), not only the round-1 winners -- a second effect is often
@@ -783,16 +791,8 @@ def _next_round(replay: Any, data: Any, base_specs: Sequence[Any], fixed: Mappin
         start.update({p.key: fits[other].values[p.key] for p in cands[other].params})
         joint = dp._fit_model(replay, data, '+'.join(list(chosen) + [other]), specs, start,
                               fixed, coarse_ref=coarse_ref)
-        keys = [p.key for p in cands[other].params]
-        ref = _score('current', final)
-        t = _test(ref, _score(other, joint, keys), floor)
-        if t['delta_bic_improvement'] >= selection.MIN_DELTA_BIC and \
-                t['held_drop_N2'] >= selection.MIN_SHARE * t['explainable_N2']:
-            n0 = replay.n_sim       # the z criterion decides: a fresh difference Jacobian
-            joint.exact_se()
-            joint.n_sim += replay.n_sim - n0
-            t = _test(ref, _score(other, joint, keys), floor)
-        tried[other] = t
+        tried[other] = _decisive_test(_score('current', final), other, joint,
+                                      [p.key for p in cands[other].params], floor, replay)
         joints[other] = joint
     ok = [n for n in tried if tried[n]['accepted']]
     if not ok:
