@@ -161,3 +161,63 @@ def test_velocity_squared_term_is_unexplained_not_a_named_effect(c2, C_scale, F_
     assert any('probe re-test' in g['reason'] for g in dropped), dropped
     from panto_ros.diagnosis.report import damper_report
     assert '**Dropped:** `coulomb_friction`' in damper_report(d)
+
+
+# A velocity-squared term on a tanh relief law with an extension exponent < 1: the law forms
+# (knee, C0, exponent) absorb most of it and the residual statistics see only a few % of the
+# floor; before the probe verdict of panto_ros.diagnosis.damper.probe_verdict these records
+# were reported `none` ("baseline law differs", no effect).
+V2_LAW = dict(family='tanh', v_t=0.03, n_e=0.95, excitation='multisine', with_xdot=True,
+              noise=2.5, C_scale=1.1, F_scale=0.95)
+
+
+@pytest.mark.parametrize('seed', [601, 604])
+def test_velocity_squared_absorbed_by_the_law_forms_is_still_unexplained(seed):
+    c2 = 9000.0    # N s^2/m^2, 0.75x the generator's typical size
+    r = gen.generate({'velocity_squared': c2}, seed=seed, duration=DURATION, **V2_LAW)
+    d = _diagnose(r)
+    assert d['cause'] == 'unexplained', (d['causes'], d['verdict'].get('probe'))
+    assert not [c for c in d['causes'] if c in gen.IN_LIST], d['causes']
+    p = d['verdict']['probe']
+    assert p['accepted'], p
+    # the probe is the truth's own law: sized within a factor 2 (part is shared with the forms)
+    assert 0.5 * c2 <= p['c_v2_N_s2_per_m2'] <= 2.0 * c2, p
+    w = d['unexplained']['where']['velocity_squared']
+    assert w['c_v2_N_s2_per_m2'] == p['c_v2_N_s2_per_m2'] and w['speed_m_s'][1] > 0.05
+    from panto_ros.diagnosis.report import damper_report
+    assert 'xdot|xdot|' in damper_report(d)
+
+
+@pytest.mark.parametrize('family, v_t, n_e, excitation, with_xdot, seed', [
+    ('tanh', 0.02, 1.12, 'multisine', True, 601),
+    ('min', 0.005, 0.88, 'random', False, 602),
+])
+def test_extension_exponent_alone_is_a_law_difference_not_velocity_squared(family, v_t, n_e,
+                                                                           excitation,
+                                                                           with_xdot, seed):
+    """Control: an effect-free damper whose extension law is a power law (n_e != 1) is curved
+    like a velocity-squared term in extension, but in extension only; it stays `none` with the
+    law difference reported, and the probe is not accepted."""
+    r = gen.generate({}, seed=seed, duration=DURATION, family=family, v_t=v_t, n_e=n_e,
+                     excitation=excitation, with_xdot=with_xdot, noise=2.0, C_scale=0.9,
+                     F_scale=1.1)
+    d = _diagnose(r)
+    assert d['cause'] == 'none' and d['causes'] == [], (d['causes'], d['verdict'].get('probe'))
+    assert not d['verdict']['probe']['accepted'], d['verdict']['probe']
+    b = d['baseline_refit']
+    assert b['law_differs'] and 'extension exponent' in b['verdict']
+    assert b['form']['extension_exponent'] == pytest.approx(n_e, abs=0.03)
+
+
+def test_velocity_squared_in_one_direction_only_is_no_velocity_squared_probe():
+    """A quadratic rise in compression only (a relief law that keeps rising past its knee) is a
+    one-directional law-form misfit: fitted with one coefficient per direction it is far from
+    one coefficient in both, so the probe is not accepted (whatever the residual verdict says)."""
+    c2 = 9000.0
+    r = gen.generate({'velocity_squared': c2}, seed=601, duration=DURATION, **V2_LAW)
+    F = r.force - np.where(r.xdot >= 0.0, c2 * r.xdot * np.abs(r.xdot), 0.0)
+    d = diagnose_damper(damper_recording(r.t, r.x, F, r.xdot), None, figures=False)
+    p = d['verdict']['probe']
+    assert not p['accepted'], p
+    assert p['split']['asymmetry_z'] >= 3.0, p
+    assert 'velocity_squared' not in d['unexplained']['where']

@@ -26,10 +26,13 @@ import numpy as np
 from panto_ros.analysis.fitting import Fit, fit_least_squares
 from panto_ros.diagnosis import forms
 
-ORDER = ('temperature_viscosity', 'coulomb_friction', 'velocity_squared_probe', 'gas_spring',
+ORDER = ('temperature_viscosity', 'coulomb_friction', 'velocity_squared_probe',
+         'velocity_squared_split_probe', 'gas_spring',
          'series_compliance', 'fluid_inertia', 'sensor_delay')
 """Effects in model-file order (inner first); ``velocity_squared_probe`` is no effect of the
-model file but a *probe* (:data:`PROBES`)."""
+model file but a *probe* (:data:`PROBES`), and ``velocity_squared_split_probe`` (one coefficient
+per direction, ``c_v2e`` for xdot >= 0, ``c_v2c`` below) only checks that a probe is one force in
+both directions (:func:`panto_ros.diagnosis.damper.probe_verdict`)."""
 
 PROBES = ('velocity_squared_probe',)
 """Terms that are never a cause: a generic ``c_v2 xdot |xdot|`` force (turbulent flow through a
@@ -45,6 +48,7 @@ EFFECT_PARAMS = {
     'series_compliance': ('c_s',),
     'temperature_viscosity': ('b',),
     'velocity_squared_probe': ('c_v2',),
+    'velocity_squared_split_probe': ('c_v2e', 'c_v2c'),
 }
 SIZE_PARAM = {'coulomb_friction': 'F_fric', 'gas_spring': 'F_gas0', 'fluid_inertia': 'm_f',
               'sensor_delay': 'tau_s', 'series_compliance': 'c_s', 'temperature_viscosity': 'b'}
@@ -140,6 +144,8 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
         F = F + p['F_fric'] * np.tanh(v / p['v_eps'])
     if 'velocity_squared_probe' in eff:
         F = F + p['c_v2'] * v * np.abs(v)
+    if 'velocity_squared_split_probe' in eff:
+        F = F + np.where(v >= 0.0, p['c_v2e'], p['c_v2c']) * v * np.abs(v)
     if 'gas_spring' in eff:
         F = F + p['F_gas0'] + p['k_gas'] * x
     if 'fluid_inertia' in eff:
@@ -164,6 +170,8 @@ def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
         'c_s': (0.0, 2.0e-5, 1e-6),         # ParamSpec FIT of series_compliance
         'b': (0.0, 0.1, 0.01),              # ParamSpec of temperature_viscosity
         'c_v2': (-1.0e6, 1.0e6, 1.0e4),     # probe [N s^2/m^2]: 1e4 is ~100 N at 0.1 m/s
+        'c_v2e': (-1.0e6, 1.0e6, 1.0e4),    # split probe, extension / compression [N s^2/m^2]
+        'c_v2c': (-1.0e6, 1.0e6, 1.0e4),
     }[name]
 
 
@@ -204,8 +212,9 @@ def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
         cands = [0.0] + list(C_S_GRID)
         p['c_s'] = min(cands, key=lambda c: _rss(m.copy(c_s=c), D, idx))
     elif new in ('coulomb_friction', 'gas_spring', 'fluid_inertia', 'temperature_viscosity',
-                 'velocity_squared_probe'):
-        zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0, 'c_v2': 0.0}
+                 'velocity_squared_probe', 'velocity_squared_split_probe'):
+        zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0, 'c_v2': 0.0,
+                'c_v2e': 0.0, 'c_v2c': 0.0}
         lin = [k for k in EFFECT_PARAMS[new] if k in zero]
         for k in lin:
             p[k] = zero[k]

@@ -95,6 +95,138 @@ def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
     return gone
 
 
+PROBE_VERDICT = 'velocity_squared_probe'
+"""The probe of :data:`candidates.PROBES` whose acceptance over the final model is structure
+left (:func:`probe_verdict`)."""
+PROBE_FREE_EXPONENT = True
+"""The probe is tested over the final model with the shape of both laws free: the a-b
+extension exponent (when the selection left it at 1) and the knee of the compression law
+(when the selection kept the nominal family, whose transition velocity is fixed).  In
+extension ``c v^2`` and a valve exponent are confounded, in compression ``c v^2`` and the
+knee position; with either held, the probe must also fit a law the free shape would bend --
+a concave valve law plus a v^2 term is nearly linear, and the probe then loses in one
+direction what it gains in the other (measured: held-out drops 4-6 standard errors below
+zero on velocity-squared records)."""
+
+
+def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
+                  floor_held: Callable, held_resid: Callable, sig: Any,
+                  has_forms: bool = True, nominal_family: str = 'tanh') -> dict[str, Any]:
+    """Structure left that the residual statistics of :func:`verdict.judge` miss: a force
+    ``c_v2 xdot|xdot|`` (turbulent flow through a leak or an orifice outside the valve laws,
+    Bernoulli: ``F = rho A_p^3 / (2 Cd^2 a^2) xdot|xdot|``) fitted on top of the final model.
+
+    Why: such a term is in no candidate list, and the baseline forms absorb most of it -- in
+    extension C0 and the exponent (``C v + c v^2`` is close to ``C' v^n`` over a record's
+    speed range), in compression F_const and the relief knee (the mean of ``c v^2`` over the
+    strokes).  What is left is a few % of a noise floor that a sharp knee inflates (rate
+    noise times F_const / v_t), under the overall bar of ``judge``, yet it is coherent.  The
+    physics that separates it from a law-form difference: a flow force acts in BOTH
+    directions with ONE coefficient (odd in xdot, dissipative: c_v2 > 0), while every
+    baseline form acts in one direction only (exponent and covering in extension, the
+    compression family in compression) and a relief law saturates at F_const.
+
+    Rule (every bar is an existing one):
+
+    1. the probe, refitted jointly with the final model (extension exponent and compression
+       knee free, see :data:`PROBE_FREE_EXPONENT`), improves the training BIC on the effective sample size
+       by >= ``selection.MIN_DELTA_BIC`` and its size is >= ``selection.MIN_Z`` standard errors
+       from zero (the candidate test's statistical parts);
+    2. on the held-out samples it removes >= ``selection.MIN_SHARE`` of the explainable
+       residual and the drop is >= ``selection.MIN_Z`` standard errors from zero (the
+       per-sample differences of squared residuals on their effective size).  This replaces
+       the candidate test's ">= 10 % of the floor": that bar keeps a *cause* from being named
+       for a small effect; the probe names nothing, it only says structure is left;
+    3. ``c_v2 > 0`` (dissipative) and one coefficient serves both directions: fitted with one
+       coefficient per direction (``velocity_squared_split_probe``) the two differ by
+       < ``selection.MIN_Z`` combined standard errors (a one-directional misfit puts all of it
+       on one side and ~0 on the other).
+
+    Then the verdict is ``unexplained`` with ``where['velocity_squared']`` (coefficient and
+    speed range); the probe is never a cause.  ``ver['probe']`` carries the numbers."""
+    pn = PROBE_VERDICT
+    if PROBE_FREE_EXPONENT and has_forms:
+        # the reference: the final model with the shape of both laws at its best
+        frees = [] if fin.model.n_free else ['form:exponent']
+        if fin.model.family == 'nominal' and nominal_family in ('tanh', 'tanh_c0', 'min'):
+            frees.append('form:' + ('min' if nominal_family == 'min' else 'tanh'))
+        for name in frees:
+            ex = fit_one(fin, name)
+            if ex is not None and not ex.diverged and ex.rss_train <= fin.rss_train:
+                fin = ex
+    wp = fit_one(fin, pn)
+    info: dict[str, Any] = {'name': pn, 'equation': 'c_v2 xdot |xdot|', 'accepted': False}
+    if wp is None or wp.diverged or wp.fit is None:
+        info['reason'] = 'fit diverged'
+        ver['probe'] = info
+        return ver
+    ne = wp.fit.n_eff
+    fl = floor_held(fin)
+    t = selection.test(fin, wp, ne, fl)
+    c = float(wp.model.values['c_v2'])
+    # held-out significance of the drop: per-sample differences of the squared residuals,
+    # their standard error on the effective size of that (correlated) series
+    r0, r1 = held_resid(fin.model), held_resid(wp.model)
+    dd = r0 * r0 - r1 * r1
+    se_d = float(np.std(dd)) / math.sqrt(effective_n(dd)) if dd.size > 2 else math.inf
+    z_held = float(np.mean(dd)) / se_d if se_d > 0.0 else 0.0
+    fails = [f for f in t['reason'].split('; ') if not f.startswith('held-out drop')] \
+        if not t['accepted'] else []
+    drop = t['held_drop_N2']
+    share_ok = drop >= selection.MIN_SHARE * t['explainable_N2'] and drop > 0.0
+    if not share_ok:
+        fails.append(f'held-out drop {drop:.3g} N^2 < {100 * selection.MIN_SHARE:.0f} % of the '
+                     f"explainable {t['explainable_N2']:.3g} N^2")
+    if not z_held >= selection.MIN_Z:
+        fails.append(f'held-out drop {z_held:.1f} standard errors from zero < {selection.MIN_Z:g}')
+    info.update({'c_v2_N_s2_per_m2': c, 'z': wp.z, 'test': t['reason'],
+                 'delta_bic_improvement': t['delta_bic_improvement'],
+                 'held_drop_N2': drop, 'held_drop_over_floor': drop / fl if fl > 0 else None,
+                 'held_drop_z': z_held, 'passes_candidate_test': bool(t['accepted'])})
+    ok = not fails and c > 0.0
+    if ok:
+        sp = fit_one(fin, 'velocity_squared_split_probe')
+        if sp is None or sp.diverged:
+            ok = False
+            info['split'] = 'fit diverged'
+        else:
+            ce = float(sp.model.values['c_v2e'])
+            cc = float(sp.model.values['c_v2c'])
+            se = dict(zip(sp.fit.names, sp.fit.se))
+            info['split'] = {'extension_N_s2_per_m2': ce, 'compression_N_s2_per_m2': cc,
+                             'se': [se.get('c_v2e'), se.get('c_v2c')]}
+            s_e, s_c = se.get('c_v2e'), se.get('c_v2c')
+            den = math.sqrt(s_e * s_e + s_c * s_c) if s_e is not None and s_c is not None else 0.0
+            z_asym = abs(ce - cc) / den if den > 0.0 else math.inf
+            info['split']['asymmetry_z'] = z_asym
+            ok = z_asym < selection.MIN_Z
+    info['accepted'] = ok
+    info['reason'] = (f"velocity-squared structure in both directions: BIC improvement "
+                      f"{t['delta_bic_improvement']:.1f}, size {wp.z:.1f} and held-out drop "
+                      f"{z_held:.1f} standard errors from zero" if ok else
+                      '; '.join(fails) if fails else
+                      'significant, but not one dissipative coefficient in both directions (a '
+                      'law-form misfit in one direction)')
+    ver = dict(ver)
+    ver['probe'] = info
+    ver['rule'] = ver['rule'] + ('; or when a c_v2 xdot|xdot| probe refitted with the final model '
+                                 'is significant (BIC, size, held-out drop) with one dissipative '
+                                 'coefficient in both directions')
+    if ok and not ver['unexplained']:
+        ver = dict(ver)
+        ver['unexplained'] = True
+        ver['by_probe'] = True
+    if ok:
+        vmax = float(np.max(np.abs(sig.v)))
+        where = dict(ver['where'])
+        where['velocity_squared'] = {'c_v2_N_s2_per_m2': c, 'speed_m_s': [0.0, vmax],
+                                     'text': (f'a force c_v2 xdot|xdot| in both directions, '
+                                              f'c_v2 = {c:.3g} N s^2/m^2 ({c * vmax * vmax:.3g} N '
+                                              f'at the record\'s top speed {1e3 * vmax:.0f} mm/s)')}
+        ver['where'] = where
+    return ver
+
+
 def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
     """Training samples that exercise each baseline parameter."""
     v, x = sig.v[train], sig.x[train]
@@ -323,6 +455,9 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         fams = ('form:constant', 'form:tanh', 'form:min')
         return name in fams and any(c in fams for c in chosen)
 
+    def held_resid(m: C.Model) -> np.ndarray:
+        return F[ctx.hidx] - C.predict(m, D, ctx.hidx)
+
     def floor_held(s: selection.Score) -> float:
         if s is ref:
             return floor_ms
@@ -387,6 +522,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                     + C.predict(m_fin, D, None, nzs) - F_fin)
     ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
+    ver = probe_verdict(ver, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
+                        law.nominal_family)
 
     # -- robustness of the named effects to structure outside the candidate list -------------
     if ver['unexplained'] and m_fin.effects:
@@ -407,12 +544,16 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                             + C.predict(m_fin, D, None, nzs) - F_fin)
             ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
+            ver = probe_verdict(ver, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
+                        law.nominal_family)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']
     eff_rows = [c for c in chosen if not c['name'].startswith('form:')]
     form_rows = [c for c in chosen if c['name'].startswith('form:')]
     remaining = max(fin.ms_held - floor_fin_ms, 0.0)
+    if ver.get('probe', {}).get('accepted'):   # what the probe removes is structure left too
+        remaining = max(remaining, ver['probe']['held_drop_N2'])
     contrib = [(c['name'], c.get('contribution_N2', c['held_drop_N2'])) for c in eff_rows]
     if ver['unexplained']:
         contrib.append(('unexplained', remaining))

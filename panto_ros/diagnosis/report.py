@@ -37,7 +37,9 @@ def damper_report(d: Mapping[str, Any]) -> str:
         L.append(f"**Cause: unexplained** -- structure is left that no candidate explains: "
                  f"{w.get('regime', '?')}, frequency band {w.get('band_hz', '?')} Hz"
                  + (f", residual correlated with {w['correlated_with']} ({w['correlation']:+.2f})"
-                    if 'correlated_with' in w else '') + '.')
+                    if 'correlated_with' in w else '')
+                 + (f"; {w['velocity_squared']['text']} (a probe, not a candidate)"
+                    if 'velocity_squared' in w else '') + '.')
     else:
         eff = EFFECTS[cause]
         s = d['sizes'][cause]
