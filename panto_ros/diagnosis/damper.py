@@ -133,10 +133,11 @@ def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
        by >= ``selection.MIN_DELTA_BIC`` and its size is >= ``selection.MIN_Z`` standard errors
        from zero (the candidate test's statistical parts);
     2. on the held-out samples it removes >= ``selection.MIN_SHARE`` of the explainable
-       residual and the drop is >= ``selection.MIN_Z`` standard errors from zero (the
-       per-sample differences of squared residuals on their effective size).  This replaces
-       the candidate test's ">= 10 % of the floor": that bar keeps a *cause* from being named
-       for a small effect; the probe names nothing, it only says structure is left;
+       residual, and that drop is >= ``selection.MIN_FLOOR`` of the floor (the candidate
+       test's practical size) OR >= ``selection.MIN_Z`` standard errors from zero (the
+       per-sample differences of squared residuals on their effective size): the floor bar
+       keeps a *cause* from being named for a small effect; the probe names nothing, and a
+       held-out drop that is significant says structure is left;
     3. ``c_v2 > 0`` (dissipative) and one coefficient serves both directions: fitted with one
        coefficient per direction (``velocity_squared_split_probe``) the two differ by
        < ``selection.MIN_Z`` combined standard errors (a one-directional misfit puts all of it
@@ -177,8 +178,10 @@ def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
     if not share_ok:
         fails.append(f'held-out drop {drop:.3g} N^2 < {100 * selection.MIN_SHARE:.0f} % of the '
                      f"explainable {t['explainable_N2']:.3g} N^2")
-    if not z_held >= selection.MIN_Z:
-        fails.append(f'held-out drop {z_held:.1f} standard errors from zero < {selection.MIN_Z:g}')
+    if not z_held >= selection.MIN_Z and not drop >= selection.MIN_FLOOR * fl:
+        fails.append(f'held-out drop {z_held:.1f} standard errors from zero < {selection.MIN_Z:g} '
+                     f'and {100 * drop / fl if fl > 0 else 0.0:.0f} % of the floor < '
+                     f'{100 * selection.MIN_FLOOR:.0f} %')
     info.update({'c_v2_N_s2_per_m2': c, 'z': wp.z, 'test': t['reason'],
                  'delta_bic_improvement': t['delta_bic_improvement'],
                  'held_drop_N2': drop, 'held_drop_over_floor': drop / fl if fl > 0 else None,
