@@ -12,6 +12,9 @@ Given a record of stroke x(t), force F(t) and optionally xdot(t) and oil tempera
 4. forward selection over the baseline *forms* (:mod:`.forms`) and the candidate *effects*
    (:mod:`.candidates`) with the noise-aware test (:mod:`.selection`);
 5. the residual verdict (:mod:`.verdict`): ``unexplained`` and where, if structure remains;
+   and the velocity-squared probe verdict (:func:`probe_verdict`): a ``c_v2 xdot|xdot|`` force
+   that the law forms absorbed, significant with one dissipative coefficient in both
+   directions, is structure left too (the probe is never a cause);
 6. ``cause`` (the largest contribution: an effect, ``unexplained``, or ``none``), ``causes``
    (all of them in order), ``ambiguous`` pairs, every size with a 95 % interval;
 7. the model file (all chosen effects; the refitted baseline), reloaded through make_damper and
