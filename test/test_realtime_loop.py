@@ -13,7 +13,7 @@ import pytest
 
 import sys
 
-from panto_ros.sim.realtime import TIMER_SLACK_NS, PeriodicLoop, TimingStats
+from panto_ros.sim.realtime import TIMER_SLACK_NS, InputWatchdog, PeriodicLoop, TimingStats
 
 
 def run_loop(loop: PeriodicLoop, timeout_s: float = 10.0) -> None:
@@ -153,3 +153,15 @@ def test_the_loop_thread_runs_with_a_1_us_timer_slack() -> None:
     run_loop(PeriodicLoop(1e-3, tick))
     assert seen == [TIMER_SLACK_NS]
     assert libc.prctl(30, 0, 0, 0, 0) == before     # per thread: the caller keeps its own
+
+
+def test_input_watchdog_counts_from_the_loops_first_request_not_from_an_old_answer() -> None:
+    """The start-up answer arrived 5 s before the loop's first tick: not stale then; stale only
+    once ``timeout_s`` passed after the first request without a newer answer."""
+    w = InputWatchdog(0.02)
+    assert not w.stale(100.0, 95.0)              # first tick, the answer is 5 s old
+    assert not w.stale(100.015, 95.0)            # 15 ms after the first request
+    assert w.stale(100.021, 95.0)                # 21 ms: stale
+    assert not w.stale(100.030, 100.025)         # a fresh answer
+    assert w.stale(100.046, 100.025)             # 21 ms after it
+

@@ -45,7 +45,7 @@ from panto_ros.middleware.cdr import (ClockEncoder, JointStateEncoder, WrenchSta
 from panto_ros.nodes.common import (MODEL_PARAMETERS, JointInput, diagnostic, model_params,
                                     speed_or_none, stamp_ns)
 from panto_ros.nodes.recorder_link import RecorderLink
-from panto_ros.sim.realtime import PeriodicLoop
+from panto_ros.sim.realtime import InputWatchdog, PeriodicLoop
 from panto_ros.sim.scenarios import build
 from panto_ros.sim.stepper import CoupledStepper
 
@@ -400,18 +400,13 @@ def _realtime(node, inputs, stepper, n_steps, h, latest, lock, rtt, answered, pu
     timing_every = max(1, int(round(TIMING_PERIOD_S / h)))
     due: list[Callable[[], None]] = []
 
-    # the watchdog counts from the loop's first request: the answer taken above came before the
-    # loop thread started, and on a loaded host that start alone took more than 20 ms (every
-    # `panto launch sim --mode realtime` safe-stopped at t = 0 under a ROS 2 build beside it)
-    first_request = [0.0]
+    # counted from the loop's first request, not from the start-up answer above (InputWatchdog)
+    watchdog = InputWatchdog(timeout)
 
     def tick(k: int) -> bool:
         with lock:
             F_d, k_c, F_wall = latest['F_d'], latest['k_c'], latest['F_wall']
-        now = time.perf_counter()
-        if not first_request[0]:
-            first_request[0] = now
-        elif now - max(F_wall, first_request[0]) > timeout:
+        if watchdog.stale(time.perf_counter(), F_wall):
             fault.append(f'damper force stale for more than {timeout * 1e3:.0f} ms')
             done.set()
             return False

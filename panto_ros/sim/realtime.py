@@ -107,6 +107,29 @@ class TimingStats:
         }
 
 
+class InputWatchdog:
+    """Staleness of an awaited input in a periodic loop (sim_node's damper-force watchdog).
+
+    ``stale(now, last)``: has the input (last arrival ``last`` [s], same clock as ``now``) been
+    missing for more than ``timeout_s``, counted from the loop's first call? The answer a loop
+    starts with comes from before it started (a start-up handshake); on a loaded host the loop
+    thread's start alone took more than 20 ms, so counting from that answer safe-stopped every
+    realtime run at t = 0. The first call is never stale; it marks the loop's first request.
+    """
+
+    __slots__ = ('timeout_s', 'first_s')
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = float(timeout_s)
+        self.first_s = 0.0
+
+    def stale(self, now: float, last: float) -> bool:
+        if not self.first_s:
+            self.first_s = now
+            return False
+        return now - max(last, self.first_s) > self.timeout_s
+
+
 class PeriodicLoop:
     """Call ``tick(k)`` every ``period`` seconds of wall time in a dedicated thread.
 
