@@ -561,10 +561,33 @@ def launch(args: argparse.Namespace) -> int:
     sim_end = describe_exit(sim.popen.returncode) if sim.popen else 'not started'
     print(f'panto launch {args.graph}: {state}sim_node {sim_end}; exit code {code}; bag {bag}; '
           f'logs in {out}')
+    lost = recorded_losses(bag)
+    if lost:
+        print(f'panto launch {args.graph}: WARNING: the bag misses {lost["steps"]} step(s) '
+              f'(realtime: the loop does not wait for the recorder): '
+              + ', '.join(f'{t} {n}' for t, n in lost['topics'].items()), file=sys.stderr)
     if failures and not interrupted:
         print(f'panto launch {args.graph}: FAILED: ' + '; '.join(f.message() for f in failures),
               file=sys.stderr)
     return code
+
+
+def recorded_losses(bag: str) -> dict[str, Any] | None:
+    """The steps recorder_node counted as lost, from the bag's ``metadata.yaml`` (its
+    ``custom_data`` ``panto_ros.lost_steps`` and ``panto_ros.lost:<topic>``): ``{'steps': N,
+    'topics': {topic: n}}``, or None when nothing was lost or the bag has no such record (not
+    closed, or written by another recorder)."""
+    import yaml
+    try:
+        with open(os.path.join(bag, 'metadata.yaml'), encoding='utf-8') as fh:
+            meta = yaml.safe_load(fh) or {}
+        custom = (meta.get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
+        steps = int(custom.get('panto_ros.lost_steps', 0))
+        topics = {k.split(':', 1)[1]: int(v) for k, v in custom.items()
+                  if k.startswith('panto_ros.lost:')}
+    except (OSError, ValueError, AttributeError, yaml.YAMLError):
+        return None
+    return {'steps': steps, 'topics': topics} if steps else None
 
 
 class _StopRun(Exception):

@@ -237,6 +237,11 @@ def test_realtime_losses_are_counted_and_reported(tmp_path: Path) -> None:
                 if kv.key == 'recorder_lost_steps']
     assert reported and max(reported) > 0
     assert 'recorder lost' in _read(tmp_path / 'sim.log')
+    # what panto launch's summary warns of, read back from the bag's metadata
+    from panto_ros.launcher import recorded_losses
+    lost = recorded_losses(str(bag))
+    assert lost['topics'][topics.CONTACT_FORCE.name] == truth
+    assert lost['steps'] == sum(lost['topics'].values()) >= truth
 
 
 # -- bags that start late, have gaps or lack topics: read with their true sim-time stamps ------

@@ -150,3 +150,13 @@ def test_bench_lockstep_is_refused_in_realtime_and_on_a_real_bench(tmp_path, arg
     from panto_ros.errors import ParameterError
     with pytest.raises(ParameterError, match=f'--bench-lockstep.*{why}'):
         launcher.build_graph(_args('hil', '--bench-lockstep', *argv), str(tmp_path))
+
+
+@pytest.mark.parametrize('metadata', [None, 'rosbag2_bagfile_information:\n  custom_data: {}\n',
+                                      ': not yaml: [', "rosbag2_bagfile_information:\n  custom_data:\n"
+                                      "    panto_ros.lost_steps: '0'\n"])
+def test_a_bag_without_counted_losses_gets_no_loss_warning(tmp_path, metadata) -> None:
+    if metadata is not None:
+        (tmp_path / 'metadata.yaml').write_text(metadata)
+    assert launcher.recorded_losses(str(tmp_path)) is None
+
