@@ -563,8 +563,9 @@ def launch(args: argparse.Namespace) -> int:
           f'logs in {out}')
     lost = recorded_losses(bag)
     if lost:
-        print(f'panto launch {args.graph}: WARNING: the bag misses {lost["steps"]} step(s) '
-              f'(realtime: the loop does not wait for the recorder): '
+        why = (' (realtime: the loop does not wait for the recorder)'
+               if getattr(args, 'mode', '') == 'realtime' else '')
+        print(f'panto launch {args.graph}: WARNING: the bag misses {lost["steps"]} step(s){why}: '
               + ', '.join(f'{t} {n}' for t, n in lost['topics'].items()), file=sys.stderr)
     if failures and not interrupted:
         print(f'panto launch {args.graph}: FAILED: ' + '; '.join(f.message() for f in failures),

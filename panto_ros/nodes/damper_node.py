@@ -76,8 +76,8 @@ def body(args: Sequence[str] | None) -> int:
         kinematics = JointInput(node.logger, 'damper kinematics', 'x', ('position', 'velocity'))
 
         def on_kinematics(data: bytes) -> None:
-            # taken as bytes and read with cdr.decode_joint_state (5 us; rclpy's message
-            # conversion cost 36 us of each 1 kHz round trip here)
+            # taken as bytes and read by JointInput's cdr.JointStateDecoder (5 us; rclpy's
+            # message conversion cost 36 us of each 1 kHz round trip here)
             got = kinematics.read(data)
             if got is None:
                 return
