@@ -3,9 +3,12 @@
 A model is a baseline form (:mod:`.forms`) plus any set of effects of
 :data:`panto_ros.model.damper_effects.EFFECTS`, composed in the order of the model file
 (:data:`ORDER`): ``temperature_viscosity`` scales the viscous laws; ``coulomb_friction`` and
-``gas_spring`` add to the base force; ``series_compliance`` evaluates that stateless part at
-the damper's own stroke (equation error: ``x - c_s F``, ``xdot - c_s Fdot`` with the smoothed
-measured force); ``fluid_inertia`` adds ``m_f xddot``; ``sensor_delay`` evaluates the whole
+``gas_spring`` add to the base force; ``series_compliance`` puts that stateless part behind a
+spring: on the simplified law by *output error* (:mod:`.series`: the damper's own stroke x_d
+simulated through the law from x - x_d = c_s F, BDF2, the relief valve's force step at zero
+rate as a set-valued law on which the damper stalls), else by equation error (the law at
+``x - c_s F``, ``xdot - c_s Fdot`` with the smoothed measured force); ``fluid_inertia`` adds
+``m_f xddot``; ``sensor_delay`` evaluates the whole
 chain at ``t - tau_s`` (the measured force at t is the damper's force of t - tau_s, so the
 compliance term keeps the measured force at t).
 
@@ -18,6 +21,7 @@ the effect's signature.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -99,6 +103,40 @@ class Data:
     def __init__(self, sig: Any, law: forms.Law, T_ref: float = 20.0) -> None:
         self.sig, self.law, self.T_ref = sig, law, T_ref
         self.t = sig.t
+        self._xs: np.ndarray | None = None
+        self._tables: Any = None
+        self._noise_xs: tuple[int, np.ndarray] | None = None
+
+    @property
+    def dt(self) -> float:
+        return float(np.median(np.diff(self.t)))
+
+    def smooth(self, y: np.ndarray) -> np.ndarray:
+        """``y`` through the Savitzky-Golay smoothing of the force (:mod:`.signals`)."""
+        from scipy.signal import savgol_filter
+
+        from panto_ros.diagnosis.signals import SG_ORDER, SG_WINDOW_S, odd_window
+        return savgol_filter(y, odd_window(1.0 / self.dt, SG_WINDOW_S), SG_ORDER)
+
+    @property
+    def xs(self) -> np.ndarray:
+        """The smoothed stroke [m] that drives the output-error series spring."""
+        if self._xs is None:
+            self._xs = self.smooth(self.sig.x)
+        return self._xs
+
+    def noise_xs(self, nx: np.ndarray) -> np.ndarray:
+        """A stroke-noise copy through the same smoothing (cached per array)."""
+        if self._noise_xs is None or self._noise_xs[0] != id(nx):
+            self._noise_xs = (id(nx), self.smooth(nx))
+        return self._noise_xs[1]
+
+    @property
+    def tables(self) -> Any:
+        if self._tables is None:
+            from panto_ros.diagnosis import series
+            self._tables = series.Tables(self.law, self.sig.x)
+        return self._tables
 
     def inputs(self, idx: np.ndarray | None, tau: float) -> tuple[np.ndarray, ...]:
         s = self.sig
@@ -130,6 +168,8 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
         v = v + noise['v'][sl]
         Fs = Fs + noise['F_s'][sl]
         Fd = Fd + noise['Fdot'][sl]
+    if 'series_compliance' in eff and output_error(m, D):
+        return _predict_output_error(m, D, idx, noise)
     if 'series_compliance' in eff:
         c = p['c_s']
         x = x - c * Fs
@@ -149,6 +189,54 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     if 'gas_spring' in eff:
         F = F + p['F_gas0'] + p['k_gas'] * x
     if 'fluid_inertia' in eff:
+        F = F + p['m_f'] * a
+    return F
+
+
+SERIES_OUTPUT_ERROR = os.environ.get('PANTO_DIAGNOSE_SERIES_OE', '0') == '1'
+"""If True (environment ``PANTO_DIAGNOSE_SERIES_OE=1``), ``series_compliance`` is predicted by
+output error (:mod:`.series`: the damper rod simulated behind its spring through the law)
+wherever the law has the baseline forms (the simplified law) and no temperature scaling is
+fitted with it, and fitted with the compression family free
+(:data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`); else (the default) by the
+equation-error predictor (``x - c_s F_s``, ``xdot - c_s Fdot`` through the law).
+
+Off by default, measured (README, "Fourth round"): on the held-out seed 2027 it names every
+single effect but one (0.98) and 22 of 26 pairs (0.85, was 0.69), but the spring also takes
+part of a dead band (backlash, out of the list: lost motion at each reversal, as the spring's
+stall), named *first* ahead of ``unexplained`` on 2 of 12 dead-band records (the out-of-list
+figure 1.00 / 0 became 0.92 / 0.08), and the 60 s records took up to 12.2 s (goal 10)."""
+
+
+def output_error(m: Model, D: Data) -> bool:
+    """True if :func:`predict` simulates the series spring of ``m`` (see
+    :data:`SERIES_OUTPUT_ERROR`)."""
+    return (SERIES_OUTPUT_ERROR and D.law.has_forms
+            and not ('temperature_viscosity' in m.effects and D.sig.T is not None))
+
+
+def _predict_output_error(m: Model, D: Data, idx: np.ndarray | None,
+                          noise: dict[str, np.ndarray] | None) -> np.ndarray:
+    """:func:`predict` of a model with ``series_compliance`` by output error: the chain
+    spring + damper law (+ friction, gas spring, probes on the damper side) simulated over
+    the whole record from the smoothed stroke (:func:`panto_ros.diagnosis.series.force`),
+    then the sensor delay (the force at t - tau_s) and the fluid inertia (m_f xddot, with the
+    measured xddot as in the equation-error predictor)."""
+    from panto_ros.diagnosis import series
+    p = m.values
+    xs = D.xs if noise is None else D.xs + D.noise_xs(noise['x'])
+    Fsim = series.force(D.law, D.tables, m.family, p, m.n_free, m.cover, m.effects, xs, D.dt,
+                        float(D.sig.F_s[0]))
+    t = D.t if idx is None else D.t[idx]
+    tau = p['tau_s'] if 'sensor_delay' in m.effects else 0.0
+    if tau > 0.0:
+        F = np.interp(t - tau, D.t, Fsim, left=Fsim[0])
+    else:
+        F = Fsim if idx is None else Fsim[idx]
+    if 'fluid_inertia' in m.effects:
+        a = D.sig.a if idx is None else D.sig.a[idx]
+        if tau > 0.0:
+            a = np.interp(t - tau, D.t, D.sig.a, left=D.sig.a[0])
         F = F + p['m_f'] * a
     return F
 

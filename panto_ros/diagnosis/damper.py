@@ -56,6 +56,20 @@ V_BAND_SIGMAS = 3.0
 (errors in variables at reversals; calibrated: 3 sigma keeps 99.7 % of wrong-sign samples out)."""
 MISMATCH_Z = 3.0
 """A baseline parameter is mismatched when it moved by >= 1 % and >= this many standard errors."""
+SPRING_FAMILY_FREE = True
+"""While no compression family has been chosen, the ``series_compliance`` candidate is fitted
+with the compression family free (nominal, constant, tanh, min; the best training fit).  Why:
+a series spring reshapes the relief law it is in series with -- at each reversal the damper
+stalls while the spring takes up the force step over c_s dF of stroke, so a sharp relief valve
+behind a spring looks like a soft knee -- and neither part shows alone: the family fitted
+without the spring must bend its knee to the stalls, the spring fitted over the nominal knee
+(50 mm/s) lags a law that is not there.  Measured (dev seed 2026, constant relief law,
+k_s 0.8 MN/m, multisine): every form and the spring alone improved the BIC by < 4 on the
+strongly correlated residual.  The test counts the family's extra parameter (v_t) like any
+other (:func:`selection.test`)."""
+C_S_START = 1e-6
+"""c_s [m/N] (k_s 1 MN/m, the middle of :data:`candidates.C_S_GRID`) at which a knee's start is
+chosen for the family-free spring fit; c_s itself is then started from its own grid."""
 
 
 def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
@@ -423,7 +437,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             applicable.append(n)
     cand_names = (list(FORMS) if law.has_forms else []) + applicable
 
-    def fit_one(cur: selection.Score, name: str) -> selection.Score | None:
+    def fit_one(cur: selection.Score, name: str, family_free: bool = True) -> selection.Score | None:
         m = cur.model
         if name.startswith('form:'):
             kind = name[5:]
@@ -449,9 +463,39 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 m = C.starts(m, kind, D, ctx.idx)
         else:
             m = m.with_(effect=name)
+            if name == 'series_compliance' and SPRING_FAMILY_FREE and family_free and law.has_forms \
+                    and m.family == 'nominal' and C.output_error(m, D):
+                return fit_spring_family_free(cur, m)
             m = C.starts(m, name, D, ctx.idx)
         m, f = C.fit(m, D, ctx.idx, base_free, nominal)
         return ctx.score(name, m, f, cur, _z(m, f, name))
+
+    def fit_spring_family_free(cur: selection.Score, m: C.Model) -> selection.Score:
+        """The series spring fitted with the compression family free (see
+        :data:`SPRING_FAMILY_FREE`): the nominal law and each family of
+        :data:`forms.COMPRESSION_FAMILIES` (a knee from its best grid start), the best
+        training fit kept; its extra parameter (v_t) is counted by the test."""
+        st = []
+        for fam in ('nominal',) + forms.COMPRESSION_FAMILIES:
+            mm = m.with_(family=fam)
+            if fam in ('tanh', 'min'):
+                mm = C.knee_starts(mm.copy(c_s=C_S_START), D, ctx.idx, 1)[0]
+            mm = C.starts(mm, 'series_compliance', D, ctx.idx)
+            st.append((C._rss(mm, D, ctx.idx), fam, mm))
+        # the nominal law and the family with the best start are fitted (the family chosen on
+        # its start's objective, as a knee's start is chosen on its grid): half the cost of
+        # fitting all four, each fit simulating the whole record a few hundred times
+        best_fam = min(st[1:], key=lambda q: q[0])
+        best = None
+        for _, fam, mm in (st[0], best_fam):
+            mf, ff = C.fit(mm, D, ctx.idx, base_free, nominal)
+            if best is None or ff.rss < best[0]:
+                best = (ff.rss, mf, ff)
+        _, mf, ff = best
+        sc = ctx.score('series_compliance', mf, ff, cur, _z(mf, ff, 'series_compliance'))
+        if mf.family != 'nominal':
+            sc.carries = 'form:' + mf.family
+        return sc
 
     def n_eff_of(s: selection.Score) -> float:
         r = F[ctx.idx] - C.predict(s.model, D, ctx.idx)
@@ -487,6 +531,10 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     def fit_swap(cur: selection.Score, name: str, other: str) -> selection.Score | None:
         red = selection.Score('-' + name, without(cur.model, name), cur.fit, cur.rss_train,
                               cur.ms_held, cur.k, cur.z)
+        if name in FORMS[:3] and other == 'series_compliance':
+            # a compression family swapped for the family-free spring would come back with it:
+            # the swap is the spring in the nominal law
+            return fit_one(red, other, family_free=False)
         return fit_one(red, other)
 
     sel = selection.forward(ref, cand_names, fit_one, n_eff_of, floor_held, exclusive,
@@ -566,7 +614,9 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     contrib.sort(key=lambda p: -p[1])
     causes = [n for n, _ in contrib]
     cause = causes[0] if causes else 'none'
-    law_differs = bool(form_rows)
+    # a compression family fitted with the series spring (SPRING_FAMILY_FREE) is a law
+    # difference too, though no form row chose it
+    law_differs = bool(form_rows) or m_fin.family != 'nominal'
 
     # -- ranking (the effects' first-round scores; selected ones first) -----------------------
     first = {r['name']: r for r in (sel['rounds'][0] if sel['rounds'] else [])}

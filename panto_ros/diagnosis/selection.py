@@ -88,6 +88,10 @@ class Score:
     k: int
     z: float
     diverged: bool = False
+    carries: str = ''
+    """A form the candidate's fit chose for itself (the series spring fitted with the
+    compression family free, :data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`): its
+    held-out drop includes that form's, so it is no rival of a form that wins the round."""
 
 
 def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, Any]:
@@ -266,7 +270,8 @@ def forward(ref: Score, candidates: list[str], fit_one: Callable[[Score, str], S
         top = min(prio(r['name']) for r in ok)
         best = max((r for r in ok if prio(r['name']) == top), key=lambda r: r['held_drop_N2'])
         for r in ok:
-            if r is not best and r['held_drop_N2'] >= AMBIGUOUS_RATIO * best['held_drop_N2']:
+            if r is not best and r['held_drop_N2'] >= AMBIGUOUS_RATIO * best['held_drop_N2'] \
+                    and not (r['score'].carries and best['name'].startswith('form:')):
                 pending.append((best, r))
         chosen.append(best)
         current = best['score']

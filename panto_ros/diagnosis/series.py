@@ -1,0 +1,322 @@
+"""Output-error predictor of ``series_compliance``: the damper rod simulated behind its spring.
+
+Physics (the model file's ``series_compliance``, :mod:`panto_ros.model.damper_effects`): a
+spring k_s = 1 / c_s (bushes, trapped air, oil compressibility) in series with the damper law
+F_b.  With x the measured stroke and x_d the damper's own stroke,
+
+    x - x_d = c_s F,        F = F_b(x_d, xdot_d)                                   (1)
+
+i.e. ``xdot_d = xdot - c_s Fdot``: an ODE in x_d, stiff where the law is steep (time constant
+c_s dF_b/dxdot_d, a few ms) and *set-valued* where the law has a force step at zero rate (the
+printed Eq. 41's constant relief law: F_b(0) is any value in [-F_const, 0]).  The
+equation-error predictor of :mod:`.candidates` evaluates F_b at ``x - c_s F_s``,
+``xdot - c_s Fdot_s`` with the *measured* smoothed force; on a step law its damper rate is
+rate noise around zero while the damper stalls and the spring unloads, and the law then jumps
+between 0 and -F_const.  Here the force is *simulated* instead (output error): (1) integrated
+by BDF2 (second order and L-stable, so a saturated or stalled valve cannot make it ring;
+backward Euler on the first step), the position dependence of the law (rod-orifice covering,
+gas spring) taken at the step's start.  Per step of length h the damper rate u at the step's
+end solves, with x_d(n+1) = (4 x_d(n) - x_d(n-1)) / 3 + (2 h / 3) u = b + h' u,
+
+    g(u) = F_b(x_d(n), u) - (x_{n+1} - b - h' u) / c_s = 0,
+
+strictly increasing in u (slope >= h' / c_s) for every monotone law.  The law's force step at
+u = 0 is treated as the *maximal monotone graph* of the relief valve (no regularisation): if
+the spring force at u = 0 lies in [F_b(0-), F_b(0+)] the damper stalls (u = 0, F the spring
+force, the valve closed below its cracking force); otherwise the root lies on one side, where
+the law is continuous, and is found by safeguarded Newton inside a bracket (a Newton step
+that leaves the bracket, or does not halve |g|, is replaced by the Illinois regula falsi
+step).  The simulated force is the predictor: it is what a spring-damper chain driven by the
+measured stroke transmits.
+
+The input is the Savitzky-Golay-smoothed stroke (the same filter as the smoothed force of the
+equation-error predictor): white stroke noise would reach the simulated force through the
+spring as k_s dx (3 N at 3 um and 1 MN/m) although the real rod is smooth.
+
+Compiled with numba when it imports (``panto_ros[fast]``); a pure-Python loop otherwise (the
+same numbers, about 100x slower).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+try:  # pragma: no cover - exercised where numba is installed
+    import numba
+    _jit = numba.njit(cache=True, nogil=True)
+except ImportError:  # pragma: no cover
+    numba = None
+
+    def _jit(f):  # type: ignore[no-redef]
+        return f
+
+SUBSTEPS = 1
+"""BDF2 steps per sample.  The method's error on the spring's lag is of order (h / tau)^2 / 3
+with tau = c_s dF_b/dxdot (>= 5 ms for 2 MN/m behind Case 2's C0 of ~9.5 kN s/m): < 1.5 % at
+1 kHz with one step; measured on the Maxwell element (``test_diagnose_series``, k_s 0.5-2
+MN/m, 4 Hz): 0.02 % of the force amplitude with one step.  Each halving of h doubles the
+cost of a simulation, which the fits repeat a few hundred times."""
+GRID_STEP = 2.0e-5
+"""Spacing [m] of the tables of the law's position dependence (rod orifices of d1 = 0.45 mm:
+22 points over one orifice, linear interpolation)."""
+GRID_MARGIN = 0.04
+"""Margin [m] of those tables beyond the measured stroke range: the spring deflection
+c_s F is at most 2e-5 m/N x 2 kN."""
+
+COMP = {'constant': 0, 'tanh': 1, 'min': 2}
+MAX_EXPAND = 60
+"""Expansions (x4 from 0.1 mm/s) of the bracket of the damper rate before giving up: a
+monotone law brackets at a few m/s (< 10 expansions); only a non-monotone damper side (a
+trial c_v2 < 0 of the probe, -c_v2 u^2 outgrowing the spring's h' u / c_s) never does."""
+
+
+@_jit
+def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_eps, c2,
+         c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
+    """(F, dF/du) of the damper side at stroke xd and rate u; ``up`` > 0 takes the limit
+    u -> 0+ at u = 0, else u -> 0-."""
+    pos = u > 0.0 or (u == 0.0 and up > 0.0)
+    F = Fg0 + kg * xd
+    dF = 0.0
+    if pos:
+        s = (xd - g0) / dg
+        i = int(math.floor(s))
+        if i < 0:
+            i, w = 0, 0.0
+        elif i >= At.size - 1:
+            i, w = At.size - 2, 1.0
+        else:
+            w = s - i
+        A = At[i] * (1.0 - w) + At[i + 1] * w
+        B = (Bt[i] * (1.0 - w) + Bt[i + 1] * w) * bcd
+        if n_e == 1.0:
+            F += A * C * u
+            dF += A * C
+        elif u > 0.0:
+            q = (u / v_r) ** n_e
+            F += A * C * v_r * q
+            dF += A * C * n_e * q * v_r / u
+        else:
+            dF += A * C * 1e6      # infinite slope at 0 for n_e < 1: a large finite one
+        F += B * u * u
+        dF += 2.0 * B * u
+        F += c2e * u * u
+        dF += 2.0 * c2e * u
+    else:
+        a = -u
+        if kind == 0:
+            F -= F_c
+        elif kind == 1:
+            th = math.tanh(a / v_t)
+            F -= F_c * th
+            dF += F_c / v_t * (1.0 - th * th)
+        else:
+            if a < v_t:
+                F -= F_c * a / v_t
+                dF += F_c / v_t
+            else:
+                F -= F_c
+        F -= c2c * u * u
+        dF += 2.0 * c2c * a
+    if F_fr != 0.0:
+        th = math.tanh(u / v_eps)
+        F += F_fr * th
+        dF += F_fr / v_eps * (1.0 - th * th)
+    F += c2 * u * abs(u)
+    dF += 2.0 * c2 * abs(u)
+    return F, dF
+
+
+@_jit
+def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr,
+             v_eps, c2, c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
+    """Force [N] of the spring-damper chain (1) driven by the stroke ``xs`` [m] at the sample
+    interval ``dt`` [s], ``sub`` BDF2 steps per sample, from the damper stroke
+    ``xd0`` [m] (see the module docstring for the rest)."""
+    n = xs.size
+    out = np.empty(n)
+    xd = xd0
+    xq = xd0                                        # x_d one step back (BDF2)
+    u = 0.0
+    out[0] = (xs[0] - xd) / c_s
+    h = dt / sub
+    k = 1.0 / c_s
+    first = True
+    for i in range(1, n):
+        for s in range(sub):
+            w = (s + 1.0) / sub
+            xn = xs[i - 1] * (1.0 - w) + xs[i] * w
+            # x_d(n+1) = base + hb u: BDF2 (backward Euler on the first step)
+            if first:
+                base, hb = xd, h
+                first = False
+            else:
+                base, hb = (4.0 * xd - xq) / 3.0, 2.0 * h / 3.0
+            xq = xd
+            S0 = (xn - base) * k                    # spring force at u = 0
+            tol = 1e-11 * (abs(S0) + F_c + 1.0)
+            if u != 0.0:
+                # fast path: Newton from the last rate on its side of the step; left for the
+                # bracketed solve below if an iterate crosses zero or it does not converge
+                side = 1.0 if u > 0.0 else -1.0
+                uu = u
+                done = False
+                for _ in range(8):
+                    f1, d1 = _law(xd, uu, side, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
+                                  v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                    g = f1 - S0 + hb * uu * k
+                    if abs(g) <= tol:
+                        done = True
+                        break
+                    un = uu - g / (d1 + hb * k)
+                    if un * side <= 0.0:
+                        break
+                    uu = un
+                if done:
+                    u = uu
+                    xd = base + hb * u
+                    continue
+            fm, _ = _law(xd, 0.0, -1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
+                         F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+            fp, _ = _law(xd, 0.0, 1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
+                         F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+            if fm - S0 <= 0.0 <= fp - S0:
+                u = 0.0                             # stalled on the law's step
+            else:
+                side = 1.0 if fp - S0 < 0.0 else -1.0
+                # bracket [lo, hi] with g(lo) < 0 < g(hi), on the side of the root
+                if side > 0.0:
+                    lo, glo = 0.0, fp - S0
+                    hi = max(abs(u), 1e-4)
+                    for _ in range(MAX_EXPAND):
+                        f1, _ = _law(xd, hi, 1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
+                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                        ghi = f1 - S0 + hb * hi * k
+                        if ghi > 0.0:
+                            break
+                        lo, glo = hi, ghi
+                        hi *= 4.0
+                else:
+                    hi, ghi = 0.0, fm - S0
+                    lo = -max(abs(u), 1e-4)
+                    for _ in range(MAX_EXPAND):
+                        f1, _ = _law(xd, lo, -1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
+                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                        glo = f1 - S0 + hb * lo * k
+                        if glo < 0.0:
+                            break
+                        hi, ghi = lo, glo
+                        lo *= 4.0
+                if not (glo < 0.0 < ghi):
+                    # no bracket: the damper side is not monotone (a probe c_v2 < 0 outgrows
+                    # the spring term); the fit's trial point gets a stalled step, a finite
+                    # force the least squares move away from
+                    u = 0.0
+                    xd = base + hb * u
+                    continue
+                uu = u if lo < u < hi else 0.5 * (lo + hi)
+                gprev = math.inf
+                ill = 0
+                for _ in range(60):
+                    f1, d1 = _law(xd, uu, side, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
+                                  v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                    g = f1 - S0 + hb * uu * k
+                    if abs(g) <= tol or hi - lo <= 1e-15:
+                        break
+                    if g > 0.0:
+                        hi, ghi = uu, g
+                        if ill == 1:
+                            glo *= 0.5
+                        ill = 1
+                    else:
+                        lo, glo = uu, g
+                        if ill == -1:
+                            ghi *= 0.5
+                        ill = -1
+                    un = uu - g / (d1 + hb * k)
+                    if not (lo < un < hi) or abs(g) > 0.5 * gprev:
+                        un = (lo * ghi - hi * glo) / (ghi - glo)
+                        if not (lo < un < hi):
+                            un = 0.5 * (lo + hi)
+                    gprev = abs(g)
+                    uu = un
+                u = uu
+            xd = base + hb * u
+        out[i] = (xs[i] - xd) * k
+    return out
+
+
+class Tables:
+    """The law's position dependence as tables over the stroke: extension force
+    ``A(x) C v_r (v / v_r)^n_e + bcd_level B(x) v^2`` (``A = 1 - w``, ``B = w k11 (1 + A_f^2 /
+    A(x)^2)`` of the project's law, Eq. 42 with its covering; or the ``covering`` / ``exponent``
+    forms' hand-over at z0, :meth:`panto_ros.diagnosis.forms.Law.force`)."""
+
+    def __init__(self, law: Any, x: np.ndarray) -> None:
+        self.law = law
+        lo = float(np.min(x)) - GRID_MARGIN
+        hi = float(np.max(x)) + GRID_MARGIN
+        self.g0 = lo
+        self.grid = lo + GRID_STEP * np.arange(int(math.ceil((hi - lo) / GRID_STEP)) + 2)
+        self._cache: dict[tuple[bool, float], tuple[np.ndarray, np.ndarray]] = {}
+
+    def get(self, project: bool, w_cov: float) -> tuple[np.ndarray, np.ndarray]:
+        key = (project, 0.0 if project else float(w_cov))
+        if key not in self._cache:
+            from panto_ros.model.damper import _zone
+            law, g = self.law, self.grid
+            if project:
+                w, Ku = _zone(g, law.bl.table)
+                A, B = 1.0 - w, w * Ku
+            else:
+                ab = g < law.z0
+                A = ab.astype(float)
+                B = np.where(ab, 0.0, law.K_bcd(g, w_cov))
+            self._cache[key] = (np.ascontiguousarray(A, dtype=float),
+                                np.ascontiguousarray(B, dtype=float))
+        return self._cache[key]
+
+
+def compression_of(law: Any, family: str, vals: dict[str, float]) -> tuple[int, float]:
+    """(kind code, v_t [m/s]) of the compression law of ``family`` (the nominal one: the
+    parameter file's ``damper.compression_law``)."""
+    if family == 'nominal':
+        fam = law.nominal_family
+        if fam == 'constant':
+            return COMP['constant'], 1.0
+        v_t = law.nominal_v_t(vals)
+        return COMP['min' if fam == 'min' else 'tanh'], float(v_t)
+    if family == 'constant':
+        return COMP['constant'], 1.0
+    return COMP[family], float(vals['v_t'])
+
+
+def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free: bool,
+          cover: bool, effects: tuple[str, ...], xs: np.ndarray, dt: float,
+          F0: float, sub: int = SUBSTEPS) -> np.ndarray:
+    """Simulated force [N] at every sample of the smoothed stroke ``xs`` (full record), for the
+    baseline form and the damper-side effects (friction, gas spring, the probes) of a model
+    with ``series_compliance``; ``F0`` [N] the measured force at the start (initial spring
+    deflection c_s F0)."""
+    p = vals
+    c_s = max(float(p['c_s']), 1e-12)
+    n_e = float(p.get('n_e', 1.0)) if n_free else 1.0
+    w_cov = float(p.get('w_cov', 0.0)) if cover else 0.0
+    project = n_e == 1.0 and w_cov <= 0.0
+    At, Bt = tables.get(project, w_cov)
+    kind, v_t = compression_of(law, family, p)
+    F_fr = float(p['F_fric']) if 'coulomb_friction' in effects else 0.0
+    v_eps = float(p.get('v_eps', 1e-3))
+    c2 = float(p['c_v2']) if 'velocity_squared_probe' in effects else 0.0
+    sp = 'velocity_squared_split_probe' in effects
+    c2e = float(p['c_v2e']) if sp else 0.0
+    c2c = float(p['c_v2c']) if sp else 0.0
+    gas = 'gas_spring' in effects
+    Fg0 = float(p['F_gas0']) if gas else 0.0
+    kg = float(p['k_gas']) if gas else 0.0
+    return simulate(np.ascontiguousarray(xs, dtype=float), float(dt), int(sub), c_s,
+                    float(xs[0]) - c_s * float(F0), float(p['C0']), n_e, law.v_r, tables.g0,
+                    GRID_STEP, At, Bt, float(p['bcd_level']), kind, float(p['F_const']),
+                    max(v_t, 1e-9), F_fr, max(v_eps, 1e-9), c2, c2e, c2c, Fg0, kg)

@@ -1,0 +1,131 @@
+"""The output-error series spring (panto_ros.diagnosis.series) against the physics.
+
+A linear damper C behind a spring k_s is a Maxwell element, F + (C / k_s) Fdot = C xdot, whose
+steady sine response is known in closed form; on a constant relief law the damper stalls at a
+reversal and the force follows the spring, dF/dx = k_s, until it reaches the relief level.
+The diagnosis test uses the independent generator (test/_indep_damper.py).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from panto_ros.diagnosis import candidates as C
+from panto_ros.diagnosis import forms, series
+from panto_ros.model.params import load_params
+
+
+@pytest.fixture(scope='module')
+def law():
+    return forms.Law('simplified', load_params(), 2)
+
+
+@pytest.fixture
+def output_error(monkeypatch):
+    """The output-error spring is opt-in (candidates.SERIES_OUTPUT_ERROR, README "Fourth
+    round"); these tests switch it on."""
+    monkeypatch.setattr(C, 'SERIES_OUTPUT_ERROR', True)
+
+
+def _sim(law, family, vals, x, dt, sub=series.SUBSTEPS, F0=0.0):
+    tabs = series.Tables(law, x)
+    return series.force(law, tabs, family, vals, False, False, ('series_compliance',), x, dt,
+                        F0, sub=sub)
+
+
+def test_linear_damper_behind_a_spring_is_the_maxwell_response(law):
+    # compression 'min' with F_c / v_t = C0 and |xdot| < v_t: the law is C0 xdot both ways
+    C0, k_s, f, X = 9500.0, 1.0e6, 4.0, 0.5e-3          # tau = C0 / k_s = 9.5 ms
+    vals = {'C0': C0, 'F_const': C0 * 0.05, 'bcd_level': 1.0, 'v_t': 0.05, 'c_s': 1.0 / k_s}
+    dt = 1e-3
+    t = np.arange(0.0, 3.0, dt)
+    w = 2 * math.pi * f
+    x = X * np.sin(w * t)                             # a-b only (z0 = 24 mm), |xdot| 12.6 mm/s
+    F = _sim(law, 'min', vals, x, dt)
+    H = C0 * 1j * w / (1.0 + 1j * w * C0 / k_s)       # F / x of the Maxwell element
+    exact = X * (H * np.exp(1j * w * t)).imag
+    ss = t > 1.0                                      # after the start transient (tau ~ 10 ms)
+    err = np.sqrt(np.mean((F[ss] - exact[ss]) ** 2)) / np.sqrt(np.mean(exact[ss] ** 2))
+    assert err < 0.03, err
+    # without the spring the same motion gives C0 xdot: the lag is the spring's, not zero
+    no_spring = X * C0 * w * np.cos(w * t)
+    assert np.sqrt(np.mean((F[ss] - no_spring[ss]) ** 2)) > 10 * err * np.sqrt(np.mean(exact[ss] ** 2))
+
+
+def test_constant_relief_law_stalls_and_the_spring_carries_the_force_step(law):
+    C0, F_c, k_s = 9500.0, 480.0, 1.0e6
+    vals = {'C0': C0, 'F_const': F_c, 'bcd_level': 1.0, 'c_s': 1.0 / k_s}
+    dt = 1e-3
+    t = np.arange(0.0, 2.0, dt)
+    x = 2e-3 * np.sin(2 * math.pi * 1.0 * t)          # 12.6 mm/s peak, a-b only
+    F = _sim(law, 'constant', vals, x, dt)
+    assert F.min() >= -F_c - 1e-6                     # the relief valve caps the compression force
+    comp = (np.gradient(x, dt) < 0.0) & (F > -F_c + 5.0) & (F < -5.0)   # on the step, in compression
+    assert comp.sum() > 20
+    slope = np.polyfit(x[comp], F[comp], 1)[0]        # the stalled damper: F follows the spring
+    assert slope == pytest.approx(k_s, rel=0.03)
+    # once the spring has loaded to the relief level the valve flows at -F_const until the
+    # stroke reverses (no ringing, no return onto the step)
+    v = np.gradient(x, dt)
+    on = np.isclose(F, -F_c, atol=1e-3)
+    after = np.zeros_like(on)
+    for i in range(1, t.size):
+        after[i] = v[i] < 0.0 and (on[i] or after[i - 1])
+    assert after.sum() > 0.5 * np.sum(v < 0.0)
+    assert np.all(np.abs(F[after] + F_c) < 1e-3)
+
+
+def test_output_error_predictor_reproduces_a_generated_series_spring_on_a_constant_law(
+        law, output_error):
+    import _indep_damper as gen
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis.signals import prepare_signals
+    r = gen.generate({'series_compliance': 1.0e6}, seed=11, duration=6.0, family='constant',
+                     noise=0.01, with_xdot=True)
+    sig, _ = prepare_signals(damper_recording(r.t, r.x, r.force, r.xdot))
+    D = C.Data(sig, law)
+    tr = r.truth
+    m = C.Model('constant', False, ('series_compliance',),
+                {'C0': tr['C0'], 'F_const': tr['F_const'], 'bcd_level': tr['bcd'], 'c_s': 1e-6})
+    rms = lambda e: float(np.sqrt(np.mean(e ** 2)))  # noqa: E731
+    oe = rms(C.predict(m, D) - r.force)
+    C.SERIES_OUTPUT_ERROR = False      # restored by the fixture
+    ee = rms(C.predict(m, D) - r.force)
+    assert oe < 0.05 * float(np.std(r.force)), (oe, ee)
+    assert oe < 0.2 * ee, (oe, ee)       # the equation-error predictor cannot represent the stall
+
+
+@pytest.mark.parametrize('k_s, seed, excitation, with_xdot', [
+    (8.0e5, 571, 'multisine', True),
+    (1.5e6, 572, 'random', False),
+])
+def test_series_spring_on_a_constant_relief_law_is_named_and_sized(k_s, seed, excitation,
+                                                                    with_xdot, output_error):
+    """The damper stalls on the relief law's force step at each reversal while the spring
+    unloads; the equation-error predictor could not represent that (reported `unexplained`
+    only).  The output-error spring, fitted with the compression family free, names it, sizes
+    it within 25 % and finds the constant law."""
+    import _indep_damper as gen
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis.damper import diagnose_damper
+    r = gen.generate({'series_compliance': k_s}, seed=seed, duration=12.0, family='constant',
+                     excitation=excitation, with_xdot=with_xdot, noise=1.5)
+    d = diagnose_damper(damper_recording(r.t, r.x, r.force, r.xdot), None, figures=False)
+    assert d['cause'] == 'series_compliance', (d['causes'], d['unexplained'])
+    assert d['sizes']['series_compliance']['value'] == pytest.approx(k_s, rel=0.25)
+    assert d['baseline_refit']['law_differs']
+    assert d['baseline_refit']['form']['compression_family'] == 'constant'
+
+
+def test_a_non_monotone_trial_law_gives_a_finite_force_and_returns(law):
+    # a probe c_v2 < 0 (a fit's trial point) outgrows the spring term: no bracket of the
+    # damper rate exists; the simulation must still return finite forces (it once looped)
+    t = np.arange(0.0, 2.0, 1e-3)
+    x = 2e-3 * np.sin(2 * math.pi * 3.0 * t)
+    vals = {'C0': 9500.0, 'F_const': 480.0, 'bcd_level': 1.0, 'c_s': 1e-6, 'c_v2': -1e6,
+            'v_t': 0.01}
+    F = series.force(law, series.Tables(law, x), 'tanh', vals, False, False,
+                     ('velocity_squared_probe', 'series_compliance'), x, 1e-3, 0.0)
+    assert np.all(np.isfinite(F))
