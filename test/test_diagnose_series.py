@@ -129,3 +129,22 @@ def test_a_non_monotone_trial_law_gives_a_finite_force_and_returns(law):
     F = series.force(law, series.Tables(law, x), 'tanh', vals, False, False,
                      ('velocity_squared_probe', 'series_compliance'), x, 1e-3, 0.0)
     assert np.all(np.isfinite(F))
+
+
+def test_the_command_line_switch_turns_the_output_error_spring_on(tmp_path, monkeypatch) -> None:
+    """``panto diagnose --series-output-error`` sets the switch before the diagnosis runs (and
+    only then): a record with no data row stops the run after the switch, before any fit."""
+    import argparse
+
+    from panto_ros.diagnosis import cli
+    from panto_ros.errors import DataError
+    monkeypatch.setattr(C, 'SERIES_OUTPUT_ERROR', False)
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    bad = tmp_path / 'empty.csv'
+    bad.write_text('t,x,force\n')
+    for argv, expected in (([], False), (['--series-output-error'], True)):
+        args = p.parse_args([str(bad), '--out', str(tmp_path / f'out{len(argv)}')] + argv)
+        with pytest.raises(DataError, match='no data rows'):
+            cli.main(args)
+        assert C.SERIES_OUTPUT_ERROR is expected
