@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Callable
 
 import pytest
 
@@ -191,16 +192,22 @@ def test_rogue_kinematics_writer_is_dropped_counted_and_latched(tmp_path) -> Non
     assert fatal and 'rogue_kinematics_writer' in fatal[-1] and 'exiting' in fatal[-1], log
 
 
+def sim_status_of(pub: Publisher) -> Callable[[str], None]:
+    """``say(state)``: publish sim_node's status with that ``state`` from ``pub``'s participant."""
+    sim_status = pub.node.create_publisher(topics.SIM_STATUS.type, topics.SIM_STATUS.name,
+                                           qos=topics.SIM_STATUS.qos)
+
+    def say(state: str) -> None:
+        sim_status.publish(diagnostic(pub.node, time.time_ns(), 'panto/sim', 0, state,
+                                      {'state': state}))
+    return say
+
+
 def test_end_of_run_is_info_and_a_loss_mid_run_is_an_error(tmp_path) -> None:
     bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=-1.0')
     legit = Publisher('sim_node', 0.0)
     mon = Monitor()
-    sim_status = legit.node.create_publisher(topics.SIM_STATUS.type, topics.SIM_STATUS.name,
-                                             qos=topics.SIM_STATUS.qos)
-
-    def say(state: str) -> None:
-        sim_status.publish(diagnostic(legit.node, time.time_ns(), 'panto/sim', 0, state,
-                                      {'state': state}))
+    say = sim_status_of(legit)
     try:
         say('RUNNING')
         legit.start()
@@ -233,15 +240,12 @@ def test_end_of_run_is_info_when_the_writer_leaves_inside_a_long_target_timeout(
     bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=-1.0', 'target_timeout_s:=1.0')
     legit = Publisher('sim_node', 0.0)
     mon = Monitor()
-    sim_status = legit.node.create_publisher(topics.SIM_STATUS.type, topics.SIM_STATUS.name,
-                                             qos=topics.SIM_STATUS.qos)
+    say = sim_status_of(legit)
     try:
-        sim_status.publish(diagnostic(legit.node, time.time_ns(), 'panto/sim', 0, 'RUNNING',
-                                      {'state': 'RUNNING'}))
+        say('RUNNING')
         legit.start()
         assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
-        sim_status.publish(diagnostic(legit.node, time.time_ns(), 'panto/sim', 0, 'DONE',
-                                      {'state': 'DONE'}))
+        say('DONE')
         time.sleep(0.2)
         legit.close()                             # sim_node exits: its writers leave
         assert mon.wait(lambda: mon.last('state') == 'inactive', 10.0), mon.status[-3:]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Sequence
 
 import numpy as np
@@ -107,8 +108,9 @@ class Data:
         self._tables: Any = None
         self._noise_xs: tuple[int, np.ndarray] | None = None
 
-    @property
+    @cached_property
     def dt(self) -> float:
+        """Sample interval [s] (the median step of t)."""
         return float(np.median(np.diff(self.t)))
 
     def smooth(self, y: np.ndarray) -> np.ndarray:

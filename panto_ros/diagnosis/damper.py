@@ -233,7 +233,6 @@ def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
                                  'is significant (BIC, size, held-out drop) with one dissipative '
                                  'coefficient in both directions')
     if ok and not ver['unexplained']:
-        ver = dict(ver)
         ver['unexplained'] = True
         ver['by_probe'] = True
     if ok:
@@ -563,21 +562,27 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 fam_rows[0]['name'] = other
                 fin = sw
         sel['final'] = fin
-    m_fin = fin.model
-    F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
-
     # -- residual verdict ------------------------------------------------------------------------
     tick('verdict')
-    floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
-    floor_fin_ms = float(np.mean(floor_fin[held_j]))
     v_low = v_band
-    if m_fin.family in ('tanh', 'min') and m_fin.values['v_t'] < 0.003:
-        v_low = max(v_low, 3.0 * m_fin.values['v_t'])
-    floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
-                    + C.predict(m_fin, D, None, nzs) - F_fin)
-    ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
-    ver = probe_verdict(ver, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
-                        law.nominal_family)
+    if fin.model.family in ('tanh', 'min') and fin.model.values['v_t'] < 0.003:
+        v_low = max(v_low, 3.0 * fin.model.values['v_t'])
+
+    def judge_final(fin: selection.Score) -> tuple[C.Model, np.ndarray, np.ndarray, float,
+                                                    dict[str, Any]]:
+        """(model, prediction, noise floor, its held-out mean, verdict with the probe
+        verdict) of the final fit ``fin``."""
+        m = fin.model
+        F_m = C.predict(m, D) if sel['chosen'] else F_ref
+        floor = floor_of(m, F_m) if sel['chosen'] else floor_local
+        floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
+                        + C.predict(m, D, None, nzs) - F_m)
+        v = verdict.judge(sig, law.z0, held, F - F_m, floor, v_low, floor_series)
+        v = probe_verdict(v, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
+                          law.nominal_family)
+        return m, F_m, floor, float(np.mean(floor[held_j])), v
+
+    m_fin, F_fin, floor_fin, floor_fin_ms, ver = judge_final(fin)
 
     # -- robustness of the named effects to structure outside the candidate list -------------
     if ver['unexplained'] and m_fin.effects:
@@ -591,15 +596,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             for g in gone:
                 red = fit_without(red, g['name'])
             fin = sel['final'] = red
-            m_fin = fin.model
-            F_fin = C.predict(m_fin, D) if sel['chosen'] else F_ref
-            floor_fin = floor_of(m_fin, F_fin) if sel['chosen'] else floor_local
-            floor_fin_ms = float(np.mean(floor_fin[held_j]))
-            floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
-                            + C.predict(m_fin, D, None, nzs) - F_fin)
-            ver = verdict.judge(sig, law.z0, held, F - F_fin, floor_fin, v_low, floor_series)
-            ver = probe_verdict(ver, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
-                        law.nominal_family)
+            m_fin, F_fin, floor_fin, floor_fin_ms, ver = judge_final(fin)
 
     # -- causes ----------------------------------------------------------------------------------
     chosen = sel['chosen']
