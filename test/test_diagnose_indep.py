@@ -209,6 +209,31 @@ def test_extension_exponent_alone_is_a_law_difference_not_velocity_squared(famil
     assert b['form']['extension_exponent'] == pytest.approx(n_e, abs=0.03)
 
 
+def test_extension_exponent_into_b_c_d_is_found_not_a_gas_spring():
+    """An effect-free record of the velocity-squared setting with an extension exponent of
+    1.12 and strokes into b-c-d (seed 603).  At exactly n_e = 1 the exponent form is the
+    project's law (a blend into b-c-d over d1), elsewhere it hands over at z0: a fit started at
+    1 saw that jump, stayed at its start, and a gas spring took the misfit.  Started from a
+    grid away from 1 (candidates.N_E_GRID) the exponent is found."""
+    r = gen.generate({}, seed=603, duration=DURATION, **{**V2_LAW, 'n_e': 1.12})
+    d = _diagnose(r)
+    assert d['causes'] == [], (d['causes'], d['baseline_refit']['form'])
+    assert d['baseline_refit']['form']['extension_exponent'] == pytest.approx(1.12, abs=0.03)
+
+
+def test_a_friction_standing_in_for_velocity_squared_is_dropped_on_the_re_test():
+    """A velocity-squared term (out of the list) at 0.75x typical on the tanh / n_e 0.95
+    setting (seed 605): a 7.8 N Coulomb friction took its mean in both directions and was
+    named first.  The probe re-test now uses the verdict's reference (exponent free): with the
+    probe in the model the friction fails and is dropped; only `unexplained` is left."""
+    c2 = 0.75 * gen.TYPICAL['velocity_squared']
+    r = gen.generate({'velocity_squared': c2}, seed=605, duration=DURATION, **V2_LAW)
+    d = _diagnose(r)
+    assert d['causes'] == ['unexplained'], (d['causes'], d['sizes'])
+    assert 'coulomb_friction' in [g['name'] for g in d['dropped_on_retest']]
+    assert d['verdict']['probe']['accepted']
+
+
 def test_velocity_squared_in_one_direction_only_is_no_velocity_squared_probe():
     """A quadratic rise in compression only (a relief law that keeps rising past its knee) is a
     one-directional law-form misfit: fitted with one coefficient per direction it is far from

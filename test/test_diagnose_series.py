@@ -119,6 +119,52 @@ def test_series_spring_on_a_constant_relief_law_is_named_and_sized(k_s, seed, ex
     assert d['baseline_refit']['form']['compression_family'] == 'constant'
 
 
+def test_play_operator_holds_the_rod_for_the_gap_at_each_reversal():
+    """A triangle stroke of speed c through a dead band of total width g: after the first
+    reversal the rod stands for g / c at each turn, then follows at x -+ g / 2 (written by hand
+    from the geometry, not from the operator)."""
+    dt, c, A, g = 1e-4, 0.02, 2e-3, 4e-4          # s, m/s, m, m
+    t = np.arange(0.0, 1.0, dt)
+    period = 4 * A / c
+    ph = (t / period) % 1.0
+    x = A * np.where(ph < 0.25, 4 * ph, np.where(ph < 0.75, 2 - 4 * ph, 4 * ph - 4))
+    y, eng = series.play(x, g)
+    # the rod is never more than g / 2 from the joint and moves only where engaged
+    assert np.max(np.abs(x - y)) <= g / 2 + 1e-15
+    assert np.all(np.diff(y)[~eng[1:]] == 0.0)
+    # the first top reversal (t = period / 4): the rod tops out at A - g / 2 and stands still
+    # for g / c until the joint has come back across the gap
+    top = t >= period / 4
+    stand = top & (t < period / 4 + g / c - 2 * dt)
+    assert np.allclose(y[stand], A - g / 2, atol=1e-12)
+    after = top & (t > period / 4 + g / c + 2 * dt) & (t < 3 * period / 4 - 2 * dt)
+    assert np.allclose(y[after], x[after] + g / 2, atol=1e-12)
+    lost = np.sum(~eng[(t >= period / 4) & (t < 3 * period / 4)]) * dt
+    assert lost == pytest.approx(g / c, abs=3 * dt)
+    y0, e0 = series.play(x, 0.0)
+    assert np.array_equal(y0, x) and e0.all()
+
+
+def test_dead_band_behind_a_constant_relief_law_is_unexplained_not_a_series_spring(
+        output_error):
+    """Backlash (out of the candidate list) is lost motion at each reversal, which the output-
+    error spring's stall imitates in part: on this record (a dead band of 0.28 mm behind a
+    constant relief law, random motion, xdot measured; seed 2027 #75 of the benchmark) a
+    spring of 2 MN/m was named first.  With the dead-band probe in the re-test (fitted *in
+    place of* the spring, where it is identifiable) the spring shrinks to 244 MN/m, a
+    deflection below the stroke noise that no longer counts as a size, and is dropped."""
+    import _indep_damper as gen
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis.damper import diagnose_damper
+    r = gen.generate({'dead_band': 2.78e-4}, seed=315731109, duration=12.0, family='constant',
+                     excitation='random', with_xdot=True, noise=1.92, C_scale=1.011,
+                     F_scale=1.091)
+    d = diagnose_damper(damper_recording(r.t, r.x, r.force, r.xdot), None, figures=False)
+    assert d['causes'] == ['unexplained'], (d['causes'], d['sizes'])
+    assert [g['name'] for g in d['dropped_on_retest']] == ['series_compliance']
+    assert 'dead_band_probe' in d['dropped_on_retest'][0]['reason']
+
+
 def test_a_non_monotone_trial_law_gives_a_finite_force_and_returns(law):
     # a probe c_v2 < 0 (a fit's trial point) outgrows the spring term: no bracket of the
     # damper rate exists; the simulation must still return finite forces (it once looped)

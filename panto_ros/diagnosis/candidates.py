@@ -33,17 +33,21 @@ from panto_ros.diagnosis import forms
 
 ORDER = ('temperature_viscosity', 'coulomb_friction', 'velocity_squared_probe',
          'velocity_squared_split_probe', 'gas_spring',
-         'series_compliance', 'fluid_inertia', 'sensor_delay')
-"""Effects in model-file order (inner first); ``velocity_squared_probe`` is no effect of the
-model file but a *probe* (:data:`PROBES`), and ``velocity_squared_split_probe`` (one coefficient
-per direction, ``c_v2e`` for xdot >= 0, ``c_v2c`` below) only checks that a probe is one force in
-both directions (:func:`panto_ros.diagnosis.damper.probe_verdict`)."""
+         'series_compliance', 'fluid_inertia', 'dead_band_probe', 'sensor_delay')
+"""Effects in model-file order (inner first); ``velocity_squared_probe`` and
+``dead_band_probe`` are no effects of the model file but *probes* (:data:`PROBES`), and
+``velocity_squared_split_probe`` (one coefficient per direction, ``c_v2e`` for xdot >= 0,
+``c_v2c`` below) only checks that a probe is one force in both directions
+(:func:`panto_ros.diagnosis.damper.probe_verdict`)."""
 
-PROBES = ('velocity_squared_probe',)
-"""Terms that are never a cause: a generic ``c_v2 xdot |xdot|`` force (turbulent flow through a
-leak or orifice outside the valve laws) with which the verdict re-tests the named effects when
-structure remains (a friction standing in for a velocity-squared term); see
-:mod:`panto_ros.diagnosis.damper`."""
+PROBES = ('velocity_squared_probe', 'dead_band_probe')
+"""Terms that are never a cause, with which the verdict re-tests the named effects when
+structure remains (:func:`panto_ros.diagnosis.damper.probe_retest`): a generic
+``c_v2 xdot |xdot|`` force (turbulent flow through a leak or orifice outside the valve laws; a
+friction can stand in for its mean), and a dead band ``gap`` [m] in the rod joint (backlash:
+the play operator :func:`panto_ros.diagnosis.series.play` in front of the whole chain; lost
+motion at every reversal, which a series spring's stall, a sensor delay or a friction imitate
+in part)."""
 
 EFFECT_PARAMS = {
     'coulomb_friction': ('F_fric', 'v_eps'),
@@ -54,6 +58,7 @@ EFFECT_PARAMS = {
     'temperature_viscosity': ('b',),
     'velocity_squared_probe': ('c_v2',),
     'velocity_squared_split_probe': ('c_v2e', 'c_v2c'),
+    'dead_band_probe': ('gap',),
 }
 SIZE_PARAM = {'coulomb_friction': 'F_fric', 'gas_spring': 'F_gas0', 'fluid_inertia': 'm_f',
               'sensor_delay': 'tau_s', 'series_compliance': 'c_s', 'temperature_viscosity': 'b'}
@@ -63,6 +68,16 @@ TAU_GRID = tuple(i * 1e-3 for i in range(0, 21))
 """Global starts of the sensor delay [s]: 0-20 ms in 1 ms steps."""
 C_S_GRID = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5)
 """Global starts of the series compliance [m/N] (k_s from 100 MN/m down to 100 kN/m)."""
+N_E_GRID = (0.85, 0.93, 1.07, 1.15)
+"""Global starts of the extension exponent, none at 1: at exactly n_e = 1 the form *is* the
+project's law (:meth:`panto_ros.diagnosis.forms.Law.force`), which blends from a-b into b-c-d
+over the first orifice's d1, at any other n_e it hands over at z0 at once; a fit started at 1
+sees that jump in its finite-difference step, not the exponent, and stays at its start
+(measured on an effect-free record with n_e 1.12 and strokes into b-c-d, seed 603 of the
+velocity-squared test's setting: held-out drop exactly 0, then a gas spring took the misfit)."""
+GAP_GRID = (0.0, 5e-5, 1e-4, 2e-4, 4e-4, 8e-4, 1.6e-3)
+"""Global starts of the dead band probe's total gap [m] (0.05-1.6 mm: the play of a worn
+rod-eye bush is tenths of a millimetre)."""
 
 
 @dataclass
@@ -107,6 +122,7 @@ class Data:
         self._xs: np.ndarray | None = None
         self._tables: Any = None
         self._noise_xs: tuple[int, np.ndarray] | None = None
+        self._played: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     @cached_property
     def dt(self) -> float:
@@ -133,6 +149,20 @@ class Data:
             self._noise_xs = (id(nx), self.smooth(nx))
         return self._noise_xs[1]
 
+    def played(self, gap: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rod stroke [m], engaged) behind a dead band ``gap`` [m] of the smoothed stroke
+        (:func:`panto_ros.diagnosis.series.play`; the last few gaps cached).  The smoothed
+        stroke, not the measured one: stroke noise at the gap's edges would flip the
+        engagement sample by sample."""
+        from panto_ros.diagnosis import series
+        key = float(gap)
+        out = self._played.get(key)
+        if out is None:
+            if len(self._played) >= 8:
+                self._played.clear()
+            out = self._played[key] = series.play(self.xs, key)
+        return out
+
     @property
     def tables(self) -> Any:
         if self._tables is None:
@@ -140,18 +170,26 @@ class Data:
             self._tables = series.Tables(self.law, self.sig.x)
         return self._tables
 
-    def inputs(self, idx: np.ndarray | None, tau: float) -> tuple[np.ndarray, ...]:
+    def inputs(self, idx: np.ndarray | None, tau: float,
+               gap: float = 0.0) -> tuple[np.ndarray, ...]:
+        """(x, xdot, xddot, smoothed F, Fdot, T) at the samples ``idx`` for a chain evaluated
+        at ``t - tau`` [s], behind a dead band ``gap`` [m] (the rod stroke of :meth:`played`,
+        its rate and acceleration the measured ones where engaged, 0 in the gap)."""
         s = self.sig
         if idx is None:
             idx = slice(None)
+        X, V, A = s.x, s.v, s.a
+        if gap > 0.0:
+            X, eng = self.played(gap)
+            V, A = np.where(eng, V, 0.0), np.where(eng, A, 0.0)
         if tau > 0.0:
             tt = s.t[idx] - tau
-            x = np.interp(tt, s.t, s.x, left=s.x[0])
-            v = np.interp(tt, s.t, s.v, left=s.v[0])
-            a = np.interp(tt, s.t, s.a, left=s.a[0])
+            x = np.interp(tt, s.t, X, left=X[0])
+            v = np.interp(tt, s.t, V, left=V[0])
+            a = np.interp(tt, s.t, A, left=A[0])
             T = None if s.T is None else np.interp(tt, s.t, s.T, left=s.T[0])
         else:
-            x, v, a = s.x[idx], s.v[idx], s.a[idx]
+            x, v, a = X[idx], V[idx], A[idx]
             T = None if s.T is None else s.T[idx]
         return x, v, a, s.F_s[idx], s.Fdot[idx], T
 
@@ -163,7 +201,8 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     p = m.values
     eff = m.effects
     tau = p['tau_s'] if 'sensor_delay' in eff else 0.0
-    x, v, a, Fs, Fd, T = D.inputs(idx, tau)
+    gap = p['gap'] if 'dead_band_probe' in eff else 0.0
+    x, v, a, Fs, Fd, T = D.inputs(idx, tau, gap)
     if noise is not None:
         sl = slice(None) if idx is None else idx
         x = x + noise['x'][sl]
@@ -227,6 +266,9 @@ def _predict_output_error(m: Model, D: Data, idx: np.ndarray | None,
     from panto_ros.diagnosis import series
     p = m.values
     xs = D.xs if noise is None else D.xs + D.noise_xs(noise['x'])
+    eng = None
+    if 'dead_band_probe' in m.effects and p['gap'] > 0.0:
+        xs, eng = D.played(p['gap']) if noise is None else series.play(xs, p['gap'])
     Fsim = series.force(D.law, D.tables, m.family, p, m.n_free, m.cover, m.effects, xs, D.dt,
                         float(D.sig.F_s[0]))
     t = D.t if idx is None else D.t[idx]
@@ -236,9 +278,10 @@ def _predict_output_error(m: Model, D: Data, idx: np.ndarray | None,
     else:
         F = Fsim if idx is None else Fsim[idx]
     if 'fluid_inertia' in m.effects:
-        a = D.sig.a if idx is None else D.sig.a[idx]
+        A = D.sig.a if eng is None else np.where(eng, D.sig.a, 0.0)
+        a = A if idx is None else A[idx]
         if tau > 0.0:
-            a = np.interp(t - tau, D.t, D.sig.a, left=D.sig.a[0])
+            a = np.interp(t - tau, D.t, A, left=A[0])
         F = F + p['m_f'] * a
     return F
 
@@ -262,6 +305,7 @@ def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
         'c_v2': (-1.0e6, 1.0e6, 1.0e4),     # probe [N s^2/m^2]: 1e4 is ~100 N at 0.1 m/s
         'c_v2e': (-1.0e6, 1.0e6, 1.0e4),    # split probe, extension / compression [N s^2/m^2]
         'c_v2c': (-1.0e6, 1.0e6, 1.0e4),
+        'gap': (0.0, 5.0e-3, 2.0e-4),       # dead band probe, total gap [m]
     }[name]
 
 
@@ -293,7 +337,8 @@ def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
         if 'v_t' not in p or new != m.family:
             p['v_t'] = min(forms.V_T_GRID, key=lambda vt: _rss(m.copy(v_t=vt), D, idx))
     elif new == 'exponent':
-        p.setdefault('n_e', 1.0)
+        if p.get('n_e', 1.0) == 1.0:
+            p['n_e'] = min(N_E_GRID, key=lambda n: _rss(m.copy(n_e=n), D, idx))
     elif new == 'covering':
         p['w_cov'] = min(forms.W_COV_GRID, key=lambda w: _rss(m.copy(w_cov=w), D, idx))
     elif new == 'sensor_delay':
@@ -301,6 +346,8 @@ def starts(m: Model, new: str, D: Data, idx: np.ndarray) -> Model:
     elif new == 'series_compliance':
         cands = [0.0] + list(C_S_GRID)
         p['c_s'] = min(cands, key=lambda c: _rss(m.copy(c_s=c), D, idx))
+    elif new == 'dead_band_probe':
+        p['gap'] = min(GAP_GRID, key=lambda g: _rss(m.copy(gap=g), D, idx))
     elif new in ('coulomb_friction', 'gas_spring', 'fluid_inertia', 'temperature_viscosity',
                  'velocity_squared_probe', 'velocity_squared_split_probe'):
         zero = {'F_fric': 0.0, 'F_gas0': 0.0, 'k_gas': 0.0, 'm_f': 0.0, 'b': 0.0, 'c_v2': 0.0,

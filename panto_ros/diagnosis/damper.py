@@ -22,6 +22,7 @@ Given a record of stroke x(t), force F(t) and optionally xdot(t) and oil tempera
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -67,39 +68,87 @@ without the spring must bend its knee to the stalls, the spring fitted over the 
 k_s 0.8 MN/m, multisine): every form and the spring alone improved the BIC by < 4 on the
 strongly correlated residual.  The test counts the family's extra parameter (v_t) like any
 other (:func:`selection.test`)."""
+SPRING_RESOLUTION = 3.0
+"""A series compliance is sized from ``c_s_min = SPRING_RESOLUTION x (stroke noise) / (force
+amplitude)`` instead of 0: a spring whose deflection over the record's force range is below
+three standard deviations of the stroke noise cannot be told from a rigid link by this stroke
+sensor.  Why: the output-error predictor (:mod:`.series`) runs on the smoothed stroke, the
+equation-error one on the measured rate; fitted with a stiff "spring" (measured: 244 MN/m,
+2 um at the relief force, seed 2027 #75, a dead band behind a constant relief law, xdot
+measured) the chain only low-passes a sharp relief knee's response to rate noise, and the
+size test passed at 2 000 standard errors from c_s = 0.  The benchmark's springs (0.5-2 MN/m)
+deflect 250 um and more; the stroke noise is 3-9 um."""
 C_S_START = 1e-6
 """c_s [m/N] (k_s 1 MN/m, the middle of :data:`candidates.C_S_GRID`) at which a knee's start is
 chosen for the family-free spring fit; c_s itself is then started from its own grid."""
 
 
 def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
-                 n_eff_of: Callable, floor_held: Callable) -> list[dict[str, Any]]:
+                 n_eff_of: Callable, floor_held: Callable,
+                 in_place: Callable | None = None,
+                 z_of: Callable | None = None,
+                 free: Callable | None = None) -> list[dict[str, Any]]:
     """Re-test the named effects of the final model with each probe of
     :data:`candidates.PROBES` in the model (a generic term outside the candidate list, never a
     cause), when the probe itself passes :func:`selection.test` over the final model: the
     model with probe and effect against the model with the probe alone, the same rule.  An
     effect that fails only stood in for structure that no candidate explains (a friction
-    fitted to the mean of a velocity-squared term).  As in the backward step
-    (:func:`selection.backward`) the weakest failing effect is dropped and the rest re-tested
-    (two effects that can stand in for each other, a delay and a series spring, would each
-    fail beside the other).  Returns the dropped effects (``name``, ``dropped``: the reason).
-    Called only when the verdict found structure left (:mod:`.verdict`)."""
+    fitted to the mean of a velocity-squared term, a series spring to a dead band's lost
+    motion).  As in the backward step (:func:`selection.backward`) the weakest failing effect
+    is dropped and the rest re-tested (two effects that can stand in for each other, a delay
+    and a series spring, would each fail beside the other).  Returns the dropped effects
+    (``name``, ``dropped``: the reason).  Called only when the verdict found structure left
+    (:mod:`.verdict`).
+
+    ``in_place(cur, e, probe)`` -> (probe fitted *in place of* e, from the probe's own global
+    start on the model without e; that fit with e added back).  Why: an effect that stands in
+    for the probe's structure makes the probe unidentifiable beside it -- measured on a
+    dead-band record (seed 2027 #75, gap 0.28 mm behind a constant relief law): with the
+    fitted series spring in the model the probe's grid start and fit stay at gap 0 (BIC -6),
+    fitted in the spring's place it finds 0.20 mm and halves the held-out error the spring
+    left.  The probe model is the better training fit of the two routes, each reduced model
+    the better of the two.  ``z_of(score, e)``: the size of e in the probe model in standard
+    errors (the test of removing e judges e's size, not the probe's).  ``free(score)``: the
+    velocity-squared probe's reference (:func:`shape_free`), the same as in its verdict: with
+    the exponent held at 1 a v^2 probe beside a friction failed (BIC +4.6) where the verdict,
+    exponent free, had accepted it (seed 605 of the velocity-squared test's setting)."""
     gone: list[dict[str, Any]] = []
+    cur = fin
     for probe in C.PROBES:
-        with_p = fit_one(fin, probe)
+        named = [e for e in cur.model.effects if e not in C.PROBES]
+        if not named:
+            break
+        if probe == PROBE_VERDICT and free is not None:
+            cur = free(cur)
+        with_p = fit_one(cur, probe)
+        alt: dict[str, selection.Score] = {}
+        if in_place is not None:
+            for e in named:
+                red, back = in_place(cur, e, probe)
+                if red is not None and not red.diverged:
+                    alt[e] = red
+                if back is not None and not back.diverged and (
+                        with_p is None or with_p.diverged or back.rss_train < with_p.rss_train):
+                    with_p = back
         if with_p is None or with_p.diverged:
             continue
         ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
-        if not selection.test(fin, with_p, ne, floor_held(fin))['accepted']:
+        if not selection.test(cur, with_p, ne, floor_held(cur))['accepted']:
             continue
+        n_gone = len(gone)
         while True:
             fails = []
             for e in with_p.model.effects:
                 if e in C.PROBES:
                     continue
                 red = fit_without(with_p, e)
+                a = alt.get(e)
+                if a is not None and (red.diverged or a.rss_train < red.rss_train):
+                    red = a
                 ne = with_p.fit.n_eff if with_p.fit is not None else n_eff_of(with_p)
-                t = selection.test(red, with_p, ne, floor_held(red))
+                wz = with_p if z_of is None or with_p.fit is None else \
+                    dataclasses.replace(with_p, z=z_of(with_p, e))
+                t = selection.test(red, wz, ne, floor_held(red))
                 if not t['accepted'] and not red.diverged:
                     fails.append((t['delta_bic_improvement'], e, t, red))
             if not fails:
@@ -109,6 +158,9 @@ def probe_retest(fin: selection.Score, fit_one: Callable, fit_without: Callable,
                          f"term in the model, {e} is no longer accepted ({t['reason']}); it "
                          'stood in for structure no candidate explains')})
             with_p = red
+            alt = {}       # fitted beside the dropped effect: no longer a reduction of with_p
+        if len(gone) > n_gone:     # the next probe re-tests what this one left, without it
+            cur = fit_without(with_p, probe)
     return gone
 
 
@@ -124,6 +176,23 @@ knee position; with either held, the probe must also fit a law the free shape wo
 a concave valve law plus a v^2 term is nearly linear, and the probe then loses in one
 direction what it gains in the other (measured: held-out drops 4-6 standard errors below
 zero on velocity-squared records)."""
+
+
+def shape_free(fin: selection.Score, fit_one: Callable, has_forms: bool,
+               nominal_family: str) -> selection.Score:
+    """The reference of the velocity-squared probe: the final model with the shape of both
+    laws at its best (:data:`PROBE_FREE_EXPONENT`: the extension exponent and, if the nominal
+    family was kept, its knee freed where that lowers the training error)."""
+    if not (PROBE_FREE_EXPONENT and has_forms):
+        return fin
+    frees = [] if fin.model.n_free else ['form:exponent']
+    if fin.model.family == 'nominal' and nominal_family in ('tanh', 'tanh_c0', 'min'):
+        frees.append('form:' + ('min' if nominal_family == 'min' else 'tanh'))
+    for name in frees:
+        ex = fit_one(fin, name)
+        if ex is not None and not ex.diverged and ex.rss_train <= fin.rss_train:
+            fin = ex
+    return fin
 
 
 def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
@@ -163,15 +232,7 @@ def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
     Then the verdict is ``unexplained`` with ``where['velocity_squared']`` (coefficient and
     speed range); the probe is never a cause.  ``ver['probe']`` carries the numbers."""
     pn = PROBE_VERDICT
-    if PROBE_FREE_EXPONENT and has_forms:
-        # the reference: the final model with the shape of both laws at its best
-        frees = [] if fin.model.n_free else ['form:exponent']
-        if fin.model.family == 'nominal' and nominal_family in ('tanh', 'tanh_c0', 'min'):
-            frees.append('form:' + ('min' if nominal_family == 'min' else 'tanh'))
-        for name in frees:
-            ex = fit_one(fin, name)
-            if ex is not None and not ex.diverged and ex.rss_train <= fin.rss_train:
-                fin = ex
+    fin = shape_free(fin, fit_one, has_forms, nominal_family)
     wp = fit_one(fin, pn)
     info: dict[str, Any] = {'name': pn, 'equation': 'c_v2 xdot |xdot|', 'accepted': False}
     if wp is None or wp.diverged or wp.fit is None:
@@ -303,7 +364,15 @@ class _Ctx:
         return selection.Score(name, m, f, rss, ms, f.k, z, diverged)
 
 
-def _z(m: C.Model, f: Any, name: str) -> float:
+def _z(m: C.Model, f: Any, name: str, c_s_min: float = 0.0) -> float:
+    """Size of the part ``name`` of ``m`` in standard errors from its no-effect value; a
+    series compliance from the smallest one the record resolves (``c_s_min`` [m/N], see
+    :data:`SPRING_RESOLUTION`; 0 if below it)."""
+    if name == 'series_compliance' and c_s_min > 0.0:
+        i = f.names.index('c_s')
+        se = float(f.se[i])
+        d = float(f.x[i]) - c_s_min
+        return max(d, 0.0) / se if se > 0.0 else (math.inf if d > 0.0 else 0.0)
     if name.startswith('form:'):
         if name == 'form:exponent':
             return f.z('n_e', 1.0)
@@ -399,6 +468,12 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     tick('noise')
     nz = noise.estimate(sig, prep)
     nzs = noise.input_noise(sig, prep, nz)
+    f_lo, f_hi = np.percentile(sig.F, [1.0, 99.0])
+    c_s_min = (SPRING_RESOLUTION * float(nz['x_m']) / (0.5 * float(f_hi - f_lo))
+               if f_hi > f_lo else 0.0)
+
+    def zf(m: C.Model, f: Any, name: str) -> float:
+        return _z(m, f, name, c_s_min)
     # errors in variables: within the rate-noise band around xdot = 0 the measured rate cannot
     # tell the direction, and a relief valve's force steps there (a few mm/s); those samples
     # are left out of every fit, score and floor (else their squared steps decide everything)
@@ -458,7 +533,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                         if best is None or rss < best[0]:
                             best = (rss, mf, ff)
                     _, m, f = best
-                    return ctx.score(name, m, f, cur, _z(m, f, name))
+                    return ctx.score(name, m, f, cur, zf(m, f, name))
                 m = C.starts(m, kind, D, ctx.idx)
         else:
             m = m.with_(effect=name)
@@ -467,7 +542,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 return fit_spring_family_free(cur, m)
             m = C.starts(m, name, D, ctx.idx)
         m, f = C.fit(m, D, ctx.idx, base_free, nominal)
-        return ctx.score(name, m, f, cur, _z(m, f, name))
+        return ctx.score(name, m, f, cur, zf(m, f, name))
 
     def fit_spring_family_free(cur: selection.Score, m: C.Model) -> selection.Score:
         """The series spring fitted with the compression family free (see
@@ -491,7 +566,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             if best is None or ff.rss < best[0]:
                 best = (ff.rss, mf, ff)
         _, mf, ff = best
-        sc = ctx.score('series_compliance', mf, ff, cur, _z(mf, ff, 'series_compliance'))
+        sc = ctx.score('series_compliance', mf, ff, cur, zf(mf, ff, 'series_compliance'))
         if mf.family != 'nominal':
             sc.carries = 'form:' + mf.family
         return sc
@@ -526,6 +601,16 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     def fit_without(cur: selection.Score, name: str) -> selection.Score:
         m, f = C.fit(without(cur.model, name), D, ctx.idx, base_free, nominal)
         return ctx.score('-' + name, m, f, None, math.inf)
+
+    def probe_in_place(cur: selection.Score, e: str, probe: str) -> tuple[selection.Score, selection.Score]:
+        """(the probe fitted in place of the effect e from its global start, that fit with e
+        added back from its final values): see :func:`probe_retest`."""
+        m = without(cur.model, e).with_(effect=probe)
+        m, f = C.fit(C.starts(m, probe, D, ctx.idx), D, ctx.idx, base_free, nominal)
+        red = ctx.score(f'{probe} in place of {e}', m, f, None, zf(m, f, probe))
+        mb = m.with_(effect=e).copy(**{k: cur.model.values[k] for k in C.EFFECT_PARAMS[e]})
+        mb, fb = C.fit(mb, D, ctx.idx, base_free, nominal)
+        return red, ctx.score(f'{probe} + {e}', mb, fb, None, zf(mb, fb, probe))
 
     def fit_swap(cur: selection.Score, name: str, other: str) -> selection.Score | None:
         red = selection.Score('-' + name, without(cur.model, name), cur.fit, cur.rss_train,
@@ -587,7 +672,9 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     # -- robustness of the named effects to structure outside the candidate list -------------
     if ver['unexplained'] and m_fin.effects:
         tick('probe re-test')
-        gone = probe_retest(fin, fit_one, fit_without, n_eff_of, floor_held)
+        gone = probe_retest(fin, fit_one, fit_without, n_eff_of, floor_held, probe_in_place,
+                            lambda sc, e: zf(sc.model, sc.fit, e),
+                            lambda sc: shape_free(sc, fit_one, law.has_forms, law.nominal_family))
         if gone:
             names_gone = {g['name'] for g in gone}
             sel['dropped'] = list(sel['dropped']) + gone

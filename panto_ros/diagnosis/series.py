@@ -248,6 +248,40 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
     return out
 
 
+@_jit
+def _play(x, h, y0):  # pragma: no cover - compiled
+    n = x.size
+    y = np.empty(n)
+    yy = y0
+    for i in range(n):
+        xi = x[i]
+        if xi - yy > h:
+            yy = xi - h
+        elif yy - xi > h:
+            yy = xi + h
+        y[i] = yy
+    return y
+
+
+def play(x: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Backlash (the play operator) of total width ``gap`` [m] between the measured stroke
+    ``x`` [m] and the rod behind it: the rod stands while the joint crosses its gap and follows
+    at ``x -+ gap / 2`` once the gap is closed.  Returns (rod stroke [m], engaged: True where
+    the rod moved over the sample), both full length; the rod starts centred in the gap (the
+    first sample's rod stroke is x[0]).  The rate behind the gap is the measured rate where
+    engaged, 0 elsewhere (:func:`panto_ros.diagnosis.candidates.predict`).  The probe
+    ``dead_band_probe`` (never a cause) is this operator in front of the whole chain."""
+    x = np.ascontiguousarray(x, dtype=float)
+    h = 0.5 * max(float(gap), 0.0)
+    if h <= 0.0:
+        return x, np.ones(x.size, dtype=bool)
+    y = _play(x, h, float(x[0]))
+    eng = np.empty(x.size, dtype=bool)
+    eng[0] = False
+    eng[1:] = y[1:] != y[:-1]
+    return y, eng
+
+
 class Tables:
     """The law's position dependence as tables over the stroke: extension force
     ``A(x) C v_r (v / v_r)^n_e + bcd_level B(x) v^2`` (``A = 1 - w``, ``B = w k11 (1 + A_f^2 /
