@@ -163,6 +163,11 @@ def test_dead_band_behind_a_constant_relief_law_is_unexplained_not_a_series_spri
     assert d['causes'] == ['unexplained'], (d['causes'], d['sizes'])
     assert [g['name'] for g in d['dropped_on_retest']] == ['series_compliance']
     assert 'dead_band_probe' in d['dropped_on_retest'][0]['reason']
+    # where the structure sits: the probe sizes the truth's gap (0.31 mm for 0.28 mm)
+    w = d['unexplained']['where']['dead_band']
+    assert w['gap_m'] == pytest.approx(2.78e-4, rel=0.25), w
+    from panto_ros.diagnosis.report import damper_report
+    assert 'dead band' in damper_report(d)
 
 
 def test_a_non_monotone_trial_law_gives_a_finite_force_and_returns(law):

@@ -307,6 +307,43 @@ def probe_verdict(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
     return ver
 
 
+DEAD_BAND_PROBE = 'dead_band_probe'
+"""The probe of :data:`candidates.PROBES` that :func:`dead_band_where` reports."""
+
+
+def dead_band_where(ver: dict[str, Any], fin: selection.Score, fit_one: Callable,
+                    floor_held: Callable) -> dict[str, Any]:
+    """Where structure is left (``ver['unexplained']``): whether it looks like a dead band.
+    The probe ``dead_band_probe`` (the play operator :func:`series.play` of total gap g in
+    front of the final model, fitted from its grid start) that passes :func:`selection.test`
+    over the final model adds ``where['dead_band']`` (the gap and the stroke it loses at each
+    reversal).  Reported, never a cause: backlash in the rod joint is a mechanical fault of the
+    bench or the damper mount, outside the damper laws.  ``ver['dead_band_probe']`` carries
+    the test's numbers either way."""
+    wp = fit_one(fin, DEAD_BAND_PROBE)
+    info: dict[str, Any] = {'name': DEAD_BAND_PROBE, 'equation': 'rod = play(x, gap)',
+                            'accepted': False}
+    if wp is None or wp.diverged or wp.fit is None:
+        info['reason'] = 'fit diverged'
+    else:
+        t = selection.test(fin, wp, wp.fit.n_eff, floor_held(fin))
+        g = float(wp.model.values['gap'])
+        se = dict(zip(wp.fit.names, wp.fit.se)).get('gap')
+        info.update({'gap_m': g, 'gap_se_m': se, 'accepted': bool(t['accepted']) and g > 0.0,
+                     'reason': t['reason'], 'delta_bic_improvement': t['delta_bic_improvement'],
+                     'held_drop_N2': t['held_drop_N2']})
+    ver = dict(ver)
+    ver['dead_band_probe'] = info
+    if info['accepted']:
+        where = dict(ver['where'])
+        where['dead_band'] = {'gap_m': info['gap_m'], 'gap_se_m': info['gap_se_m'],
+                              'text': (f"lost motion at each reversal like a dead band (backlash) "
+                                       f"of {1e3 * info['gap_m']:.2f} mm total gap in the rod "
+                                       f"joint")}
+        ver['where'] = where
+    return ver
+
+
 def _counts(law: forms.Law, sig: Any, train: np.ndarray) -> dict[str, int]:
     """Training samples that exercise each baseline parameter."""
     v, x = sig.v[train], sig.x[train]
@@ -665,6 +702,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         v = verdict.judge(sig, law.z0, held, F - F_m, floor, v_low, floor_series)
         v = probe_verdict(v, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
                           law.nominal_family)
+        if v['unexplained']:
+            v = dead_band_where(v, fin, fit_one, floor_held)
         return m, F_m, floor, float(np.mean(floor[held_j])), v
 
     m_fin, F_fin, floor_fin, floor_fin_ms, ver = judge_final(fin)

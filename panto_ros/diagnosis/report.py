@@ -39,7 +39,9 @@ def damper_report(d: Mapping[str, Any]) -> str:
                  + (f", residual correlated with {w['correlated_with']} ({w['correlation']:+.2f})"
                     if 'correlated_with' in w else '')
                  + (f"; {w['velocity_squared']['text']} (a probe, not a candidate)"
-                    if 'velocity_squared' in w else '') + '.')
+                    if 'velocity_squared' in w else '')
+                 + (f"; {w['dead_band']['text']} (a probe, not a candidate)"
+                    if 'dead_band' in w else '') + '.')
     else:
         eff = EFFECTS[cause]
         s = d['sizes'][cause]
