@@ -250,15 +250,11 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
 
 @_jit
 def _play(x, h, y0):  # pragma: no cover - compiled
-    n = x.size
-    y = np.empty(n)
+    # the play operator's recursion y_i = clamp(y_(i-1), x_i - h, x_i + h) (Krasnosel'skii)
+    y = np.empty(x.size)
     yy = y0
-    for i in range(n):
-        xi = x[i]
-        if xi - yy > h:
-            yy = xi - h
-        elif yy - xi > h:
-            yy = xi + h
+    for i in range(x.size):
+        yy = min(max(yy, x[i] - h), x[i] + h)
         y[i] = yy
     return y
 
