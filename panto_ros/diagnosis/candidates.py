@@ -69,7 +69,8 @@ TAU_GRID = tuple(i * 1e-3 for i in range(0, 21))
 C_S_GRID = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5)
 """Global starts of the series compliance [m/N] (k_s from 100 MN/m down to 100 kN/m)."""
 N_E_GRID = (0.85, 0.93, 1.07, 1.15)
-"""Global starts of the extension exponent, none at 1: at exactly n_e = 1 the form *is* the
+"""Global starts of the extension exponent off 1 (the fit of the exponent form also starts
+at 1, :func:`panto_ros.diagnosis.damper.diagnose_damper`): at exactly n_e = 1 the form *is* the
 project's law (:meth:`panto_ros.diagnosis.forms.Law.force`), which blends from a-b into b-c-d
 over the first orifice's d1, at any other n_e it hands over at z0 at once; a fit started at 1
 sees that jump in its finite-difference step, not the exponent, and stays at its start

@@ -554,7 +554,18 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             kind = name[5:]
             if kind == 'exponent':
                 m = m.with_(n_free=True)
-                m = C.starts(m, 'exponent', D, ctx.idx)
+                if m.values.get('n_e', 1.0) == 1.0:
+                    # two starts, the better training fit kept: n_e = 1 (the project's law)
+                    # and the best of candidates.N_E_GRID (see there: a fit started at 1 can
+                    # stay there; one started off 1 can end in another minimum, measured on
+                    # dev seed 2026 #52 and #116, where friction then lost to a gas preload)
+                    best = None
+                    for m0 in (m.copy(n_e=1.0), C.starts(m, 'exponent', D, ctx.idx)):
+                        mf, ff = C.fit(m0, D, ctx.idx, base_free, nominal)
+                        if best is None or ff.rss < best[0]:
+                            best = (ff.rss, mf, ff)
+                    _, m, f = best
+                    return ctx.score(name, m, f, cur, zf(m, f, name))
             elif kind == 'covering':
                 m = m.with_(cover=True)
                 m = C.starts(m, 'covering', D, ctx.idx)
