@@ -148,3 +148,40 @@ def test_the_command_line_switch_turns_the_output_error_spring_on(tmp_path, monk
         with pytest.raises(DataError, match='no data rows'):
             cli.main(args)
         assert C.SERIES_OUTPUT_ERROR is expected
+
+
+def test_the_simulation_cache_gives_the_same_fit_with_fewer_simulations(law, output_error,
+                                                                       monkeypatch):
+    """The parameters applied after the simulation (sensor delay, fluid inertia) reuse the
+    cached simulation (:class:`series.SimCache`): a fit of spring + delay + inertia gives the
+    very same numbers as without the cache, with fewer simulations."""
+    import _indep_damper as gen
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis.signals import prepare_signals
+    r = gen.generate({'series_compliance': 1.0e6, 'sensor_delay': 4e-3}, seed=12, duration=4.0,
+                     family='constant', noise=1.0, with_xdot=True)
+    sig, _ = prepare_signals(damper_recording(r.t, r.x, r.force, r.xdot))
+    tr = r.truth
+    m = C.Model('constant', False, ('series_compliance', 'fluid_inertia', 'sensor_delay'),
+                {'C0': tr['C0'], 'F_const': tr['F_const'], 'bcd_level': tr['bcd'], 'c_s': 1e-6,
+                 'm_f': 0.0, 'tau_s': 3e-3})
+    nominal = {'C0': tr['C0'], 'F_const': tr['F_const']}
+    idx = np.arange(0, sig.t.size, 2)
+    calls = [0]
+    sim = series.simulate
+
+    def counted(*a):
+        calls[0] += 1
+        return sim(*a)
+    monkeypatch.setattr(series, 'simulate', counted)
+    out = {}
+    for cached in (True, False):
+        D = C.Data(sig, law)
+        if not cached:
+            D.sim_cache = False
+        calls[0] = 0
+        mf, f = C.fit(m, D, idx, ('C0', 'F_const'), nominal, max_nfev=8)
+        out[cached] = (calls[0], f.x, f.se, C.predict(mf, D))
+    assert out[True][0] < out[False][0] * 5 / 7, (out[True][0], out[False][0])
+    for a, b in zip(out[True][1:], out[False][1:]):
+        assert np.array_equal(a, b)

@@ -106,7 +106,10 @@ class Data:
         self.t = sig.t
         self._xs: np.ndarray | None = None
         self._tables: Any = None
-        self._noise_xs: tuple[int, np.ndarray] | None = None
+        self._noise_xs: tuple[np.ndarray, np.ndarray] | None = None
+        self.sim_cache: Any = None
+        """The :class:`panto_ros.diagnosis.series.SimCache` of the output-error predictor
+        (made on first use; set False for no cache)."""
 
     @cached_property
     def dt(self) -> float:
@@ -122,15 +125,22 @@ class Data:
 
     @property
     def xs(self) -> np.ndarray:
-        """The smoothed stroke [m] that drives the output-error series spring."""
+        """The smoothed stroke [m] that drives the output-error series spring (read-only: the
+        simulation cache keys on its identity)."""
         if self._xs is None:
-            self._xs = self.smooth(self.sig.x)
+            xs = self.smooth(self.sig.x)
+            xs.setflags(write=False)
+            self._xs = xs
         return self._xs
 
     def noise_xs(self, nx: np.ndarray) -> np.ndarray:
-        """A stroke-noise copy through the same smoothing (cached per array)."""
-        if self._noise_xs is None or self._noise_xs[0] != id(nx):
-            self._noise_xs = (id(nx), self.smooth(nx))
+        """The smoothed stroke plus a stroke-noise copy ``nx`` through the same smoothing: the
+        stroke of the noise-floor simulation (cached per array ``nx``, which the cache holds,
+        so one noise copy always gives the same array; read-only)."""
+        if self._noise_xs is None or self._noise_xs[0] is not nx:
+            xs = self.xs + self.smooth(nx)
+            xs.setflags(write=False)
+            self._noise_xs = (nx, xs)
         return self._noise_xs[1]
 
     @property
@@ -226,15 +236,17 @@ def _predict_output_error(m: Model, D: Data, idx: np.ndarray | None,
     measured xddot as in the equation-error predictor)."""
     from panto_ros.diagnosis import series
     p = m.values
-    xs = D.xs if noise is None else D.xs + D.noise_xs(noise['x'])
+    xs = D.xs if noise is None else D.noise_xs(noise['x'])
+    if D.sim_cache is None:
+        D.sim_cache = series.SimCache()
     Fsim = series.force(D.law, D.tables, m.family, p, m.n_free, m.cover, m.effects, xs, D.dt,
-                        float(D.sig.F_s[0]))
+                        float(D.sig.F_s[0]), cache=D.sim_cache or None)
     t = D.t if idx is None else D.t[idx]
     tau = p['tau_s'] if 'sensor_delay' in m.effects else 0.0
     if tau > 0.0:
         F = np.interp(t - tau, D.t, Fsim, left=Fsim[0])
     else:
-        F = Fsim if idx is None else Fsim[idx]
+        F = Fsim.copy() if idx is None else Fsim[idx]     # the cached array stays as it is
     if 'fluid_inertia' in m.effects:
         a = D.sig.a if idx is None else D.sig.a[idx]
         if tau > 0.0:

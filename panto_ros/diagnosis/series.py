@@ -39,6 +39,8 @@ same numbers, about 100x slower).
 from __future__ import annotations
 
 import math
+import struct
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -73,33 +75,42 @@ trial c_v2 < 0 of the probe, -c_v2 u^2 outgrowing the spring's h' u / c_s) never
 
 
 @_jit
-def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_eps, c2,
-         c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
-    """(F, dF/du) of the damper side at stroke xd and rate u; ``up`` > 0 takes the limit
-    u -> 0+ at u = 0, else u -> 0-."""
+def _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg):  # pragma: no cover - compiled
+    """The position-dependent part of the damper side at stroke ``xd`` [m]: (force offset
+    Fg0 + kg xd [N], A(xd) C [N s/m], bcd B(xd) [N s^2/m^2]) from the tables (linear
+    interpolation, clamped at the ends).  Constant over one BDF2 step (the position
+    dependence is taken at the step's start), so computed once per step, not per iterate."""
+    s = (xd - g0) / dg
+    i = int(math.floor(s))
+    if i < 0:
+        i, w = 0, 0.0
+    elif i >= At.size - 1:
+        i, w = At.size - 2, 1.0
+    else:
+        w = s - i
+    A = At[i] * (1.0 - w) + At[i + 1] * w
+    B = (Bt[i] * (1.0 - w) + Bt[i + 1] * w) * bcd
+    return Fg0 + kg * xd, A * C, B
+
+
+@_jit
+def _law_at(u, up, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e,
+            c2c):  # pragma: no cover - compiled
+    """(F, dF/du) of the damper side at rate u from its position-dependent part (:func:`_at`:
+    ``Fx``, ``AC``, ``B``); ``up`` > 0 takes the limit u -> 0+ at u = 0, else u -> 0-."""
     pos = u > 0.0 or (u == 0.0 and up > 0.0)
-    F = Fg0 + kg * xd
+    F = Fx
     dF = 0.0
     if pos:
-        s = (xd - g0) / dg
-        i = int(math.floor(s))
-        if i < 0:
-            i, w = 0, 0.0
-        elif i >= At.size - 1:
-            i, w = At.size - 2, 1.0
-        else:
-            w = s - i
-        A = At[i] * (1.0 - w) + At[i + 1] * w
-        B = (Bt[i] * (1.0 - w) + Bt[i + 1] * w) * bcd
         if n_e == 1.0:
-            F += A * C * u
-            dF += A * C
+            F += AC * u
+            dF += AC
         elif u > 0.0:
             q = (u / v_r) ** n_e
-            F += A * C * v_r * q
-            dF += A * C * n_e * q * v_r / u
+            F += AC * v_r * q
+            dF += AC * n_e * q * v_r / u
         else:
-            dF += A * C * 1e6      # infinite slope at 0 for n_e < 1: a large finite one
+            dF += AC * 1e6         # infinite slope at 0 for n_e < 1: a large finite one
         F += B * u * u
         dF += 2.0 * B * u
         F += c2e * u * u
@@ -130,6 +141,15 @@ def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_ep
 
 
 @_jit
+def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_eps, c2,
+         c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
+    """(F, dF/du) of the damper side at stroke xd and rate u (:func:`_at` and
+    :func:`_law_at`); ``up`` > 0 takes the limit u -> 0+ at u = 0, else u -> 0-."""
+    Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
+    return _law_at(u, up, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
+
+
+@_jit
 def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr,
              v_eps, c2, c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
     """Force [N] of the spring-damper chain (1) driven by the stroke ``xs`` [m] at the sample
@@ -155,6 +175,7 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
             else:
                 base, hb = (4.0 * xd - xq) / 3.0, 2.0 * h / 3.0
             xq = xd
+            Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
             S0 = (xn - base) * k                    # spring force at u = 0
             tol = 1e-11 * (abs(S0) + F_c + 1.0)
             if u != 0.0:
@@ -164,8 +185,8 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
                 uu = u
                 done = False
                 for _ in range(8):
-                    f1, d1 = _law(xd, uu, side, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
-                                  v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                    f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind,
+                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
                     g = f1 - S0 + hb * uu * k
                     if abs(g) <= tol:
                         done = True
@@ -178,10 +199,10 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
                     u = uu
                     xd = base + hb * u
                     continue
-            fm, _ = _law(xd, 0.0, -1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
-                         F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
-            fp, _ = _law(xd, 0.0, 1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
-                         F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+            fm, _ = _law_at(0.0, -1.0, Fx, AC, B, n_e, v_r, kind,
+                            F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
+            fp, _ = _law_at(0.0, 1.0, Fx, AC, B, n_e, v_r, kind,
+                            F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
             if fm - S0 <= 0.0 <= fp - S0:
                 u = 0.0                             # stalled on the law's step
             else:
@@ -191,8 +212,8 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
                     lo, glo = 0.0, fp - S0
                     hi = max(abs(u), 1e-4)
                     for _ in range(MAX_EXPAND):
-                        f1, _ = _law(xd, hi, 1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
-                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                        f1, _ = _law_at(hi, 1.0, Fx, AC, B, n_e, v_r, kind,
+                                        F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
                         ghi = f1 - S0 + hb * hi * k
                         if ghi > 0.0:
                             break
@@ -202,8 +223,8 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
                     hi, ghi = 0.0, fm - S0
                     lo = -max(abs(u), 1e-4)
                     for _ in range(MAX_EXPAND):
-                        f1, _ = _law(xd, lo, -1.0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
-                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                        f1, _ = _law_at(lo, -1.0, Fx, AC, B, n_e, v_r, kind,
+                                        F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
                         glo = f1 - S0 + hb * lo * k
                         if glo < 0.0:
                             break
@@ -220,8 +241,8 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
                 gprev = math.inf
                 ill = 0
                 for _ in range(60):
-                    f1, d1 = _law(xd, uu, side, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
-                                  v_t, F_fr, v_eps, c2, c2e, c2c, Fg0, kg)
+                    f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind,
+                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
                     g = f1 - S0 + hb * uu * k
                     if abs(g) <= tol or hi - lo <= 1e-15:
                         break
@@ -274,8 +295,11 @@ class Tables:
                 ab = g < law.z0
                 A = ab.astype(float)
                 B = np.where(ab, 0.0, law.K_bcd(g, w_cov))
-            self._cache[key] = (np.ascontiguousarray(A, dtype=float),
-                                np.ascontiguousarray(B, dtype=float))
+            A = np.array(A, dtype=float)
+            B = np.array(B, dtype=float)
+            A.setflags(write=False)         # keyed by identity in SimCache: never changed
+            B.setflags(write=False)
+            self._cache[key] = (A, B)
         return self._cache[key]
 
 
@@ -293,13 +317,56 @@ def compression_of(law: Any, family: str, vals: dict[str, float]) -> tuple[int, 
     return COMP[family], float(vals['v_t'])
 
 
+CACHE_SIZE = 32
+"""Simulations a :class:`SimCache` keeps (least recently used dropped): one finite-difference
+Jacobian of a fit evaluates the point and one column per parameter (up to ~10), and the
+columns of the sensor delay and the fluid inertia need the point's simulation."""
+
+
+class SimCache:
+    """The forces of the last :data:`CACHE_SIZE` simulations, keyed on every argument of
+    :func:`simulate`: the stroke and table arrays by identity (each entry holds them, so an
+    identity cannot be reused while its entry lives, and they are read-only), every scalar by
+    its exact IEEE-754 bit pattern.  :func:`simulate` is a pure function of those arguments,
+    so a hit returns the very numbers a new simulation would.  Why: the parameters applied
+    after the simulation (sensor delay tau_s, fluid inertia m_f,
+    :func:`panto_ros.diagnosis.candidates._predict_output_error`) leave every argument
+    unchanged, so their finite-difference columns, the delay's grid start and the held-out /
+    full-record predictions of a fitted model need no new simulation.  The forces returned
+    are read-only."""
+
+    def __init__(self, size: int = CACHE_SIZE) -> None:
+        self.size = size
+        self.hits = 0
+        self.misses = 0
+        self._d: OrderedDict[tuple, tuple] = OrderedDict()
+
+    def __call__(self, args: tuple) -> np.ndarray:
+        xs, At, Bt = args[0], args[10], args[11]
+        scal = args[1:10] + args[12:]
+        key = (id(xs), id(At), id(Bt), struct.pack(f'<{len(scal)}d', *scal))
+        e = self._d.get(key)
+        if e is not None and e[0] is xs and e[1] is At and e[2] is Bt:
+            self._d.move_to_end(key)
+            self.hits += 1
+            return e[3]
+        self.misses += 1
+        out = simulate(*args)
+        out.setflags(write=False)
+        self._d[key] = (xs, At, Bt, out)
+        if len(self._d) > self.size:
+            self._d.popitem(last=False)
+        return out
+
+
 def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free: bool,
           cover: bool, effects: tuple[str, ...], xs: np.ndarray, dt: float,
-          F0: float, sub: int = SUBSTEPS) -> np.ndarray:
+          F0: float, sub: int = SUBSTEPS, cache: SimCache | None = None) -> np.ndarray:
     """Simulated force [N] at every sample of the smoothed stroke ``xs`` (full record), for the
     baseline form and the damper-side effects (friction, gas spring, the probes) of a model
     with ``series_compliance``; ``F0`` [N] the measured force at the start (initial spring
-    deflection c_s F0)."""
+    deflection c_s F0).  With a ``cache`` (:class:`SimCache`; ``xs`` must then not be changed
+    afterwards) the result may be a cached, read-only array."""
     p = vals
     c_s = max(float(p['c_s']), 1e-12)
     n_e = float(p.get('n_e', 1.0)) if n_free else 1.0
@@ -316,7 +383,8 @@ def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free:
     gas = 'gas_spring' in effects
     Fg0 = float(p['F_gas0']) if gas else 0.0
     kg = float(p['k_gas']) if gas else 0.0
-    return simulate(np.ascontiguousarray(xs, dtype=float), float(dt), int(sub), c_s,
-                    float(xs[0]) - c_s * float(F0), float(p['C0']), n_e, law.v_r, tables.g0,
-                    GRID_STEP, At, Bt, float(p['bcd_level']), kind, float(p['F_const']),
-                    max(v_t, 1e-9), F_fr, max(v_eps, 1e-9), c2, c2e, c2c, Fg0, kg)
+    args = (np.ascontiguousarray(xs, dtype=float), float(dt), int(sub), c_s,
+            float(xs[0]) - c_s * float(F0), float(p['C0']), n_e, law.v_r, tables.g0,
+            GRID_STEP, At, Bt, float(p['bcd_level']), kind, float(p['F_const']),
+            max(v_t, 1e-9), F_fr, max(v_eps, 1e-9), c2, c2e, c2c, Fg0, kg)
+    return simulate(*args) if cache is None else cache(args)
