@@ -174,6 +174,7 @@ def test_the_simulation_cache_gives_the_same_fit_with_fewer_simulations(law, out
         calls[0] += 1
         return sim(*a)
     monkeypatch.setattr(series, 'simulate', counted)
+    monkeypatch.setattr(C, 'ANALYTIC_JACOBIAN', False)    # the finite-difference columns
     out = {}
     for cached in (True, False):
         D = C.Data(sig, law)
@@ -185,3 +186,35 @@ def test_the_simulation_cache_gives_the_same_fit_with_fewer_simulations(law, out
     assert out[True][0] < out[False][0] * 5 / 7, (out[True][0], out[False][0])
     for a, b in zip(out[True][1:], out[False][1:]):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize('family', ['tanh', 'constant'])
+def test_the_analytic_jacobian_is_the_finite_difference_one(law, output_error, family):
+    """:func:`candidates.jacobian` (forward sensitivities of the simulation, the delay and the
+    inertia after it) against central differences of :func:`candidates.predict`."""
+    import _indep_damper as gen
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis.signals import prepare_signals
+    r = gen.generate({'series_compliance': 1.0e6, 'gas_spring': 200.0}, seed=13, duration=4.0,
+                     family=family, noise=1.0, with_xdot=True)
+    sig, _ = prepare_signals(damper_recording(r.t, r.x, r.force, r.xdot))
+    D = C.Data(sig, law)
+    tr = r.truth
+    vals = {'C0': tr['C0'], 'F_const': tr['F_const'], 'bcd_level': tr['bcd'], 'c_s': 1.2e-6,
+            'm_f': 3.0, 'tau_s': 2.5e-3, 'F_fric': 30.0, 'v_eps': 2e-3, 'F_gas0': 150.0,
+            'k_gas': 5e3, 'v_t': 0.02}
+    m = C.Model(family, False, ('coulomb_friction', 'gas_spring', 'series_compliance',
+                                'fluid_inertia', 'sensor_delay'), vals)
+    names = C.free_params(m, ('C0', 'F_const', 'bcd_level'))
+    assert C.analytic_jacobian(m, D, names)
+    idx = np.arange(0, sig.t.size, 3)
+    J = C.jacobian(m, D, idx, names)
+    for c, n in enumerate(names):
+        h = 1e-5 * C.bounds(n, {'C0': tr['C0'], 'F_const': tr['F_const'],
+                                'bcd_level': 1.0})[2]
+        fd = (C.predict(m.copy(**{n: vals[n] + h}), D, idx)
+              - C.predict(m.copy(**{n: vals[n] - h}), D, idx)) / (2 * h)
+        scale = float(np.sqrt(np.mean(fd ** 2)))
+        assert scale > 0.0, n
+        err = float(np.sqrt(np.mean((J[:, c] - fd) ** 2))) / scale
+        assert err < 2e-3, (n, err)

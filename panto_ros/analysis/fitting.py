@@ -189,7 +189,8 @@ def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[floa
                       lower: Sequence[float], upper: Sequence[float], names: Sequence[str],
                       x_scale: Sequence[float] | None = None, max_nfev: int = 200,
                       diff_step: float | None = None,
-                      scale: Sequence[float] | None = None) -> Fit:
+                      scale: Sequence[float] | None = None,
+                      jac: Callable[[np.ndarray], np.ndarray] | None = None) -> Fit:
     """Bounded nonlinear least squares with named parameters and honest standard errors.
 
     Parameters
@@ -208,6 +209,8 @@ def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[floa
     scale : sequence of float, optional
         Work on ``x / scale`` internally (parameters of very different magnitudes, e.g. a
         compliance of 1e-6 m/N next to a damping of 1e4 N s/m); results are in ``x`` units.
+    jac : callable, optional
+        ``jac(x) -> d fun / d x``, shape (n, k); default finite differences (``2-point``).
 
     Returns
     -------
@@ -220,7 +223,8 @@ def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[floa
         inner = fit_least_squares(lambda u: fun(u * sc), np.asarray(x0, dtype=float) / sc,
                                   np.asarray(lower, dtype=float) / sc,
                                   np.asarray(upper, dtype=float) / sc, names,
-                                  x_scale=np.ones_like(sc), max_nfev=max_nfev, diff_step=diff_step)
+                                  x_scale=np.ones_like(sc), max_nfev=max_nfev, diff_step=diff_step,
+                                  jac=None if jac is None else (lambda u: jac(u * sc) * sc))
         inner.x = inner.x * sc
         inner.se = inner.se * sc
         return inner
@@ -234,7 +238,7 @@ def fit_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[floa
     else:
         xs = np.asarray(x_scale, dtype=float)
     res = least_squares(fun, x0, bounds=(lo, hi), x_scale=xs, method='trf', max_nfev=max_nfev,
-                        diff_step=diff_step)
+                        diff_step=diff_step, jac='2-point' if jac is None else jac)
     r = np.asarray(res.fun, dtype=float)
     n = r.size
     k = x0.size

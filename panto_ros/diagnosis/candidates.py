@@ -217,7 +217,14 @@ Off by default, measured (README, "Fourth round"): on the held-out seed 2027 it 
 single effect but one (0.98) and 22 of 26 pairs (0.85, was 0.69), but the spring also takes
 part of a dead band (backlash, out of the list: lost motion at each reversal, as the spring's
 stall), named *first* ahead of ``unexplained`` on 2 of 12 dead-band records (the out-of-list
-figure 1.00 / 0 became 0.92 / 0.08), and the 60 s records took up to 12.2 s (goal 10)."""
+figure 1.00 / 0 became 0.92 / 0.08), and the 60 s records took up to 12.2 s (goal 10); since
+the simulation cache and the analytic Jacobian (:data:`ANALYTIC_JACOBIAN`) the 60 s
+series-spring record of seed 2027 takes about 5 s of CPU (was about 8 s on the same host)."""
+
+
+ANALYTIC_JACOBIAN = True
+"""Fits of the output-error spring take the Jacobian of :func:`jacobian` (one simulation with
+sensitivities) instead of finite differences (one simulation per parameter)."""
 
 
 def output_error(m: Model, D: Data) -> bool:
@@ -253,6 +260,65 @@ def _predict_output_error(m: Model, D: Data, idx: np.ndarray | None,
             a = np.interp(t - tau, D.t, D.sig.a, left=D.sig.a[0])
         F = F + p['m_f'] * a
     return F
+
+
+POST_PARAMS = ('m_f', 'tau_s')
+"""Parameters the output-error predictor applies after its simulation."""
+
+
+def analytic_jacobian(m: Model, D: Data, names: Sequence[str]) -> bool:
+    """True if :func:`jacobian` gives d predict / d ``names`` of ``m``: the output-error
+    spring on the baseline forms (no exponent or covering form: their tables switch at
+    n_e = 1 and w_cov = 0; no v_t tied to F_const / C0) and every name a parameter of the
+    simulation (:data:`panto_ros.diagnosis.series.SENS`) or applied after it."""
+    from panto_ros.diagnosis import series
+    if not ('series_compliance' in m.effects and output_error(m, D)) or m.n_free or m.cover:
+        return False
+    if m.family == 'nominal' and D.law.nominal_family not in ('constant', 'tanh', 'min'):
+        return False
+    if 'v_t' in names and m.family not in ('tanh', 'min'):
+        return False
+    return all((n in series.SENS and n != 'n_e') or n in POST_PARAMS for n in names)
+
+
+def jacobian(m: Model, D: Data, idx: np.ndarray | None, names: Sequence[str]) -> np.ndarray:
+    """d :func:`predict` / d ``names`` [N per unit] at the samples ``idx``, shape (samples,
+    len(names)), of a model with :func:`analytic_jacobian`: the simulation's forward
+    sensitivities (:func:`panto_ros.diagnosis.series.simulate_sens`) through the delay's
+    interpolation, the delay's column as minus the slope of the delayed force (the segment
+    left of t - tau_s, as a forward difference in tau_s sees it), the inertia's as xddot.
+    Why: a finite-difference Jacobian simulates the whole record once per parameter; this
+    simulates it once."""
+    from panto_ros.diagnosis import series
+    p = m.values
+    args = series.arguments(D.law, D.tables, m.family, p, m.n_free, m.cover, m.effects, D.xs,
+                            D.dt, float(D.sig.F_s[0]))
+    sim = [n for n in names if n in series.SENS]
+    sel = np.array([series.SENS.index(n) for n in sim], dtype=np.int64)
+    Fsim, S = series.simulate_sens(*args, sel)
+    if 'c_s' in sim and not float(p['c_s']) > 1e-12:
+        S[:, sim.index('c_s')] = 0.0               # c_s clipped at 1e-12 (series.arguments)
+    t = D.t if idx is None else D.t[idx]
+    tau = p['tau_s'] if 'sensor_delay' in m.effects else 0.0
+    a_full = D.sig.a
+    J = np.empty((t.size, len(names)))
+    tt = t - tau
+    for c, n in enumerate(names):
+        if n in series.SENS:
+            col = S[:, sim.index(n)]
+            J[:, c] = np.interp(tt, D.t, col, left=col[0]) if tau > 0.0 else \
+                (col if idx is None else col[idx])
+        elif n == 'm_f':
+            J[:, c] = np.interp(tt, D.t, a_full, left=a_full[0]) if tau > 0.0 else \
+                (a_full if idx is None else a_full[idx])
+        else:                                       # tau_s: F(t - tau), left segment
+            j = np.searchsorted(D.t, tt, side='left')
+            ok = j >= 1
+            j1 = np.clip(j, 1, D.t.size - 1)
+            dtt = D.t[j1] - D.t[j1 - 1]
+            y = Fsim + (p['m_f'] * a_full if 'fluid_inertia' in m.effects else 0.0)
+            J[:, c] = np.where(ok, -(y[j1] - y[j1 - 1]) / dtt, 0.0)
+    return J
 
 
 def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
@@ -364,7 +430,11 @@ def fit(m: Model, D: Data, idx: np.ndarray, base_free: Sequence[str],
         q = m.copy(**dict(zip(names, u)))
         return predict(q, D, idx) - F
 
-    f = fit_least_squares(res, x0, lo, hi, names, scale=sc, max_nfev=max_nfev)
+    jac = None
+    if ANALYTIC_JACOBIAN and analytic_jacobian(m, D, names):
+        def jac(u: np.ndarray) -> np.ndarray:
+            return jacobian(m.copy(**dict(zip(names, u))), D, idx, names)
+    f = fit_least_squares(res, x0, lo, hi, names, scale=sc, max_nfev=max_nfev, jac=jac)
     out = m.copy(**f.params)
     return out, f
 

@@ -33,6 +33,11 @@ The input is the Savitzky-Golay-smoothed stroke (the same filter as the smoothed
 equation-error predictor): white stroke noise would reach the simulated force through the
 spring as k_s dx (3 N at 3 um and 1 MN/m) although the real rod is smooth.
 
+Cost: a fit repeats the simulation of the whole record.  :func:`simulate_sens` gives the
+force's forward sensitivities to the damper-side parameters with one simulation (the fits'
+Jacobian, :func:`panto_ros.diagnosis.candidates.jacobian`, instead of one simulation per
+parameter), and :class:`SimCache` returns a repeated simulation (same arguments) from memory.
+
 Compiled with numba when it imports (``panto_ros[fast]``); a pure-Python loop otherwise (the
 same numbers, about 100x slower).
 """
@@ -150,6 +155,92 @@ def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_ep
 
 
 @_jit
+def _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e,
+           c2c):  # pragma: no cover - compiled
+    """One BDF2 step's damper rate: the root of g(u) = F_b(u) - S0 + hb u k (module
+    docstring) from the last rate ``u``, with ``S0`` [N] the spring force at zero rate,
+    ``hb`` [s] the step's weight of u in x_d, ``k`` [N/m] the spring rate; returns (rate
+    [m/s], dF_b/du at it [N s/m], moving): ``moving`` False where the damper stalls (u = 0 on
+    the law's step, or no bracket)."""
+    if u != 0.0:
+        # fast path: Newton from the last rate on its side of the step; left for the
+        # bracketed solve below if an iterate crosses zero or it does not converge
+        side = 1.0 if u > 0.0 else -1.0
+        uu = u
+        for _ in range(8):
+            f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2,
+                             c2e, c2c)
+            g = f1 - S0 + hb * uu * k
+            if abs(g) <= tol:
+                return uu, d1, True
+            un = uu - g / (d1 + hb * k)
+            if un * side <= 0.0:
+                break
+            uu = un
+    fm, _ = _law_at(0.0, -1.0, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
+    fp, _ = _law_at(0.0, 1.0, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
+    if fm - S0 <= 0.0 <= fp - S0:
+        return 0.0, 0.0, False                      # stalled on the law's step
+    side = 1.0 if fp - S0 < 0.0 else -1.0
+    # bracket [lo, hi] with g(lo) < 0 < g(hi), on the side of the root
+    if side > 0.0:
+        lo, glo = 0.0, fp - S0
+        hi = max(abs(u), 1e-4)
+        for _ in range(MAX_EXPAND):
+            f1, _ = _law_at(hi, 1.0, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2,
+                            c2e, c2c)
+            ghi = f1 - S0 + hb * hi * k
+            if ghi > 0.0:
+                break
+            lo, glo = hi, ghi
+            hi *= 4.0
+    else:
+        hi, ghi = 0.0, fm - S0
+        lo = -max(abs(u), 1e-4)
+        for _ in range(MAX_EXPAND):
+            f1, _ = _law_at(lo, -1.0, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2,
+                            c2e, c2c)
+            glo = f1 - S0 + hb * lo * k
+            if glo < 0.0:
+                break
+            hi, ghi = lo, glo
+            lo *= 4.0
+    if not (glo < 0.0 < ghi):
+        # no bracket: the damper side is not monotone (a probe c_v2 < 0 outgrows the spring
+        # term); the fit's trial point gets a stalled step, a finite force the least squares
+        # move away from
+        return 0.0, 0.0, False
+    uu = u if lo < u < hi else 0.5 * (lo + hi)
+    gprev = math.inf
+    ill = 0
+    for _ in range(60):
+        f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e,
+                         c2c)
+        g = f1 - S0 + hb * uu * k
+        if abs(g) <= tol or hi - lo <= 1e-15:
+            return uu, d1, True
+        if g > 0.0:
+            hi, ghi = uu, g
+            if ill == 1:
+                glo *= 0.5
+            ill = 1
+        else:
+            lo, glo = uu, g
+            if ill == -1:
+                ghi *= 0.5
+            ill = -1
+        un = uu - g / (d1 + hb * k)
+        if not (lo < un < hi) or abs(g) > 0.5 * gprev:
+            un = (lo * ghi - hi * glo) / (ghi - glo)
+            if not (lo < un < hi):
+                un = 0.5 * (lo + hi)
+        gprev = abs(g)
+        uu = un
+    _, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
+    return uu, d1, True
+
+
+@_jit
 def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr,
              v_eps, c2, c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
     """Force [N] of the spring-damper chain (1) driven by the stroke ``xs`` [m] at the sample
@@ -178,95 +269,138 @@ def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c,
             Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
             S0 = (xn - base) * k                    # spring force at u = 0
             tol = 1e-11 * (abs(S0) + F_c + 1.0)
-            if u != 0.0:
-                # fast path: Newton from the last rate on its side of the step; left for the
-                # bracketed solve below if an iterate crosses zero or it does not converge
-                side = 1.0 if u > 0.0 else -1.0
-                uu = u
-                done = False
-                for _ in range(8):
-                    f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind,
-                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-                    g = f1 - S0 + hb * uu * k
-                    if abs(g) <= tol:
-                        done = True
-                        break
-                    un = uu - g / (d1 + hb * k)
-                    if un * side <= 0.0:
-                        break
-                    uu = un
-                if done:
-                    u = uu
-                    xd = base + hb * u
-                    continue
-            fm, _ = _law_at(0.0, -1.0, Fx, AC, B, n_e, v_r, kind,
-                            F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-            fp, _ = _law_at(0.0, 1.0, Fx, AC, B, n_e, v_r, kind,
-                            F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-            if fm - S0 <= 0.0 <= fp - S0:
-                u = 0.0                             # stalled on the law's step
-            else:
-                side = 1.0 if fp - S0 < 0.0 else -1.0
-                # bracket [lo, hi] with g(lo) < 0 < g(hi), on the side of the root
-                if side > 0.0:
-                    lo, glo = 0.0, fp - S0
-                    hi = max(abs(u), 1e-4)
-                    for _ in range(MAX_EXPAND):
-                        f1, _ = _law_at(hi, 1.0, Fx, AC, B, n_e, v_r, kind,
-                                        F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-                        ghi = f1 - S0 + hb * hi * k
-                        if ghi > 0.0:
-                            break
-                        lo, glo = hi, ghi
-                        hi *= 4.0
-                else:
-                    hi, ghi = 0.0, fm - S0
-                    lo = -max(abs(u), 1e-4)
-                    for _ in range(MAX_EXPAND):
-                        f1, _ = _law_at(lo, -1.0, Fx, AC, B, n_e, v_r, kind,
-                                        F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-                        glo = f1 - S0 + hb * lo * k
-                        if glo < 0.0:
-                            break
-                        hi, ghi = lo, glo
-                        lo *= 4.0
-                if not (glo < 0.0 < ghi):
-                    # no bracket: the damper side is not monotone (a probe c_v2 < 0 outgrows
-                    # the spring term); the fit's trial point gets a stalled step, a finite
-                    # force the least squares move away from
-                    u = 0.0
-                    xd = base + hb * u
-                    continue
-                uu = u if lo < u < hi else 0.5 * (lo + hi)
-                gprev = math.inf
-                ill = 0
-                for _ in range(60):
-                    f1, d1 = _law_at(uu, side, Fx, AC, B, n_e, v_r, kind,
-                                     F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
-                    g = f1 - S0 + hb * uu * k
-                    if abs(g) <= tol or hi - lo <= 1e-15:
-                        break
-                    if g > 0.0:
-                        hi, ghi = uu, g
-                        if ill == 1:
-                            glo *= 0.5
-                        ill = 1
-                    else:
-                        lo, glo = uu, g
-                        if ill == -1:
-                            ghi *= 0.5
-                        ill = -1
-                    un = uu - g / (d1 + hb * k)
-                    if not (lo < un < hi) or abs(g) > 0.5 * gprev:
-                        un = (lo * ghi - hi * glo) / (ghi - glo)
-                        if not (lo < un < hi):
-                            un = 0.5 * (lo + hi)
-                    gprev = abs(g)
-                    uu = un
-                u = uu
+            u, _, _ = _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr,
+                             v_eps, c2, c2e, c2c)
             xd = base + hb * u
         out[i] = (xs[i] - xd) * k
     return out
+
+
+SENS = ('c_s', 'C0', 'n_e', 'bcd_level', 'F_const', 'v_t', 'F_fric', 'v_eps', 'c_v2', 'c_v2e',
+        'c_v2c', 'F_gas0', 'k_gas')
+"""The parameters of :func:`simulate_sens` (its ``sel`` indexes this tuple): those of
+:func:`force` that enter :func:`simulate` directly (c_s; C0 as ``C``, F_const as ``F_c``, ...)."""
+SENS_N = len(SENS)
+
+
+@_jit
+def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
+                  F_fr, v_eps, c2, c2e, c2c, Fg0, kg, sel):  # pragma: no cover - compiled
+    """:func:`simulate` and the forward sensitivities of its force to the parameters ``sel``
+    (indices into :data:`SENS`): (force [N], shape n; dF/dtheta, shape (n, len(sel))).  The
+    same steps, and per step the implicit equation g(u) = 0 differentiated at its root,
+    du = -(dg/dtheta + dg/dx_d dx_d + k dbase) / (dF_b/du + hb k), x_d' = base' + hb du (the
+    position dependence of the tables as their linear interpolation's slope); a stalled step
+    (u = 0) moves with the spring: x_d' = base'.  The one-sided derivative of the branch each
+    step is on (a perturbation that flips a stall is not seen)."""
+    n = xs.size
+    m = sel.size
+    out = np.empty(n)
+    S = np.zeros((n, m))
+    dxd = np.zeros(m)
+    dxq = np.zeros(m)
+    db = np.zeros(m)
+    P = np.zeros(SENS_N)
+    want = np.zeros(SENS_N, dtype=np.bool_)
+    for j in range(m):
+        want[sel[j]] = True
+    w_ne = want[2]
+    w_fr = want[6] or want[7]
+    xd = xd0
+    xq = xd0
+    u = 0.0
+    out[0] = (xs[0] - xd) / c_s
+    h = dt / sub
+    k = 1.0 / c_s
+    for j in range(m):
+        if sel[j] == 0:
+            dxd[j] = -out[0]                        # x_d0 = x_0 - c_s F_0
+            dxq[j] = dxd[j]
+    first = True
+    nt = At.size
+    for i in range(1, n):
+        for s in range(sub):
+            w = (s + 1.0) / sub
+            xn = xs[i - 1] * (1.0 - w) + xs[i] * w
+            if first:
+                base, hb = xd, h
+                for j in range(m):
+                    db[j] = dxd[j]
+                first = False
+            else:
+                base, hb = (4.0 * xd - xq) / 3.0, 2.0 * h / 3.0
+                for j in range(m):
+                    db[j] = (4.0 * dxd[j] - dxq[j]) / 3.0
+            xq = xd
+            for j in range(m):
+                dxq[j] = dxd[j]
+            Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
+            S0 = (xn - base) * k
+            tol = 1e-11 * (abs(S0) + F_c + 1.0)
+            u, d1, moving = _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t,
+                                   F_fr, v_eps, c2, c2e, c2c)
+            if moving:
+                # tables at xd: value and slope of the interpolation
+                q_ = (xd - g0) / dg
+                it = int(math.floor(q_))
+                if it < 0:
+                    it, wt, inside = 0, 0.0, False
+                elif it >= nt - 1:
+                    it, wt, inside = nt - 2, 1.0, False
+                else:
+                    wt, inside = q_ - it, True
+                Araw = At[it] * (1.0 - wt) + At[it + 1] * wt
+                Braw = Bt[it] * (1.0 - wt) + Bt[it + 1] * wt
+                dA = (At[it + 1] - At[it]) / dg if inside else 0.0
+                dB = (Bt[it + 1] - Bt[it]) / dg if inside else 0.0
+                for j in range(SENS_N):
+                    P[j] = 0.0
+                gx = kg
+                if u > 0.0:
+                    ext = u if n_e == 1.0 else v_r * (u / v_r) ** n_e
+                    gx += C * dA * ext + bcd * dB * u * u
+                    P[1] = Araw * ext
+                    if w_ne:
+                        P[2] = AC * ext * math.log(u / v_r)
+                    P[3] = Braw * u * u
+                    P[9] = u * u
+                else:
+                    a = -u
+                    if kind == 0:
+                        P[4] = -1.0
+                    elif kind == 1:
+                        th = math.tanh(a / v_t)
+                        P[4] = -th
+                        P[5] = F_c * (1.0 - th * th) * a / (v_t * v_t)
+                    elif a < v_t:
+                        P[4] = -a / v_t
+                        P[5] = F_c * a / (v_t * v_t)
+                    else:
+                        P[4] = -1.0
+                    P[10] = -u * u
+                if w_fr:
+                    th = math.tanh(u / v_eps)
+                    P[6] = th
+                    P[7] = -F_fr * (1.0 - th * th) * u / (v_eps * v_eps)
+                P[8] = u * abs(u)
+                P[11] = 1.0
+                P[12] = xd
+                P[0] = (hb * u - (xn - base)) * (-k * k)
+                gu = d1 + hb * k
+                for j in range(m):
+                    dg_ = P[sel[j]] + gx * dxd[j] + k * db[j]
+                    dxd[j] = db[j] - hb * dg_ / gu
+            else:
+                for j in range(m):
+                    dxd[j] = db[j]
+            xd = base + hb * u
+        out[i] = (xs[i] - xd) * k
+        for j in range(m):
+            S[i, j] = -dxd[j] * k
+            if sel[j] == 0:
+                S[i, j] += (xs[i] - xd) * (-k * k)
+    return out, S
+
 
 
 class Tables:
@@ -359,14 +493,10 @@ class SimCache:
         return out
 
 
-def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free: bool,
-          cover: bool, effects: tuple[str, ...], xs: np.ndarray, dt: float,
-          F0: float, sub: int = SUBSTEPS, cache: SimCache | None = None) -> np.ndarray:
-    """Simulated force [N] at every sample of the smoothed stroke ``xs`` (full record), for the
-    baseline form and the damper-side effects (friction, gas spring, the probes) of a model
-    with ``series_compliance``; ``F0`` [N] the measured force at the start (initial spring
-    deflection c_s F0).  With a ``cache`` (:class:`SimCache`; ``xs`` must then not be changed
-    afterwards) the result may be a cached, read-only array."""
+def arguments(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free: bool,
+              cover: bool, effects: tuple[str, ...], xs: np.ndarray, dt: float,
+              F0: float, sub: int = SUBSTEPS) -> tuple:
+    """The arguments of :func:`simulate` for :func:`force` (same parameters)."""
     p = vals
     c_s = max(float(p['c_s']), 1e-12)
     n_e = float(p.get('n_e', 1.0)) if n_free else 1.0
@@ -383,8 +513,19 @@ def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free:
     gas = 'gas_spring' in effects
     Fg0 = float(p['F_gas0']) if gas else 0.0
     kg = float(p['k_gas']) if gas else 0.0
-    args = (np.ascontiguousarray(xs, dtype=float), float(dt), int(sub), c_s,
+    return (np.ascontiguousarray(xs, dtype=float), float(dt), int(sub), c_s,
             float(xs[0]) - c_s * float(F0), float(p['C0']), n_e, law.v_r, tables.g0,
             GRID_STEP, At, Bt, float(p['bcd_level']), kind, float(p['F_const']),
             max(v_t, 1e-9), F_fr, max(v_eps, 1e-9), c2, c2e, c2c, Fg0, kg)
+
+
+def force(law: Any, tables: Tables, family: str, vals: dict[str, float], n_free: bool,
+          cover: bool, effects: tuple[str, ...], xs: np.ndarray, dt: float,
+          F0: float, sub: int = SUBSTEPS, cache: SimCache | None = None) -> np.ndarray:
+    """Simulated force [N] at every sample of the smoothed stroke ``xs`` (full record), for the
+    baseline form and the damper-side effects (friction, gas spring, the probes) of a model
+    with ``series_compliance``; ``F0`` [N] the measured force at the start (initial spring
+    deflection c_s F0).  With a ``cache`` (:class:`SimCache`; ``xs`` must then not be changed
+    afterwards) the result may be a cached, read-only array."""
+    args = arguments(law, tables, family, vals, n_free, cover, effects, xs, dt, F0, sub)
     return simulate(*args) if cache is None else cache(args)
