@@ -389,6 +389,9 @@ class _Ctx:
         self.hidx = np.flatnonzero(held)
         self.nominal, self.base_free = nominal, base_free
         self.F = sig.F
+        self.floor_fn: Callable[[C.Model], float] | None = None
+        """The held-out noise floor [N^2] of a model (set once the noise is known): every
+        score carries its own (:attr:`selection.Score.floor_ms`)."""
 
     def score(self, name: str, m: C.Model, f: Any, ref: selection.Score | None,
               z: float) -> selection.Score:
@@ -398,7 +401,8 @@ class _Ctx:
         ms = float(np.mean(r_h ** 2))
         diverged = not (math.isfinite(rss) and math.isfinite(ms)) or (
             ref is not None and not f.success and rss > ref.rss_train)
-        return selection.Score(name, m, f, rss, ms, f.k, z, diverged)
+        fl = self.floor_fn(m) if self.floor_fn is not None and not diverged else None
+        return selection.Score(name, m, f, rss, ms, f.k, z, diverged, floor_ms=fl)
 
 
 def _z(m: C.Model, f: Any, name: str, c_s_min: float = 0.0) -> float:
@@ -537,6 +541,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
 
     floor_local = floor_of(m_ref, F_ref)
     floor_ms = float(np.mean(floor_local[held_j]))
+    ctx.floor_fn = lambda m: float(np.mean(floor_of(m, C.predict(m, D))[held_j]))
 
     # -- forward selection over forms and effects ----------------------------------------------
     applicable, not_applicable = [], {}
@@ -633,6 +638,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     def floor_held(s: selection.Score) -> float:
         if s is ref:
             return floor_ms
+        if s.floor_ms is not None:
+            return s.floor_ms
         return float(np.mean(floor_of(s.model, C.predict(s.model, D))[held_j]))
 
     def without(m: C.Model, name: str) -> C.Model:

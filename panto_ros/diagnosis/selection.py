@@ -10,7 +10,11 @@ A candidate (a baseline form or an effect) is *accepted* over the current model 
 2. **practical size against the explainable residual**: on the held-out samples the mean
    square drops by at least ``MIN_SHARE`` of the *explainable* residual of the reference
    (its mean square minus the noise floor of :mod:`.noise`) and by at least ``MIN_FLOOR`` of
-   the noise floor -- a candidate that only nibbles at a large misfit is not a cause;
+   the noise floor -- a candidate that only nibbles at a large misfit is not a cause.  The
+   drop counted is the one beyond the fall of the candidate's own floor (when it is known,
+   ``Score.floor_ms``): the floor holds the input noise that a model passes into its
+   prediction (rate noise through a sharp relief knee), and a model that passes less -- a
+   series spring low-passes the knee -- lowers its mean square by that alone;
 3. the size parameter is at least ``MIN_Z`` standard errors from its no-effect value.
 
 Forward selection (:func:`forward`) adds, round after round, the accepted candidate with the
@@ -89,6 +93,9 @@ class Score:
     z: float
     diverged: bool = False
     carries: str = ''
+    floor_ms: float | None = None
+    """The candidate's own held-out noise floor [N^2] (None: not known; the test then takes
+    the whole drop as structure)."""
     """A form the candidate's fit chose for itself (the series spring fitted with the
     compression family free, :data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`): its
     held-out drop includes that form's, so it is no rival of a form that wins the round."""
@@ -102,26 +109,32 @@ def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, An
     dbic = lr - dk * math.log(max(n_eff, 2.0))
     explainable = max(ref.ms_held - floor_ms, 0.0)
     drop = ref.ms_held - cand.ms_held
+    # a model that passes less input noise into its prediction lowers its held-out mean
+    # square by that alone: only the drop beyond the fall of its own floor is structure
+    quieter = max(floor_ms - cand.floor_ms, 0.0) if cand.floor_ms is not None else 0.0
+    drop_s = drop - quieter
     need = max(MIN_SHARE * explainable, MIN_FLOOR * floor_ms)
     fails = []
     if cand.diverged:
         fails.append('fit diverged')
     if not dbic >= MIN_DELTA_BIC:
         fails.append(f'BIC improvement {dbic:.1f} < {MIN_DELTA_BIC:g}')
-    if not drop >= need:
-        share = drop / explainable if explainable > 0 else math.nan
-        fails.append(f'held-out drop {drop:.3g} N^2 = {100 * share:.0f} % of the explainable '
+    if not drop_s >= need:
+        share = drop_s / explainable if explainable > 0 else math.nan
+        fails.append(f'held-out drop {drop_s:.3g} N^2 = {100 * share:.0f} % of the explainable '
                      f'{explainable:.3g} N^2 (need {100 * MIN_SHARE:.0f} % and '
-                     f'{100 * MIN_FLOOR:.0f} % of the floor)')
+                     f'{100 * MIN_FLOOR:.0f} % of the floor)'
+                     + (f'; {quieter:.3g} N^2 of the drop is only less noise through the model'
+                        if quieter > 0.0 else ''))
     if not cand.z >= MIN_Z:
         fails.append(f'size {cand.z:.1f} standard errors from zero < {MIN_Z:g}')
     ok = not fails
     reason = ('; '.join(fails) if fails else
-              f'BIC improvement {dbic:.1f}, held-out drop {100 * drop / explainable if explainable > 0 else math.inf:.0f} % '
+              f'BIC improvement {dbic:.1f}, held-out drop {100 * drop_s / explainable if explainable > 0 else math.inf:.0f} % '
               f'of the explainable residual, size {cand.z:.1f} standard errors from zero')
     return {'accepted': ok, 'reason': reason, 'delta_bic_improvement': dbic, 'lr': lr,
-            'held_drop_N2': drop, 'explainable_N2': explainable,
-            'share_of_explainable': drop / explainable if explainable > 0 else None,
+            'held_drop_N2': drop, 'explainable_N2': explainable, 'noise_drop_N2': quieter,
+            'share_of_explainable': drop_s / explainable if explainable > 0 else None,
             'z_size': cand.z}
 
 
