@@ -71,3 +71,20 @@ def test_split_offset_puts_a_short_bcd_excursion_in_both_sets():
     sig0 = SimpleNamespace(t=t, x=np.zeros_like(t), v=v)
     tr0, he0 = balanced_split(sig0, law)
     assert tr0.any() and he0.any()
+
+
+def test_a_drop_that_is_only_less_noise_through_the_model_is_no_effect():
+    """The held-out mean square of a model holds the input noise it passes into its prediction
+    (its floor).  A candidate whose drop equals the fall of its own floor -- it only filters the
+    noise, e.g. a stiff series spring low-passing a sharp relief knee -- is not accepted; the
+    same drop with the floor unchanged is."""
+    ref = S.Score('ref', 'ref', SimpleNamespace(n_eff=1000.0), 1.0e5, 64.0, 3, 50.0)
+    floor = 56.0                                   # ref's floor [N^2]: explainable 8 N^2
+    same_floor = S.Score('c', 'c', None, 0.8e5, 55.5, 4, 9.0, floor_ms=floor)
+    quieter = S.Score('c', 'c', None, 0.8e5, 55.5, 4, 9.0, floor_ms=floor - 8.0)
+    unknown = S.Score('c', 'c', None, 0.8e5, 55.5, 4, 9.0)
+    assert S.test(ref, same_floor, 1000.0, floor)['accepted']
+    assert S.test(ref, unknown, 1000.0, floor)['accepted']
+    t = S.test(ref, quieter, 1000.0, floor)
+    assert not t['accepted'] and t['noise_drop_N2'] == 8.0
+    assert 'less noise through the model' in t['reason']
