@@ -87,4 +87,4 @@ def test_a_drop_that_is_only_less_noise_through_the_model_is_no_effect():
     assert S.test(ref, unknown, 1000.0, floor)['accepted']
     t = S.test(ref, quieter, 1000.0, floor)
     assert not t['accepted'] and t['noise_drop_N2'] == 8.0
-    assert 'less noise through the model' in t['reason']
+    assert 'less noise through the model' in t['reason'] and t['reason'].count('; ') == 0

@@ -124,7 +124,7 @@ def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, An
         fails.append(f'held-out drop {drop_s:.3g} N^2 = {100 * share:.0f} % of the explainable '
                      f'{explainable:.3g} N^2 (need {100 * MIN_SHARE:.0f} % and '
                      f'{100 * MIN_FLOOR:.0f} % of the floor)'
-                     + (f'; {quieter:.3g} N^2 of the drop is only less noise through the model'
+                     + (f' after {quieter:.3g} N^2 that are only less noise through the model'
                         if quieter > 0.0 else ''))
     if not cand.z >= MIN_Z:
         fails.append(f'size {cand.z:.1f} standard errors from zero < {MIN_Z:g}')
