@@ -401,7 +401,15 @@ class _Ctx:
         ms = float(np.mean(r_h ** 2))
         diverged = not (math.isfinite(rss) and math.isfinite(ms)) or (
             ref is not None and not f.success and rss > ref.rss_train)
-        fl = self.floor_fn(m) if self.floor_fn is not None and not diverged else None
+        # the series spring's own floor (selection.test counts its drop beyond the fall of
+        # that floor): of the candidates only the spring filters the whole force path -- a
+        # low-pass on the prediction's response to rate noise through a sharp relief knee;
+        # every other candidate adds a term (measured: with every candidate's floor counted,
+        # frictions in pairs whose refit softened the knee were lost, dev seed 2026 #60, #63,
+        # #66; with the spring's alone the two spring false alarms of seed 2026 #4, #35 go
+        # and those pairs stay)
+        fl = (self.floor_fn(m) if self.floor_fn is not None and not diverged
+              and name == 'series_compliance' else None)
         return selection.Score(name, m, f, rss, ms, f.k, z, diverged, floor_ms=fl)
 
 

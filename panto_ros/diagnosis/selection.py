@@ -11,10 +11,11 @@ A candidate (a baseline form or an effect) is *accepted* over the current model 
    square drops by at least ``MIN_SHARE`` of the *explainable* residual of the reference
    (its mean square minus the noise floor of :mod:`.noise`) and by at least ``MIN_FLOOR`` of
    the noise floor -- a candidate that only nibbles at a large misfit is not a cause.  The
-   drop counted is the one beyond the fall of the candidate's own floor (when it is known,
-   ``Score.floor_ms``): the floor holds the input noise that a model passes into its
-   prediction (rate noise through a sharp relief knee), and a model that passes less -- a
-   series spring low-passes the knee -- lowers its mean square by that alone;
+   drop counted is the one beyond the fall of the candidate's own floor when the level sets
+   it (``Score.floor_ms``; the damper level does for the series spring, the one candidate
+   that filters the whole force path): the floor holds the input noise that a model passes
+   into its prediction (rate noise through a sharp relief knee), and a model that passes
+   less -- a series spring low-passes the knee -- lowers its mean square by that alone;
 3. the size parameter is at least ``MIN_Z`` standard errors from its no-effect value.
 
 Forward selection (:func:`forward`) adds, round after round, the accepted candidate with the
