@@ -24,8 +24,8 @@ def law():
 
 @pytest.fixture
 def output_error(monkeypatch):
-    """The output-error spring is opt-in (candidates.SERIES_OUTPUT_ERROR, README "Fourth
-    round"); these tests switch it on."""
+    """The output-error spring (candidates.SERIES_OUTPUT_ERROR, the default since the fifth
+    round; PANTO_DIAGNOSE_SERIES_OE=0 turns it off): these tests need it on."""
     monkeypatch.setattr(C, 'SERIES_OUTPUT_ERROR', True)
 
 
@@ -182,23 +182,27 @@ def test_a_non_monotone_trial_law_gives_a_finite_force_and_returns(law):
     assert np.all(np.isfinite(F))
 
 
-def test_the_command_line_switch_turns_the_output_error_spring_on(tmp_path, monkeypatch) -> None:
-    """``panto diagnose --series-output-error`` sets the switch before the diagnosis runs (and
-    only then): a record with no data row stops the run after the switch, before any fit."""
+def test_the_command_line_switch_turns_the_output_error_spring_on_and_off(tmp_path,
+                                                                         monkeypatch) -> None:
+    """``panto diagnose --series-output-error`` / ``--no-series-output-error`` set the switch
+    before the diagnosis runs, and no flag leaves it as it was (the default: on): a record
+    with no data row stops the run after the switch, before any fit."""
     import argparse
 
     from panto_ros.diagnosis import cli
     from panto_ros.errors import DataError
-    monkeypatch.setattr(C, 'SERIES_OUTPUT_ERROR', False)
     p = argparse.ArgumentParser()
     cli.add_arguments(p)
     bad = tmp_path / 'empty.csv'
     bad.write_text('t,x,force\n')
-    for argv, expected in (([], False), (['--series-output-error'], True)):
-        args = p.parse_args([str(bad), '--out', str(tmp_path / f'out{len(argv)}')] + argv)
+    cases = (([], True, True), ([], False, False), (['--series-output-error'], False, True),
+             (['--no-series-output-error'], True, False))
+    for i, (argv, before, expected) in enumerate(cases):
+        monkeypatch.setattr(C, 'SERIES_OUTPUT_ERROR', before)
+        args = p.parse_args([str(bad), '--out', str(tmp_path / f'out{i}')] + argv)
         with pytest.raises(DataError, match='no data rows'):
             cli.main(args)
-        assert C.SERIES_OUTPUT_ERROR is expected
+        assert C.SERIES_OUTPUT_ERROR is expected, argv
 
 
 def test_the_simulation_cache_gives_the_same_fit_with_fewer_simulations(law, output_error,

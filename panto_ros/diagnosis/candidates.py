@@ -245,21 +245,20 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     return F
 
 
-SERIES_OUTPUT_ERROR = os.environ.get('PANTO_DIAGNOSE_SERIES_OE', '0') == '1'
-"""If True (environment ``PANTO_DIAGNOSE_SERIES_OE=1``), ``series_compliance`` is predicted by
-output error (:mod:`.series`: the damper rod simulated behind its spring through the law)
-wherever the law has the baseline forms (the simplified law) and no temperature scaling is
-fitted with it, and fitted with the compression family free
-(:data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`); else (the default) by the
-equation-error predictor (``x - c_s F_s``, ``xdot - c_s Fdot`` through the law).
+SERIES_OUTPUT_ERROR = os.environ.get('PANTO_DIAGNOSE_SERIES_OE', '1') != '0'
+"""If True (the default; environment ``PANTO_DIAGNOSE_SERIES_OE=0`` or ``panto diagnose
+--no-series-output-error`` turns it off), ``series_compliance`` is predicted by output error
+(:mod:`.series`: the damper rod simulated behind its spring through the law) wherever the law
+has the baseline forms (the simplified law) and no temperature scaling is fitted with it, and
+fitted with the compression family free (:data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`);
+else by the equation-error predictor (``x - c_s F_s``, ``xdot - c_s Fdot`` through the law).
 
-Off by default, measured (README, "Fourth round"): on the held-out seed 2027 it names every
-single effect but one (0.98) and 22 of 26 pairs (0.85, was 0.69), but the spring also takes
-part of a dead band (backlash, out of the list: lost motion at each reversal, as the spring's
-stall), named *first* ahead of ``unexplained`` on 2 of 12 dead-band records (the out-of-list
-figure 1.00 / 0 became 0.92 / 0.08), and the 60 s records took up to 12.2 s (goal 10); since
-the simulation cache and the analytic Jacobian (:data:`ANALYTIC_JACOBIAN`) the 60 s
-series-spring record of seed 2027 takes about 5 s of CPU (was about 8 s on the same host)."""
+The default since the fifth round (README): the two things that had kept it opt-in are fixed
+-- a dead band took the spring's name (now the dead-band probe of the re-test drops it) and a
+60 s record took up to 12.2 s (now the simulation cache and the analytic Jacobian,
+:data:`ANALYTIC_JACOBIAN`) -- and, measured on both benchmark seeds with the same code, it
+names more single effects (0.98 on both, against 0.97 / 0.93 by equation error) and pairs
+(0.85 / 0.85 against 0.69 / 0.65) with no false alarm in 80 effect-free records."""
 
 
 ANALYTIC_JACOBIAN = True

@@ -29,11 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params', default=None, help='parameter file (default: config/pantograph.yaml)')
     p.add_argument('--sg-window', type=float, default=SG_WINDOW_S,
                    help=f'Savitzky-Golay window for xdot and Fdot [s] (default {SG_WINDOW_S})')
-    p.add_argument('--series-output-error', action='store_true',
+    p.add_argument('--series-output-error', action=argparse.BooleanOptionalAction,
+                   default=None,
                    help='damper: predict series_compliance by output error (the rod simulated '
-                        'behind its spring; opt-in, README "Fourth round": more springs and pairs '
-                        'named, but it takes part of a dead band and is slower); also '
-                        'PANTO_DIAGNOSE_SERIES_OE=1')
+                        'behind its spring; the default) or, with --no-series-output-error, by '
+                        'equation error (the law at x - c_s F; README "Fifth round"); also '
+                        'PANTO_DIAGNOSE_SERIES_OE=1 / 0')
     p.add_argument('--no-figures', action='store_true', help='skip the PNGs')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.add_argument('--allow-partial', action='store_true',
@@ -89,9 +90,9 @@ def main(args: argparse.Namespace) -> int:
             tick('done')
         else:
             from panto_ros.diagnosis.damper import diagnose_damper
-            if getattr(args, 'series_output_error', False):
+            if getattr(args, 'series_output_error', None) is not None:
                 from panto_ros.diagnosis import candidates
-                candidates.SERIES_OUTPUT_ERROR = True      # this process's one diagnosis
+                candidates.SERIES_OUTPUT_ERROR = bool(args.series_output_error)  # this process's one diagnosis
             data = args.data
             if os.path.isdir(data) and os.path.exists(os.path.join(data, 'damper.csv')):
                 data = os.path.join(data, 'damper.csv')   # the folder `panto synth --out DIR` wrote
