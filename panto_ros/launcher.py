@@ -241,14 +241,15 @@ def build_graph(args: argparse.Namespace, out: str) -> list[Proc]:
         if watchdog_s is not None and not 0.0 < watchdog_s <= 1.0:   # (NaN fails too)
             raise ParameterError('--watchdog-s', watchdog_s, 'must be in 0 < S <= 1 s')
         for name, module, params in bench:
-            if params.get('emulator.enabled'):
+            emulated = bool(params.get('emulator.enabled'))
+            if emulated:
                 # Emulated bench on a shared, non-real-time host: three 1 kHz Python loops
                 # (sim, bridge, emulator) compete for two cores, so the watchdogs get slack that a
                 # real bench on an RT host does not need (there keep config/bench.yaml's 10/20 ms).
                 params = dict(params, **EMULATED_HIL_WATCHDOGS)
-            if watchdog_s is not None:
+            if watchdog_s is not None:           # the user's slack, over the emulated one
                 params = dict(params, **dict.fromkeys(BENCH_WATCHDOG_KEYS, watchdog_s))
-            if params.get('emulator.enabled'):
+            if emulated:
                 if params.get('lockstep'):
                     # bench stepped per request: it stands still while sim_node waits, so a
                     # stale target only tells that the simulator is gone (then stop the bench)

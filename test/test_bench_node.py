@@ -11,11 +11,13 @@ measured strokes the bridge reports; log levels are the node's own output.
 """
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import sys
 import threading
 import time
-from typing import Callable
+from types import SimpleNamespace
+from typing import Callable, Iterator
 
 import pytest
 
@@ -153,28 +155,40 @@ class Monitor:
         return self.status[-1].get(key, default) if self.status else default
 
 
-def test_rogue_kinematics_writer_is_dropped_counted_and_latched(tmp_path) -> None:
-    bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=1.0')
+@contextlib.contextmanager
+def bridge_with_sim(tmp_path, *params: str) -> Iterator[SimpleNamespace]:
+    """A damper_bridge_node process (``params``) fed by a legitimate sim_node kinematics writer
+    (``legit``, stopped) with its status publisher (``say(state)``) and a status ``mon``itor;
+    on exit everything is closed and ``log`` holds the bridge's log lines."""
+    bridge, logf = start_bridge(tmp_path, *params)
     legit = Publisher('sim_node', 0.0)
-    rogue = None
-    mon = Monitor()
+    run = SimpleNamespace(bridge=bridge, legit=legit, mon=Monitor(), say=sim_status_of(legit),
+                          log=[])
     try:
-        legit.start()
-        assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
-        paired = mon.last('pairing.writer')
-        assert len(paired) == 32
-        n_before = len(mon.status)
-        rogue = Publisher('rogue', 0.030)     # joins the running HIL pair
-        rogue.start()
-        assert mon.wait(lambda: any('rogue_kinematics_writer' in f for f in mon.faults), 10.0)
-        assert mon.wait(lambda: int(mon.last('pairing.rejected', '0')) > 0, 5.0), mon.status[-1]
-        assert bridge.wait(10.0) == 3
+        yield run
     finally:
-        if rogue is not None:
-            rogue.close()
         legit.close()
-        log = stop_bridge(bridge, logf)
-        mon.node.shutdown()
+        run.log = stop_bridge(bridge, logf)
+        run.mon.node.shutdown()
+
+
+def test_rogue_kinematics_writer_is_dropped_counted_and_latched(tmp_path) -> None:
+    with bridge_with_sim(tmp_path, 'fault_exit_s:=1.0') as run:
+        mon, rogue = run.mon, None
+        try:
+            run.legit.start()
+            assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
+            paired = mon.last('pairing.writer')
+            assert len(paired) == 32
+            n_before = len(mon.status)
+            rogue = Publisher('rogue', 0.030)     # joins the running HIL pair
+            rogue.start()
+            assert mon.wait(lambda: any('rogue_kinematics_writer' in f for f in mon.faults), 10.0)
+            assert mon.wait(lambda: int(mon.last('pairing.rejected', '0')) > 0, 5.0), mon.status[-1]
+            assert run.bridge.wait(10.0) == 3
+        finally:
+            if rogue is not None:
+                rogue.close()
     after = mon.status[n_before:]
     assert after, 'no status after the rogue started'
     last = after[-1]
@@ -188,8 +202,8 @@ def test_rogue_kinematics_writer_is_dropped_counted_and_latched(tmp_path) -> Non
     meas = [abs(float(s['stroke_m'])) for s in mon.status if s.get('stroke_m') != 'nan']
     assert cmds and max(cmds) < 1e-4, max(cmds)
     assert meas and max(meas) < 5e-4, max(meas)
-    fatal = [ln for ln in log if 'FATAL' in ln]
-    assert fatal and 'rogue_kinematics_writer' in fatal[-1] and 'exiting' in fatal[-1], log
+    fatal = [ln for ln in run.log if 'FATAL' in ln]
+    assert fatal and 'rogue_kinematics_writer' in fatal[-1] and 'exiting' in fatal[-1], run.log
 
 
 def sim_status_of(pub: Publisher) -> Callable[[str], None]:
@@ -204,11 +218,8 @@ def sim_status_of(pub: Publisher) -> Callable[[str], None]:
 
 
 def test_end_of_run_is_info_and_a_loss_mid_run_is_an_error(tmp_path) -> None:
-    bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=-1.0')
-    legit = Publisher('sim_node', 0.0)
-    mon = Monitor()
-    say = sim_status_of(legit)
-    try:
+    with bridge_with_sim(tmp_path, 'fault_exit_s:=-1.0') as run:
+        mon, say, legit = run.mon, run.say, run.legit
         say('RUNNING')
         legit.start()
         assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
@@ -221,43 +232,34 @@ def test_end_of_run_is_info_and_a_loss_mid_run_is_an_error(tmp_path) -> None:
         legit.pause()                             # the normal end
         assert mon.wait(lambda: mon.last('state') == 'inactive', 5.0)
         time.sleep(0.3)
-    finally:
-        legit.close()
-        log = stop_bridge(bridge, logf)
-        mon.node.shutdown()
+    log = run.log
     loss = [ln for ln in log if 'no damper kinematics' in ln]
     end = [ln for ln in log if 'simulation finished' in ln]
     assert len(loss) == 1 and 'ERROR' in loss[0] and 'while the simulation runs' in loss[0], log
     assert len(end) == 1 and 'INFO' in end[0], log
     assert not [ln for ln in log[log.index(end[0]):] if 'ERROR' in ln or 'FATAL' in ln], log
-    assert bridge.returncode == 0, (bridge.returncode, log[-5:])
+    assert run.bridge.returncode == 0, (run.bridge.returncode, log[-5:])
 
 
 def test_end_of_run_is_info_when_the_writer_leaves_inside_a_long_target_timeout(tmp_path) -> None:
     """A slow host's watchdogs (target_timeout_s 1 s): sim_node says DONE and exits, its writer
     leaves before the target goes stale. The bridge must still know the run ended normally
     (it once forgot: unpairing the departed writer cleared the DONE it had seen)."""
-    bridge, logf = start_bridge(tmp_path, 'fault_exit_s:=-1.0', 'target_timeout_s:=1.0')
-    legit = Publisher('sim_node', 0.0)
-    mon = Monitor()
-    say = sim_status_of(legit)
-    try:
-        say('RUNNING')
-        legit.start()
+    with bridge_with_sim(tmp_path, 'fault_exit_s:=-1.0', 'target_timeout_s:=1.0') as run:
+        mon = run.mon
+        run.say('RUNNING')
+        run.legit.start()
         assert mon.wait(lambda: mon.last('state') == 'active', 30.0), mon.status[-3:]
-        say('DONE')
+        run.say('DONE')
         time.sleep(0.2)
-        legit.close()                             # sim_node exits: its writers leave
+        run.legit.close()                         # sim_node exits: its writers leave
         assert mon.wait(lambda: mon.last('state') == 'inactive', 10.0), mon.status[-3:]
         time.sleep(0.3)
-    finally:
-        legit.close()
-        log = stop_bridge(bridge, logf)
-        mon.node.shutdown()
+    log = run.log
     end = [ln for ln in log if 'simulation finished' in ln]
     assert len(end) == 1 and 'INFO' in end[0], log
     assert not [ln for ln in log if 'writer left' in ln or 'ERROR' in ln or 'FATAL' in ln], log
-    assert bridge.returncode == 0, (bridge.returncode, log[-5:])
+    assert run.bridge.returncode == 0, (run.bridge.returncode, log[-5:])
 
 
 def test_dds_backend_names_the_writer_of_each_sample() -> None:

@@ -69,16 +69,20 @@ TAU_GRID = tuple(i * 1e-3 for i in range(0, 21))
 C_S_GRID = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5)
 """Global starts of the series compliance [m/N] (k_s from 100 MN/m down to 100 kN/m)."""
 N_E_GRID = (0.85, 0.93, 1.07, 1.15)
-"""Global starts of the extension exponent off 1 (the fit of the exponent form also starts
-at 1, :func:`panto_ros.diagnosis.damper.diagnose_damper`): at exactly n_e = 1 the form *is* the
+"""Global starts of the extension exponent off 1 (chosen to span 0.85-1.15, the exponents the
+independent benchmark generator draws; the fit is bounded by forms.N_E_BOUNDS, not by this
+grid; the fit of the exponent form also starts at 1,
+:func:`panto_ros.diagnosis.damper.diagnose_damper`): at exactly n_e = 1 the form *is* the
 project's law (:meth:`panto_ros.diagnosis.forms.Law.force`), which blends from a-b into b-c-d
 over the first orifice's d1, at any other n_e it hands over at z0 at once; a fit started at 1
 sees that jump in its finite-difference step, not the exponent, and stays at its start
 (measured on an effect-free record with n_e 1.12 and strokes into b-c-d, seed 603 of the
 velocity-squared test's setting: held-out drop exactly 0, then a gas spring took the misfit)."""
 GAP_GRID = (0.0, 5e-5, 1e-4, 2e-4, 4e-4, 8e-4, 1.6e-3)
-"""Global starts of the dead band probe's total gap [m] (0.05-1.6 mm: the play of a worn
-rod-eye bush is tenths of a millimetre)."""
+"""Global starts of the dead band probe's total gap [m], doubling from 0.05 to 1.6 mm (chosen
+to bracket a worn rod-eye bush's play of tenths of a millimetre and the benchmark
+generator's 0.2-0.8 mm; an engineering choice, not a measured value; the fit is bounded by
+:func:`bounds`)."""
 
 
 @dataclass
@@ -211,6 +215,8 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     F_s, Fdot, full length) perturbs the inputs (the noise-floor estimate)."""
     p = m.values
     eff = m.effects
+    if 'series_compliance' in eff and output_error(m, D):
+        return _predict_output_error(m, D, idx, noise)
     tau = p['tau_s'] if 'sensor_delay' in eff else 0.0
     gap = p['gap'] if 'dead_band_probe' in eff else 0.0
     x, v, a, Fs, Fd, T = D.inputs(idx, tau, gap)
@@ -220,8 +226,6 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
         v = v + noise['v'][sl]
         Fs = Fs + noise['F_s'][sl]
         Fd = Fd + noise['Fdot'][sl]
-    if 'series_compliance' in eff and output_error(m, D):
-        return _predict_output_error(m, D, idx, noise)
     if 'series_compliance' in eff:
         c = p['c_s']
         x = x - c * Fs
@@ -385,7 +389,7 @@ def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
         'c_v2': (-1.0e6, 1.0e6, 1.0e4),     # probe [N s^2/m^2]: 1e4 is ~100 N at 0.1 m/s
         'c_v2e': (-1.0e6, 1.0e6, 1.0e4),    # split probe, extension / compression [N s^2/m^2]
         'c_v2c': (-1.0e6, 1.0e6, 1.0e4),
-        'gap': (0.0, 5.0e-3, 2.0e-4),       # dead band probe, total gap [m]
+        'gap': (0.0, 5.0e-3, 2.0e-4),       # dead band probe, total gap [m]: chosen, 3x GAP_GRID's top
     }[name]
 
 

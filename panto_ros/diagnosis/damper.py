@@ -561,6 +561,12 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             applicable.append(n)
     cand_names = (list(FORMS) if law.has_forms else []) + applicable
 
+    def best_fit(starts: Sequence[C.Model]) -> tuple[C.Model, Any]:
+        """The fit with the lowest training RSS of those from each start (an objective with a
+        minimum per start region: knee position, exponent at or off 1, compression family)."""
+        fits = [C.fit(m0, D, ctx.idx, base_free, nominal) for m0 in starts]
+        return min(fits, key=lambda q: q[1].rss)
+
     def fit_one(cur: selection.Score, name: str, family_free: bool = True) -> selection.Score | None:
         m = cur.model
         if name.startswith('form:'):
@@ -572,12 +578,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                     # and the best of candidates.N_E_GRID (see there: a fit started at 1 can
                     # stay there; one started off 1 can end in another minimum, measured on
                     # dev seed 2026 #52 and #116, where friction then lost to a gas preload)
-                    best = None
-                    for m0 in (m.copy(n_e=1.0), C.starts(m, 'exponent', D, ctx.idx)):
-                        mf, ff = C.fit(m0, D, ctx.idx, base_free, nominal)
-                        if best is None or ff.rss < best[0]:
-                            best = (ff.rss, mf, ff)
-                    _, m, f = best
+                    m, f = best_fit((m.copy(n_e=1.0), C.starts(m, 'exponent', D, ctx.idx)))
                     return ctx.score(name, m, f, cur, zf(m, f, name))
             elif kind == 'covering':
                 m = m.with_(cover=True)
@@ -587,13 +588,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 if kind in ('tanh', 'min') and (cur.model.family != kind or 'v_t' not in m.values):
                     # the knee's objective has a minimum per knee position: fit from the
                     # FORM_STARTS best grid points and keep the best training fit
-                    best = None
-                    for m0 in C.knee_starts(m, D, ctx.idx, FORM_STARTS):
-                        mf, ff = C.fit(m0, D, ctx.idx, base_free, nominal)
-                        rss = ff.rss
-                        if best is None or rss < best[0]:
-                            best = (rss, mf, ff)
-                    _, m, f = best
+                    m, f = best_fit(C.knee_starts(m, D, ctx.idx, FORM_STARTS))
                     return ctx.score(name, m, f, cur, zf(m, f, name))
                 m = C.starts(m, kind, D, ctx.idx)
         else:
@@ -621,12 +616,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         # its start's objective, as a knee's start is chosen on its grid): half the cost of
         # fitting all four, each fit simulating the whole record a few hundred times
         best_fam = min(st[1:], key=lambda q: q[0])
-        best = None
-        for _, fam, mm in (st[0], best_fam):
-            mf, ff = C.fit(mm, D, ctx.idx, base_free, nominal)
-            if best is None or ff.rss < best[0]:
-                best = (ff.rss, mf, ff)
-        _, mf, ff = best
+        mf, ff = best_fit((st[0][2], best_fam[2]))
         sc = ctx.score('series_compliance', mf, ff, cur, zf(mf, ff, 'series_compliance'))
         if mf.family != 'nominal':
             sc.carries = 'form:' + mf.family
@@ -904,7 +894,7 @@ def _rule_dict() -> dict[str, Any]:
                      f'sample size improves by >= {s.MIN_DELTA_BIC:g} AND the held-out mean '
                      f'square drops by >= {100 * s.MIN_SHARE:.0f} % of the explainable residual '
                      f'(above the noise floor) and >= {100 * s.MIN_FLOOR:.0f} % of the floor AND '
-                     f'the size is >= {s.MIN_Z:g} standard errors from zero; forward selection '
+                     f'the size is >= {s.MIN_Z:g} standard errors from its no-effect value; forward selection '
                      'over baseline forms and effects, largest held-out drop first')}
 
 

@@ -94,12 +94,12 @@ class Score:
     z: float
     diverged: bool = False
     carries: str = ''
-    floor_ms: float | None = None
-    """The candidate's own held-out noise floor [N^2] (None: not known; the test then takes
-    the whole drop as structure)."""
     """A form the candidate's fit chose for itself (the series spring fitted with the
     compression family free, :data:`panto_ros.diagnosis.damper.SPRING_FAMILY_FREE`): its
     held-out drop includes that form's, so it is no rival of a form that wins the round."""
+    floor_ms: float | None = None
+    """The candidate's own held-out noise floor [N^2] (None: not known; the test then takes
+    the whole drop as structure)."""
 
 
 def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, Any]:
@@ -128,11 +128,12 @@ def test(ref: Score, cand: Score, n_eff: float, floor_ms: float) -> dict[str, An
                      + (f' after {quieter:.3g} N^2 that are only less noise through the model'
                         if quieter > 0.0 else ''))
     if not cand.z >= MIN_Z:
-        fails.append(f'size {cand.z:.1f} standard errors from zero < {MIN_Z:g}')
+        fails.append(f'size {cand.z:.1f} standard errors from its no-effect value < {MIN_Z:g}')
     ok = not fails
     reason = ('; '.join(fails) if fails else
               f'BIC improvement {dbic:.1f}, held-out drop {100 * drop_s / explainable if explainable > 0 else math.inf:.0f} % '
-              f'of the explainable residual, size {cand.z:.1f} standard errors from zero')
+              f'of the explainable residual, size {cand.z:.1f} standard errors from its no-effect '
+              'value')
     return {'accepted': ok, 'reason': reason, 'delta_bic_improvement': dbic, 'lr': lr,
             'held_drop_N2': drop, 'explainable_N2': explainable, 'noise_drop_N2': quieter,
             'share_of_explainable': drop_s / explainable if explainable > 0 else None,

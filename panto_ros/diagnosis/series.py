@@ -80,29 +80,31 @@ trial c_v2 < 0 of the probe, -c_v2 u^2 outgrowing the spring's h' u / c_s) never
 
 
 @_jit
-def _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg):  # pragma: no cover - compiled
-    """The position-dependent part of the damper side at stroke ``xd`` [m]: (force offset
-    Fg0 + kg xd [N], A(xd) C [N s/m], bcd B(xd) [N s^2/m^2]) from the tables (linear
-    interpolation, clamped at the ends).  Constant over one BDF2 step (the position
-    dependence is taken at the step's start), so computed once per step, not per iterate."""
+def _table(xd, g0, dg, At, Bt):  # pragma: no cover - compiled
+    """The tables at stroke ``xd`` [m]: (A, B, dA/dx, dB/dx) of their linear interpolation,
+    clamped at the ends (slopes 0 there)."""
     s = (xd - g0) / dg
     i = int(math.floor(s))
+    inside = True
     if i < 0:
-        i, w = 0, 0.0
+        i, w, inside = 0, 0.0, False
     elif i >= At.size - 1:
-        i, w = At.size - 2, 1.0
+        i, w, inside = At.size - 2, 1.0, False
     else:
         w = s - i
     A = At[i] * (1.0 - w) + At[i + 1] * w
-    B = (Bt[i] * (1.0 - w) + Bt[i + 1] * w) * bcd
-    return Fg0 + kg * xd, A * C, B
+    B = Bt[i] * (1.0 - w) + Bt[i + 1] * w
+    if not inside:
+        return A, B, 0.0, 0.0
+    return A, B, (At[i + 1] - At[i]) / dg, (Bt[i + 1] - Bt[i]) / dg
 
 
 @_jit
 def _law_at(u, up, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e,
             c2c):  # pragma: no cover - compiled
-    """(F, dF/du) of the damper side at rate u from its position-dependent part (:func:`_at`:
-    ``Fx``, ``AC``, ``B``); ``up`` > 0 takes the limit u -> 0+ at u = 0, else u -> 0-."""
+    """(F, dF/du) of the damper side at rate u from its position-dependent part at the step's
+    start (``Fx`` [N], ``AC`` [N s/m], ``B`` [N s^2/m^2], from :func:`_table`); ``up`` > 0 takes
+    the limit u -> 0+ at u = 0, else u -> 0-."""
     pos = u > 0.0 or (u == 0.0 and up > 0.0)
     F = Fx
     dF = 0.0
@@ -143,15 +145,6 @@ def _law_at(u, up, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e,
     F += c2 * u * abs(u)
     dF += 2.0 * c2 * abs(u)
     return F, dF
-
-
-@_jit
-def _law(xd, u, up, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr, v_eps, c2,
-         c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
-    """(F, dF/du) of the damper side at stroke xd and rate u (:func:`_at` and
-    :func:`_law_at`); ``up`` > 0 takes the limit u -> 0+ at u = 0, else u -> 0-."""
-    Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
-    return _law_at(u, up, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, c2, c2e, c2c)
 
 
 @_jit
@@ -241,42 +234,6 @@ def _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr, v_eps, 
 
 
 @_jit
-def simulate(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t, F_fr,
-             v_eps, c2, c2e, c2c, Fg0, kg):  # pragma: no cover - compiled
-    """Force [N] of the spring-damper chain (1) driven by the stroke ``xs`` [m] at the sample
-    interval ``dt`` [s], ``sub`` BDF2 steps per sample, from the damper stroke
-    ``xd0`` [m] (see the module docstring for the rest)."""
-    n = xs.size
-    out = np.empty(n)
-    xd = xd0
-    xq = xd0                                        # x_d one step back (BDF2)
-    u = 0.0
-    out[0] = (xs[0] - xd) / c_s
-    h = dt / sub
-    k = 1.0 / c_s
-    first = True
-    for i in range(1, n):
-        for s in range(sub):
-            w = (s + 1.0) / sub
-            xn = xs[i - 1] * (1.0 - w) + xs[i] * w
-            # x_d(n+1) = base + hb u: BDF2 (backward Euler on the first step)
-            if first:
-                base, hb = xd, h
-                first = False
-            else:
-                base, hb = (4.0 * xd - xq) / 3.0, 2.0 * h / 3.0
-            xq = xd
-            Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
-            S0 = (xn - base) * k                    # spring force at u = 0
-            tol = 1e-11 * (abs(S0) + F_c + 1.0)
-            u, _, _ = _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t, F_fr,
-                             v_eps, c2, c2e, c2c)
-            xd = base + hb * u
-        out[i] = (xs[i] - xd) * k
-    return out
-
-
-@_jit
 def _play(x, h, y0):  # pragma: no cover - compiled
     # the play operator's recursion y_i = clamp(y_(i-1), x_i - h, x_i + h) (Krasnosel'skii)
     y = np.empty(x.size)
@@ -316,13 +273,15 @@ SENS_N = len(SENS)
 @_jit
 def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind, F_c, v_t,
                   F_fr, v_eps, c2, c2e, c2c, Fg0, kg, sel):  # pragma: no cover - compiled
-    """:func:`simulate` and the forward sensitivities of its force to the parameters ``sel``
-    (indices into :data:`SENS`): (force [N], shape n; dF/dtheta, shape (n, len(sel))).  The
-    same steps, and per step the implicit equation g(u) = 0 differentiated at its root,
-    du = -(dg/dtheta + dg/dx_d dx_d + k dbase) / (dF_b/du + hb k), x_d' = base' + hb du (the
-    position dependence of the tables as their linear interpolation's slope); a stalled step
-    (u = 0) moves with the spring: x_d' = base'.  The one-sided derivative of the branch each
-    step is on (a perturbation that flips a stall is not seen)."""
+    """Force [N] of the spring-damper chain (1) driven by the stroke ``xs`` [m] at the sample
+    interval ``dt`` [s], ``sub`` BDF2 steps per sample, from the damper stroke ``xd0`` [m]
+    (see the module docstring), and its forward sensitivities to the parameters ``sel``
+    (indices into :data:`SENS`): (force, shape n; dF/dtheta, shape (n, len(sel))).  Per step
+    the implicit equation g(u) = 0 differentiated at its root, du = -(dg/dtheta + dg/dx_d
+    dx_d + k dbase) / (dF_b/du + hb k), x_d' = base' + hb du (the position dependence of the
+    tables as their linear interpolation's slope); a stalled step (u = 0) moves with the
+    spring: x_d' = base'.  The one-sided derivative of the branch each step is on (a
+    perturbation that flips a stall is not seen).  With ``sel`` empty it is :func:`simulate`."""
     n = xs.size
     m = sel.size
     out = np.empty(n)
@@ -337,7 +296,7 @@ def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
     w_ne = want[2]
     w_fr = want[6] or want[7]
     xd = xd0
-    xq = xd0
+    xq = xd0                                        # x_d one step back (BDF2)
     u = 0.0
     out[0] = (xs[0] - xd) / c_s
     h = dt / sub
@@ -347,11 +306,11 @@ def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
             dxd[j] = -out[0]                        # x_d0 = x_0 - c_s F_0
             dxq[j] = dxd[j]
     first = True
-    nt = At.size
     for i in range(1, n):
         for s in range(sub):
             w = (s + 1.0) / sub
             xn = xs[i - 1] * (1.0 - w) + xs[i] * w
+            # x_d(n+1) = base + hb u: BDF2 (backward Euler on the first step)
             if first:
                 base, hb = xd, h
                 for j in range(m):
@@ -364,25 +323,14 @@ def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
             xq = xd
             for j in range(m):
                 dxq[j] = dxd[j]
-            Fx, AC, B = _at(xd, C, g0, dg, At, Bt, bcd, Fg0, kg)
-            S0 = (xn - base) * k
+            # the position dependence at the step's start, once per step (not per iterate)
+            Araw, Braw, dA, dB = _table(xd, g0, dg, At, Bt)
+            Fx, AC, B = Fg0 + kg * xd, Araw * C, Braw * bcd
+            S0 = (xn - base) * k                    # spring force at u = 0
             tol = 1e-11 * (abs(S0) + F_c + 1.0)
             u, d1, moving = _solve(u, S0, hb, k, tol, Fx, AC, B, n_e, v_r, kind, F_c, v_t,
                                    F_fr, v_eps, c2, c2e, c2c)
-            if moving:
-                # tables at xd: value and slope of the interpolation
-                q_ = (xd - g0) / dg
-                it = int(math.floor(q_))
-                if it < 0:
-                    it, wt, inside = 0, 0.0, False
-                elif it >= nt - 1:
-                    it, wt, inside = nt - 2, 1.0, False
-                else:
-                    wt, inside = q_ - it, True
-                Araw = At[it] * (1.0 - wt) + At[it + 1] * wt
-                Braw = Bt[it] * (1.0 - wt) + Bt[it + 1] * wt
-                dA = (At[it + 1] - At[it]) / dg if inside else 0.0
-                dB = (Bt[it + 1] - Bt[it]) / dg if inside else 0.0
+            if m > 0 and moving:
                 for j in range(SENS_N):
                     P[j] = 0.0
                 gx = kg
@@ -431,6 +379,14 @@ def simulate_sens(xs, dt, sub, c_s, xd0, C, n_e, v_r, g0, dg, At, Bt, bcd, kind,
                 S[i, j] += (xs[i] - xd) * (-k * k)
     return out, S
 
+
+_NO_SENS = np.zeros(0, dtype=np.int64)
+
+
+def simulate(*args: Any) -> np.ndarray:
+    """Force [N] of the spring-damper chain (1) (the arguments of :func:`simulate_sens`
+    without ``sel``): :func:`simulate_sens` with no sensitivities."""
+    return simulate_sens(*args, _NO_SENS)[0]
 
 
 class Tables:
