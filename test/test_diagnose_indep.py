@@ -246,3 +246,64 @@ def test_velocity_squared_in_one_direction_only_is_no_velocity_squared_probe():
     assert not p['accepted'], p
     assert p['split']['asymmetry_z'] >= 3.0, p
     assert 'velocity_squared' not in d['unexplained']['where']
+
+
+def test_a_hand_over_at_the_zone_entry_is_set_aside_not_unexplained():
+    # the generator hands the a-b law over to the orifice law as a step at b0; the project's
+    # law covers the first orifice gradually.  80 entry samples carried the whole excess of
+    # this effect-free record (dev seed 2027 #30): reported apart, not judged
+    r = gen.generate({}, seed=252769830, duration=DURATION, excitation='random', family='tanh',
+                     v_t=0.0239, C_scale=1.07, F_scale=1.153, noise=1.22, with_xdot=True)
+    d = _diagnose(r)
+    assert d['causes'] == [], (d['causes'], d['verdict']['where'])
+    entry = d['verdict']['set_aside']['zone_entry']
+    assert entry['samples'] > 10 and entry['excess'] > 5.0, entry
+
+
+def test_a_bench_at_rest_gives_no_relief_force_outliers_to_judge():
+    # constant relief law, rate from the stroke: at rest the derived rate crosses its 3-sigma
+    # band a few times, and each sample would be a 2 F_const outlier (dev seed 2026 #23)
+    r = gen.generate({}, seed=46268276, duration=DURATION, excitation='multisine',
+                     family='constant', v_t=0.0011, C_scale=0.81, F_scale=0.983, n_e=0.912,
+                     noise=1.67, with_xdot=False)
+    d = _diagnose(r)
+    assert d['causes'] == [], (d['causes'], d['verdict']['where'])
+    assert d['verdict']['excess_over_floor'] < 0.3
+
+
+@pytest.mark.parametrize('effects', [{}, {'fluid_inertia': 8.14}])
+def test_a_regime_the_training_blocks_never_saw_is_reported_apart(effects):
+    # the one stroke into b-c-d falls in held-out blocks: bcd_level stays nominal, 8 % off the
+    # truth; its held-out samples judge that value, not the model (dev seed 2026 #118: the
+    # effect-free record was `unexplained`, the fluid inertia ranked behind it)
+    r = gen.generate(effects, seed=569578957, duration=DURATION, excitation='multisine',
+                     family='min', v_t=0.0315, C_scale=0.865, F_scale=1.023, noise=2.27,
+                     with_xdot=False)
+    d = _diagnose(r)
+    assert d['causes'] == list(effects), (d['causes'], d['verdict']['where'])
+    aside = d['verdict']['set_aside']['not_fitted:bcd_level']
+    assert aside['samples'] > 100 and aside['excess'] > 0.5, aside
+    assert d['baseline_refit']['samples']['bcd_level'] < 50
+
+
+def test_seal_friction_behind_a_sharp_relief_law_is_not_a_pulling_gas_spring():
+    # behind a relief law that absorbs the compression side, friction is +F_fric in
+    # extension -- what a gas spring would be only if it pulled the rod in (blind seed 2029
+    # #96: named gas_spring).  A gas pushes the rod out: F_gas0 <= 0
+    r = gen.generate({'coulomb_friction': 44.0}, seed=1012883624, duration=DURATION,
+                     excitation='multisine', family='tanh', v_t=0.00307, C_scale=1.239,
+                     F_scale=1.18, noise=2.1, with_xdot=False)
+    d = _diagnose(r)
+    assert d['causes'] == ['coulomb_friction'], (d['causes'], d['ambiguous'])
+    assert d['sizes']['coulomb_friction']['value'] == pytest.approx(44.0, rel=0.25)
+    assert all(c['size'] <= 0.0 for c in d['ranking'] if c['name'] == 'gas_spring')
+
+
+def test_a_sub_sample_delay_behind_a_sharp_knee_is_no_effect():
+    # read between samples, the delayed inputs average the rate noise that a 1.3 mm/s knee
+    # turns into force: the noise floor must average it alike (blind seed 2031 #32: a 0.28 ms
+    # sensor_delay on an effect-free record)
+    r = gen.generate({}, seed=166497748, duration=DURATION, excitation='random', family='min',
+                     v_t=0.00127, C_scale=0.771, F_scale=1.117, noise=2.57, with_xdot=True)
+    d = _diagnose(r)
+    assert d['causes'] == [], (d['causes'], d['sizes'])

@@ -2,7 +2,9 @@
 
 * forward selection picks a baseline form before an effect and never drops the form on
   re-test (baseline structure before effects);
-* the train / held-out split puts a short excursion into b-c-d in both sets.
+* the train / held-out split puts a short excursion into b-c-d in both sets;
+* only samples whose direction of motion the record resolves are judged (none of a bench at
+  rest).
 """
 from __future__ import annotations
 
@@ -88,3 +90,29 @@ def test_a_drop_that_is_only_less_noise_through_the_model_is_no_effect():
     t = S.test(ref, quieter, 1000.0, floor)
     assert not t['accepted'] and t['noise_drop_N2'] == 8.0
     assert 'less noise through the model' in t['reason'] and t['reason'].count('; ') == 0
+
+
+def test_direction_known_keeps_motion_and_drops_a_bench_at_rest():
+    # 6 s at rest, then 6 s of a 1 Hz, 10 mm stroke; rate measured with white noise.  The truth
+    # (at rest or moving) is known by construction, apart from the code under test
+    from panto_ros.analysis.recording import damper_recording
+    from panto_ros.diagnosis import noise
+    from panto_ros.diagnosis.signals import prepare_signals
+    rng = np.random.default_rng(31)
+    t = np.arange(12000) * 1e-3
+    moving = t >= 6.0
+    x_true = np.where(moving, 0.01 * np.sin(2 * np.pi * (t - 6.0)), 0.0)
+    v_true = np.where(moving, 0.02 * np.pi * np.cos(2 * np.pi * (t - 6.0)), 0.0)
+    x = x_true + rng.normal(0, 3e-6, t.size)
+    v = v_true + rng.normal(0, 1e-4, t.size)
+    F = 9500.0 * v_true + rng.normal(0, 3.0, t.size)
+    sig, info = prepare_signals(damper_recording(t, x, F, v))
+    nzs = noise.input_noise(sig, info, noise.estimate(sig, info))
+    keep, band = noise.direction_known(sig, info, nzs, 3.0)
+    rest = ~moving
+    # the rate band alone lets rest samples through (what the second test is for) ...
+    assert np.sum(rest & (np.abs(sig.v) >= band['rate_band_m_s'])) >= 5
+    # ... with the wide derivative's agreement none is left
+    assert np.sum(keep & rest) == 0
+    fast = moving & (np.abs(v_true) > 0.01)
+    assert np.mean(keep[fast]) > 0.99

@@ -222,8 +222,17 @@ def predict(m: Model, D: Data, idx: np.ndarray | None = None,
     x, v, a, Fs, Fd, T = D.inputs(idx, tau, gap)
     if noise is not None:
         sl = slice(None) if idx is None else idx
-        x = x + noise['x'][sl]
-        v = v + noise['v'][sl]
+        nx, nv = noise['x'][sl], noise['v'][sl]
+        if tau > 0.0:
+            # the input noise is read at t - tau_s like the inputs it is part of: linear
+            # interpolation between samples averages it (to (1 - f)^2 + f^2 of its variance
+            # at a fraction f of a sample), and the floor must see that, else a sub-sample
+            # "delay" behind a sharp knee passes as an effect (blind seed 2031 #32: 0.28 ms)
+            tt = D.t[sl] - tau
+            nx = np.interp(tt, D.t, noise['x'], left=noise['x'][0])
+            nv = np.interp(tt, D.t, noise['v'], left=noise['v'][0])
+        x = x + nx
+        v = v + nv
         Fs = Fs + noise['F_s'][sl]
         Fd = Fd + noise['Fdot'][sl]
     if 'series_compliance' in eff:
@@ -380,7 +389,11 @@ def bounds(name: str, nominal: dict[str, float]) -> tuple[float, float, float]:
         'w_cov': (forms.W_COV_BOUNDS[0], forms.W_COV_BOUNDS[1], 1e-3),
         'F_fric': (0.0, 1000.0, 20.0),     # ParamSpec of coulomb_friction
         'v_eps': (2e-4, 0.02, 0.002),
-        'F_gas0': (-3000.0, 3000.0, 50.0),  # ParamSpec of gas_spring
+        # a gas pushes the rod out, never pulls it in: F_gas0 <= 0 (the ParamSpec allows a
+        # sign the physics does not; a pulling "gas" is a constant force in both directions,
+        # in extension indistinguishable from seal friction behind a relief law that absorbs
+        # the compression side -- blind seed 2029 #96, #146: friction named gas_spring)
+        'F_gas0': (-3000.0, 0.0, 50.0),
         'k_gas': (0.0, 2.0e5, 1000.0),
         'm_f': (0.0, 500.0, 5.0),           # ParamSpec of fluid_inertia
         'tau_s': (0.0, 0.05, 0.002),        # 0-50 ms (ParamSpec allows 0.1 s)

@@ -61,6 +61,11 @@ class Law:
         # (panto_ros.model.damper._before_zone)
         self.edge = (float(t.bounds[0]) - (0.5 * t.d1 if t.covering == 'circular' else 0.0)
                      if t is not None else math.inf)
+        # the zone entry [m]: across the first rod orifice (b0 -+ d1/2), where the a-b law
+        # hands over to the orifice law -- gradually as the orifice is covered (the project),
+        # or at one edge position anywhere across it (a sharper valve, another geometry)
+        self.entry = ((float(t.bounds[0]) - 0.5 * t.d1, float(t.bounds[0]) + 0.5 * t.d1)
+                      if t is not None else None)
         if self.has_forms:
             from panto_ros.model.damper import k11_of, orifice_areas
             _, A_f, A_n = orifice_areas(params.damper)

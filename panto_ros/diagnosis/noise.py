@@ -11,6 +11,10 @@ plus the model's response to the input noise (noisy x and xdot through the force
 xdot is the Savitzky-Golay derivative of x, through that filter; the force noise through the
 smoothed force a series-compliance predictor reads).  It is computed by driving
 the model with a synthetic copy of the estimated input noise (Monte Carlo, fixed seed).
+
+Which samples the record can judge at all is :func:`direction_known`: a relief law's force
+steps by F_const where the rate changes sign, so a sample whose direction of motion the record
+does not resolve is an outlier of 2 F_const whatever the model.
 """
 from __future__ import annotations
 
@@ -59,3 +63,44 @@ def input_noise(sig: Any, info: dict[str, Any], noise: dict[str, Any],
     return {'x': nx, 'v': nv, 'F_s': savgol_filter(nF, w, o), 'Fdot': savgol_filter(nF, w, o, deriv=1, delta=dt)}
 
 
+
+
+DIRECTION_WINDOW_S = 0.061
+"""Window [s] of the second, wide Savitzky-Golay derivative of x that must agree on the
+direction of motion (cubic): its noise is ~ (61/21)^1.5 = 5x lower than the 21 ms derivative's."""
+
+
+def direction_known(sig: Any, info: dict[str, Any], nzs: dict[str, np.ndarray],
+                    sigmas: float) -> tuple[np.ndarray, dict[str, Any]]:
+    """Samples whose direction of motion the record resolves, and the thresholds used.
+
+    A sample is kept when |xdot| exceeds ``sigmas`` standard deviations of the rate noise AND a
+    wide (:data:`DIRECTION_WINDOW_S`) derivative of x exceeds ``sigmas`` of *its* noise,
+    away from the record's ends (where the filters extrapolate).  Why the
+    second test: a 3-sigma band on xdot alone keeps 0.3 % of the samples of a bench at rest --
+    a few in each of its thousands of standstill samples -- and each one is a 2 F_const outlier
+    of any relief law (measured: 7 such samples carried 82 % of the residual of an effect-free
+    record, dev seed 2026 #23; 1 sample at the record's first, 66 %, seed 2029 #30).  At rest
+    the wide derivative is five times quieter, so the two together rarely both cross their
+    bands by chance.
+    """
+    from scipy.signal import savgol_filter
+
+    from panto_ros.diagnosis.signals import SG_ORDER, odd_window
+    dt = info['sample_interval_s']
+    v_band = sigmas * float(np.std(nzs['v']))
+    w = odd_window(1.0 / dt, DIRECTION_WINDOW_S)
+    n = sig.x.size
+    keep = np.abs(sig.v) >= v_band
+    band_w = 0.0
+    if w < n:
+        vw = savgol_filter(sig.x, w, SG_ORDER, deriv=1, delta=dt)
+        band_w = sigmas * float(np.std(savgol_filter(nzs['x'], w, SG_ORDER, deriv=1, delta=dt)))
+        # magnitude only: a sign test would drop the first ~10 ms after each reversal, where
+        # the wide window still averages the other direction -- and with them the lost motion
+        # of a dead band (measured: its probe's gap went from 4 to 2 standard errors)
+        keep &= np.abs(vw) >= band_w
+        keep[:w // 2] = False
+        keep[n - w // 2:] = False
+    return keep, {'rate_band_m_s': v_band, 'wide_rate_band_m_s': band_w,
+                  'wide_window_s': w * dt, 'sigmas': sigmas}

@@ -114,6 +114,14 @@ def damper_report(d: Mapping[str, Any]) -> str:
     for q in d['verdict']['bands']:
         L.append(f"| {q['band_hz'][0]:g}-{q['band_hz'][1]:g} | {q['power_N2']:.3g} | {q['floor_N2']:.3g} | "
                  f"{100 * q['excess']:.0f} % |")
+    aside = {k: q for k, q in d['verdict'].get('set_aside', {}).items() if q.get('samples')}
+    if aside:
+        why = {'zone_entry': "the a-b law's hand-over to the orifice law across the first rod "
+                             'orifice (its shape is not fitted)'}
+        L += ['', 'Not judged, reported apart: ' + '; '.join(
+            f"{k} ({why.get(k, 'a baseline parameter the training samples did not exercise, left at its nominal value')}): "
+            f"{q['samples']} samples, RMS {q['rms_N']:.3g} N vs floor {q['floor_rms_N']:.3g} N "
+            f"(excess {100 * q['excess']:.0f} %)" for k, q in aside.items()) + '.']
     L += ['', 'Correlation of the residual with: ' + ', '.join(
         f'{k} {v:+.3f}' for k, v in d['verdict']['correlations'].items())
         + f" (significant beyond +-{d['verdict']['correlation_threshold']:.3f}).", '',

@@ -8,14 +8,16 @@ xddot, sign(xdot) and xdot|xdot| (significant beyond ``Z_CORR`` / sqrt(n_eff)). 
 remains -- verdict ``unexplained`` -- when the overall excess over the floor exceeds
 ``MIN_EXCESS`` of the floor AND one regime or band carries an excess above ``MIN_LOCAL``
 times the floor (so the unexplained part sits somewhere in particular).  Samples slower than
-``v_low`` (3 x the rate noise, or 3 x a relief knee sharper than 3 mm/s) are left out.  Where it sits is
+``v_low`` (3 x the rate noise, or 3 x a relief knee sharper than 3 mm/s) are left out, and so
+are the caller's ``set_aside`` masks (the zone entry, a regime whose baseline parameter was not
+fitted), each reported with its own excess.  Where it sits is
 reported: the worst regime with its velocity range, the worst frequency band, the strongest
 correlation.
 """
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -93,12 +95,28 @@ def bands(r: np.ndarray, fs: float, floor_ms: float,
     return out
 
 
+def _excess_of(m: np.ndarray, r: np.ndarray, floor_local: np.ndarray) -> dict[str, Any]:
+    n = int(m.sum())
+    if n == 0:
+        return {'samples': 0}
+    ms, fl = float(np.mean(r[m] ** 2)), float(np.mean(floor_local[m]))
+    return {'samples': n, 'rms_N': math.sqrt(ms), 'floor_rms_N': math.sqrt(fl),
+            'excess': ms / fl - 1.0 if fl > 0 else math.inf}
+
+
 def judge(sig: Any, z0: float, held_all: np.ndarray, r: np.ndarray, floor_local: np.ndarray,
-          v_low: float, floor_series: np.ndarray | None = None) -> dict[str, Any]:
+          v_low: float, floor_series: np.ndarray | None = None,
+          set_aside: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
     """The verdict on the residual ``r`` = measured - model (see the module docstring);
     samples slower than ``v_low`` [m/s] are left out (there the measured rate cannot resolve
-    the direction, or a relief knee sharper than the noise: the residual says nothing)."""
+    the direction, or a relief knee sharper than the noise: the residual says nothing).
+    ``set_aside`` names masks of samples that are not judged but reported with their own
+    excess under ``set_aside`` (the zone entry: :func:`panto_ros.diagnosis.damper`)."""
     held = held_all & (np.abs(sig.v) >= v_low)
+    aside = {}
+    for name, m in (set_aside or {}).items():
+        aside[name] = _excess_of(held & m, r, floor_local)
+        held = held & ~m
     floor_ms = float(np.mean(floor_local[held]))
     ms = float(np.mean(r[held] ** 2))
     excess = ms / floor_ms - 1.0
@@ -138,7 +156,7 @@ def judge(sig: Any, z0: float, held_all: np.ndarray, r: np.ndarray, floor_local:
     return {'unexplained': unexplained, 'held_rms_N': math.sqrt(ms), 'v_low_m_s': v_low,
             'floor_rms_N': math.sqrt(floor_ms), 'excess_over_floor': excess,
             'where': where, 'regimes': reg, 'bands': bnd, 'correlations': cor,
-            'correlation_threshold': thr,
+            'correlation_threshold': thr, 'set_aside': aside,
             'rule': (f'unexplained when the held-out mean square exceeds the noise floor by > '
                      f'{100 * MIN_EXCESS:.0f} % AND a regime or frequency band exceeds its floor '
                      f'by > {100 * MIN_LOCAL:.0f} %')}
