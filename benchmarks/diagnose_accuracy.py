@@ -12,7 +12,9 @@ candidate list (dead band, velocity-squared).
 Scores (one JSON object on the last line):
 
 * ``detection`` -- per effect and overall: single-effect records whose ``cause`` is the effect;
-  two-effect records whose ``causes`` hold both (``pairs_both_found``) or at least one;
+  two-effect records whose ``causes`` hold both (``pairs_both_found``) or at least one, and
+  both among the pairs whose effects the record can show (``pairs_both_found_resolvable``:
+  each effect's own force at least :data:`RESOLVABLE_SNR` noise sigmas RMS);
 * ``false_alarm_rate`` -- effect-free records (law and parameter mismatch only) in which any
   effect is named; ``unexplained_on_clean`` those reported ``unexplained``;
   ``law_differs_on_clean`` those reported as a baseline-law difference;
@@ -44,6 +46,10 @@ import _indep_damper as gen  # noqa: E402
 from panto_ros.analysis.recording import damper_recording  # noqa: E402
 from panto_ros.diagnosis.damper import diagnose_damper  # noqa: E402
 
+RESOLVABLE_SNR = 1.0
+"""A pair counts as resolvable when each effect's own force has an RMS of at least this many
+force-noise sigmas (:func:`signal_to_noise`; e.g. a 20 kg oil column under a 0.4 Hz block and
+two strokes adds 1.4-1.7 N RMS against 3.5-8.8 N of noise: 0.2-0.4)."""
 GOALS = {'named_right': 0.95, 'false_alarms': 0, 'sizes_within_25pct': 0.90,
          'seconds_per_60s_record': 10.0}
 
@@ -82,12 +88,27 @@ def run_one(kind: str, rng: np.random.Generator | None, duration: float,
         if e in gen.IN_LIST:
             got = size_of(e, d)
             out['sizes'][e] = [true, got]
+    out['snr'] = signal_to_noise(eff, kw, r.force)
+    return out
+
+
+def signal_to_noise(eff: dict, kw: dict, force: np.ndarray) -> dict:
+    """Per in-list effect: RMS of the force it adds (the record minus the same record generated
+    without it -- same seed, so the same motion and noise) over the force noise sigma.  The
+    truth of whether the record can show the effect at all, from the generator alone."""
+    out = {}
+    sigma = gen.NOISE['force'][0] * kw['noise']
+    for e in eff:
+        if e in gen.IN_LIST:
+            rest = {k: v for k, v in eff.items() if k != e}
+            dF = force - gen.generate(rest, **kw).force
+            out[e] = float(np.sqrt(np.mean(dF * dF)) / sigma)
     return out
 
 
 def score(rows: list[dict]) -> dict:
     per = {e: [] for e in gen.IN_LIST}
-    pair_both, pair_one = [], []
+    pair_both, pair_one, pair_res = [], [], []
     clean_named, clean_unexp, clean_law = [], [], []
     out_ok, out_wrong = [], []
     sizes = []
@@ -102,6 +123,9 @@ def score(rows: list[dict]) -> dict:
             want = set(r['effects'])
             pair_both.append(want <= set(named))
             pair_one.append(bool(want & set(named)))
+            snr = r.get('snr') or {}
+            if snr and min(snr.values()) >= RESOLVABLE_SNR:
+                pair_res.append(want <= set(named))
         elif r['kind'] in gen.OUT_OF_LIST:
             ok = r['cause'] == 'unexplained' or bool(amb)
             out_ok.append(ok)
@@ -118,8 +142,10 @@ def score(rows: list[dict]) -> dict:
         'records': len(rows),
         'detection': {**{e: mean(v) for e, v in per.items()}, 'single_overall': mean(singles),
                       'pairs_both_found': mean(pair_both), 'pairs_at_least_one': mean(pair_one),
+                      'pairs_both_found_resolvable': mean(pair_res),
                       'overall': mean(singles + pair_both)},
-        'counts': {'single': len(singles), 'pairs': len(pair_both), 'clean': len(clean_named),
+        'counts': {'single': len(singles), 'pairs': len(pair_both),
+                   'pairs_resolvable': len(pair_res), 'clean': len(clean_named),
                    'out_of_list': len(out_ok), 'sizes': len(sizes)},
         'false_alarm_rate': mean(clean_named), 'false_alarms': int(sum(clean_named)),
         'unexplained_on_clean': mean(clean_unexp), 'law_differs_on_clean': mean(clean_law),

@@ -81,6 +81,16 @@ equation-error one on the measured rate; fitted with a stiff "spring" (measured:
 measured) the chain only low-passes a sharp relief knee's response to rate noise, and the
 size test passed at 2 000 standard errors from c_s = 0.  The benchmark's springs (0.5-2 MN/m)
 deflect 250 um and more; the stroke noise is 3-9 um."""
+SHARP_KNEE_M_S = 0.003
+SHARP_KNEE_BANDS = 2.0
+"""A relief knee sharper than SHARP_KNEE_M_S [m/s] or than SHARP_KNEE_BANDS rate-noise bands
+(``V_BAND_SIGMAS`` sigma each) is smeared by the rate noise: the verdict leaves out the samples
+slower than 3 v_t (errors in variables: there F_const / v_t times the rate noise is the
+residual, heavy-tailed above the floor's mean).  Why the second bound: with the rate derived
+from a noisy stroke the band is 2-3 mm/s; a 3.4 mm/s knee (blind seed 2029 #12, tanh, noise
+2.4x, effect-free) was `unexplained` by its slope's samples alone.  The selection's scores
+still judge those samples (the knee is fitted after the split): a 15 kg fluid inertia behind a
+3.1 mm/s knee fell 1 % short of its share of the explainable residual (blind seed 2031 #138)."""
 FILTERING = ('series_compliance', 'sensor_delay')
 """Candidates that filter the whole predicted force, and with it its response to the input
 noise: their held-out drop counts beyond the fall of their own noise floor (:class:`_Ctx`)."""
@@ -756,7 +766,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     # -- residual verdict ------------------------------------------------------------------------
     tick('verdict')
     v_low = v_band
-    if fin.model.family in ('tanh', 'min') and fin.model.values['v_t'] < 0.003:
+    if (fin.model.family in ('tanh', 'min')
+            and fin.model.values['v_t'] < max(SHARP_KNEE_M_S, SHARP_KNEE_BANDS * v_band)):
         v_low = max(v_low, 3.0 * fin.model.values['v_t'])
 
     def judge_final(fin: selection.Score) -> tuple[C.Model, np.ndarray, np.ndarray, float,
