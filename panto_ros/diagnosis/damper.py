@@ -379,6 +379,25 @@ def dead_band_where(ver: dict[str, Any], fin: selection.Score, fit_one: Callable
     return ver
 
 
+def _knee_estimate(m_ref: C.Model, D: C.Data, idx: np.ndarray, base_free: Sequence[str],
+                   nominal: Mapping[str, float]) -> float:
+    """Transition velocity [m/s] of the best-fitting compression knee (``tanh`` or ``min`` from
+    :data:`FORM_STARTS` grid starts each, the lower training RSS) on the refit baseline; 0 when
+    the constant relief law fits better still (no knee)."""
+    best = None
+    for kind in ('constant', 'tanh', 'min'):
+        m = m_ref.with_(family=kind)
+        starts = (C.knee_starts(m, D, idx, FORM_STARTS) if kind != 'constant'
+                  else [C.starts(m, kind, D, idx)])
+        for m0 in starts:
+            mm, ff = C.fit(m0, D, idx, base_free, nominal)
+            if best is None or ff.rss < best[1].rss:
+                best = (mm, ff)
+    if best is None or best[0].family == 'constant':
+        return 0.0
+    return float(best[0].values['v_t'])
+
+
 def _exercising(law: forms.Law, sig: Any) -> dict[str, np.ndarray]:
     """The samples that exercise each baseline parameter (its regime, moving)."""
     v, x = sig.v, sig.x
@@ -471,6 +490,12 @@ def _z(m: C.Model, f: Any, name: str, c_s_min: float = 0.0) -> float:
         if name == 'form:covering':
             return f.z('w_cov', 0.0)
         return math.inf      # a law family has no no-effect value; BIC and size decide
+    if name == 'gas_spring':
+        # a gas is its preload: it pushes the rod out over the whole stroke, F_gas0 + k_gas x
+        # <= 0 with k_gas >= 0, so |F_gas0| >= k_gas x_max -- a stiffness without a preload
+        # is a force that pulls (measured: F_gas0 at its bound 0 with k_gas alone "significant",
+        # named beside `unexplained` for a seal friction, blind seed 2033 #126)
+        return f.z('F_gas0', 0.0)
     return max(f.z(k, 0.0) for k in C.EFFECT_PARAMS[name])
 
 
@@ -603,6 +628,24 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     m_nom = C.Model('nominal', False, (), dict(nominal))
     F_nom = C.predict(m_nom, D)
     m_ref, f_ref = C.fit(m_nom, D, ctx.idx, base_free, nominal)
+    # a sharp relief knee (SHARP_KNEE_M_S, SHARP_KNEE_BANDS): its compression samples slower
+    # than 3 v_t are left out of every fit and score, not only of the verdict -- there the
+    # rate noise times F_const / v_t is the residual, heavy-tailed, and it inflates the
+    # explainable residual that an effect's share is measured against (blind seed 2031 #138:
+    # a 15 kg inertia at 24 % of it; 2033 #126: a 34 N friction at 24.9 %).  The knee is
+    # estimated before the selection (the knee families fitted on the refit baseline)
+    knee = np.zeros(sig.x.shape, dtype=bool)
+    v_t_est = _knee_estimate(m_ref, D, ctx.idx, base_free, nominal) if law.has_forms else 0.0
+    if 0.0 < v_t_est < max(SHARP_KNEE_M_S, SHARP_KNEE_BANDS * v_band):
+        knee = (sig.v < 0.0) & (np.abs(sig.v) < 3.0 * v_t_est)
+        j2 = judged & ~knee
+        if int(np.sum(train & j2)) >= MIN_REGIME_SAMPLES and int(np.sum(held & j2)) >= MIN_REGIME_SAMPLES:
+            judged, held_j = j2, held & j2
+            ctx = _Ctx(sig, law, train & judged, held_j, rate, nominal, base_free)
+            ctx.held, ctx.D = held, D
+            m_ref, f_ref = C.fit(m_nom, D, ctx.idx, base_free, nominal)
+        else:
+            knee[:] = False
     ref = ctx.score('baseline', m_ref, f_ref, None, math.inf)
     F_ref = C.predict(m_ref, D)
 
@@ -780,7 +823,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
         floor_series = (np.random.default_rng(7).normal(0.0, nz['force_N'], F.size)
                         + C.predict(m, D, None, nzs) - F_m)
         v = verdict.judge(sig, law.z0, held & moving, F - F_m, floor, v_low, floor_series,
-                          {'zone_entry': entry, **unfitted})
+                          {'zone_entry': entry, 'sharp_knee': knee, **unfitted})
         v = probe_verdict(v, fin, fit_one, floor_held, held_resid, sig, law.has_forms,
                           law.nominal_family)
         if v['unexplained']:
@@ -917,6 +960,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                   'floor_rms_N_final': math.sqrt(floor_fin_ms),
                   'direction_known': {**direction, 'samples': int(np.sum(moving))},
                   'zone_entry_samples': int(np.sum(entry)),
+                  'sharp_knee': {'v_t_estimate_m_s': v_t_est, 'samples': int(np.sum(knee))},
                   'samples_judged': int(np.sum(judged))},
         'significance_rule': _rule_dict(),
         'verdict': ver,

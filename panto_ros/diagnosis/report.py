@@ -117,7 +117,9 @@ def damper_report(d: Mapping[str, Any]) -> str:
     aside = {k: q for k, q in d['verdict'].get('set_aside', {}).items() if q.get('samples')}
     if aside:
         why = {'zone_entry': "the a-b law's hand-over to the orifice law across the first rod "
-                             'orifice (its shape is not fitted)'}
+                             'orifice (its shape is not fitted)',
+               'sharp_knee': 'compression slower than 3 v_t of a relief knee sharper than the '
+                             'rate noise resolves (not fitted)'}
         L += ['', 'Not judged, reported apart: ' + '; '.join(
             f"{k} ({why.get(k, 'a baseline parameter the training samples did not exercise, left at its nominal value')}): "
             f"{q['samples']} samples, RMS {q['rms_N']:.3g} N vs floor {q['floor_rms_N']:.3g} N "
