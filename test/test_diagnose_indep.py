@@ -307,3 +307,25 @@ def test_a_sub_sample_delay_behind_a_sharp_knee_is_no_effect():
                      v_t=0.00127, C_scale=0.771, F_scale=1.117, noise=2.57, with_xdot=True)
     d = _diagnose(r)
     assert d['causes'] == [], (d['causes'], d['sizes'])
+
+
+@pytest.mark.parametrize('effects, kw', [
+    # blind seed 2031 #138: a 15 kg inertia at 24 % of the explainable residual (need 25 %)
+    ({'fluid_inertia': 15.1}, dict(seed=853022163, excitation='multisine', v_t=0.00297,
+                                   C_scale=0.969, F_scale=1.209, noise=2.81, with_xdot=False)),
+    # blind seed 2033 #126: a 34 N friction at 24.9 %, and a "gas" of preload 0 beside it
+    ({'coulomb_friction': 33.9}, dict(seed=527038102, excitation='sines', v_t=0.00199,
+                                      C_scale=0.985, F_scale=1.231, n_e=1.121, noise=1.04,
+                                      with_xdot=True)),
+])
+def test_a_sharp_knee_leaves_its_slow_samples_out_of_the_selection(effects, kw):
+    # a 2-3 mm/s relief knee turns the rate noise into F_const / v_t of force noise per sample
+    # on its slope: heavy-tailed, it inflated the explainable residual that the effect's share
+    # is measured against
+    r = gen.generate(effects, duration=DURATION, family='min', **kw)
+    d = _diagnose(r)
+    assert d['causes'] == list(effects), (d['causes'], d['verdict']['where'])
+    (e, size), = effects.items()
+    assert d['sizes'][e]['value'] == pytest.approx(size, rel=0.25)
+    assert d['noise']['sharp_knee']['samples'] > 100
+    assert d['verdict']['set_aside']['sharp_knee']['samples'] > 0
