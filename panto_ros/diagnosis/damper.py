@@ -380,22 +380,21 @@ def dead_band_where(ver: dict[str, Any], fin: selection.Score, fit_one: Callable
 
 
 def _knee_estimate(m_ref: C.Model, D: C.Data, idx: np.ndarray, base_free: Sequence[str],
-                   nominal: Mapping[str, float]) -> float:
+                   nominal: Mapping[str, float]) -> tuple[float, dict[str, tuple[C.Model, Any]]]:
     """Transition velocity [m/s] of the best-fitting compression knee (``tanh`` or ``min`` from
-    :data:`FORM_STARTS` grid starts each, the lower training RSS) on the refit baseline; 0 when
-    the constant relief law fits better still (no knee)."""
-    best = None
+    :data:`FORM_STARTS` grid starts each, the lower training RSS) on the refit baseline, 0 when
+    the constant relief law fits better still (no knee); and each family's fit (the same fits
+    the selection's first round makes of ``form:<family>``, which reuses them)."""
+    fits: dict[str, tuple[C.Model, Any]] = {}
     for kind in ('constant', 'tanh', 'min'):
         m = m_ref.with_(family=kind)
         starts = (C.knee_starts(m, D, idx, FORM_STARTS) if kind != 'constant'
                   else [C.starts(m, kind, D, idx)])
-        for m0 in starts:
-            mm, ff = C.fit(m0, D, idx, base_free, nominal)
-            if best is None or ff.rss < best[1].rss:
-                best = (mm, ff)
-    if best is None or best[0].family == 'constant':
-        return 0.0
-    return float(best[0].values['v_t'])
+        fits[kind] = min((C.fit(m0, D, idx, base_free, nominal) for m0 in starts),
+                         key=lambda q: q[1].rss)
+    best = min(fits.values(), key=lambda q: q[1].rss)
+    v_t = 0.0 if best[0].family == 'constant' else float(best[0].values['v_t'])
+    return v_t, fits
 
 
 def _exercising(law: forms.Law, sig: Any) -> dict[str, np.ndarray]:
@@ -635,7 +634,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     # a 15 kg inertia at 24 % of it; 2033 #126: a 34 N friction at 24.9 %).  The knee is
     # estimated before the selection (the knee families fitted on the refit baseline)
     knee = np.zeros(sig.x.shape, dtype=bool)
-    v_t_est = _knee_estimate(m_ref, D, ctx.idx, base_free, nominal) if law.has_forms else 0.0
+    v_t_est, knee_fits = (_knee_estimate(m_ref, D, ctx.idx, base_free, nominal)
+                          if law.has_forms else (0.0, {}))
     if 0.0 < v_t_est < max(SHARP_KNEE_M_S, SHARP_KNEE_BANDS * v_band):
         knee = (sig.v < 0.0) & (np.abs(sig.v) < 3.0 * v_t_est)
         j2 = judged & ~knee
@@ -644,6 +644,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
             ctx = _Ctx(sig, law, train & judged, held_j, rate, nominal, base_free)
             ctx.held, ctx.D = held, D
             m_ref, f_ref = C.fit(m_nom, D, ctx.idx, base_free, nominal)
+            knee_fits = {}           # fitted on the samples the selection no longer judges
         else:
             knee[:] = False
     ref = ctx.score('baseline', m_ref, f_ref, None, math.inf)
@@ -690,6 +691,9 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
                 m = m.with_(cover=True)
                 m = C.starts(m, 'covering', D, ctx.idx)
             else:
+                if cur is ref and kind in knee_fits:     # fitted by _knee_estimate already
+                    m, f = knee_fits[kind]
+                    return ctx.score(name, m, f, cur, zf(m, f, name))
                 m = m.with_(family=kind)
                 if kind in ('tanh', 'min') and (cur.model.family != kind or 'v_t' not in m.values):
                     # the knee's objective has a minimum per knee position: fit from the
