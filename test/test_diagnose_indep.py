@@ -284,6 +284,8 @@ def test_a_regime_the_training_blocks_never_saw_is_reported_apart(effects):
     aside = d['verdict']['set_aside']['not_fitted:bcd_level']
     assert aside['samples'] > 100 and aside['excess'] > 0.5, aside
     assert d['baseline_refit']['samples']['bcd_level'] < 50
+    from panto_ros.diagnosis.report import damper_report
+    assert 'not_fitted:bcd_level' in damper_report(d)
 
 
 def test_seal_friction_behind_a_sharp_relief_law_is_not_a_pulling_gas_spring():

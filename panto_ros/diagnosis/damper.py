@@ -88,9 +88,9 @@ SHARP_KNEE_BANDS = 2.0
 slower than 3 v_t (errors in variables: there F_const / v_t times the rate noise is the
 residual, heavy-tailed above the floor's mean).  Why the second bound: with the rate derived
 from a noisy stroke the band is 2-3 mm/s; a 3.4 mm/s knee (blind seed 2029 #12, tanh, noise
-2.4x, effect-free) was `unexplained` by its slope's samples alone.  The selection's scores
-still judge those samples (the knee is fitted after the split): a 15 kg fluid inertia behind a
-3.1 mm/s knee fell 1 % short of its share of the explainable residual (blind seed 2031 #138)."""
+2.4x, effect-free) was `unexplained` by its slope's samples alone.  The same bounds on the
+knee estimated before the selection (:func:`_knee_estimate`) leave those samples out of every
+fit and score too."""
 FILTERING = ('series_compliance', 'sensor_delay')
 """Candidates that filter the whole predicted force, and with it its response to the input
 noise: their held-out drop counts beyond the fall of their own noise floor (:class:`_Ctx`)."""
@@ -342,10 +342,10 @@ def dead_band_where(ver: dict[str, Any], fin: selection.Score, fit_one: Callable
     """Where structure is left (``ver['unexplained']``): whether it looks like a dead band.
     The probe ``dead_band_probe`` (the play operator :func:`series.play` of total gap g in
     front of the final model, fitted from its grid start) that passes :func:`selection.test`
-    over the final model, or its BIC and held-out share parts, adds ``where['dead_band']`` (the gap and the stroke it loses at each
-    reversal).  Reported, never a cause: backlash in the rod joint is a mechanical fault of the
-    bench or the damper mount, outside the damper laws.  ``ver['dead_band_probe']`` carries
-    the test's numbers either way."""
+    over the final model, or its BIC and held-out share parts, adds ``where['dead_band']``
+    (the gap and the stroke it loses at each reversal).  Reported, never a cause: backlash in
+    the rod joint is a mechanical fault of the bench or the damper mount, outside the damper
+    laws.  ``ver['dead_band_probe']`` carries the test's numbers either way."""
     wp = fit_one(fin, DEAD_BAND_PROBE)
     info: dict[str, Any] = {'name': DEAD_BAND_PROBE, 'equation': 'rod = play(x, gap)',
                             'accepted': False}
@@ -611,7 +611,8 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     # samples judge that value, not the model -- reported apart, not judged (measured: bcd
     # 8 % off its nominal, one b-c-d excursion, all held out: `unexplained` on an effect-free
     # record, and a fluid inertia ranked behind it, dev seed 2026 #118)
-    unfitted = {f'not_fitted:{n}': m for n, m in _exercising(law, sig).items() if n not in base_free}
+    unfitted = {f'not_fitted:{n}': m for n, m in _exercising(law, sig).items()
+                if n not in base_free}
     judged = moving & ~entry
     for m in unfitted.values():
         judged &= ~m
@@ -639,7 +640,7 @@ def _diagnose_damper(rec: Any, out_dir: str | os.PathLike[str] | None, *, base: 
     if 0.0 < v_t_est < max(SHARP_KNEE_M_S, SHARP_KNEE_BANDS * v_band):
         knee = (sig.v < 0.0) & (np.abs(sig.v) < 3.0 * v_t_est)
         j2 = judged & ~knee
-        if int(np.sum(train & j2)) >= MIN_REGIME_SAMPLES and int(np.sum(held & j2)) >= MIN_REGIME_SAMPLES:
+        if min(int(np.sum(train & j2)), int(np.sum(held & j2))) >= MIN_REGIME_SAMPLES:
             judged, held_j = j2, held & j2
             ctx = _Ctx(sig, law, train & judged, held_j, rate, nominal, base_free)
             ctx.held, ctx.D = held, D

@@ -63,11 +63,9 @@ def input_noise(sig: Any, info: dict[str, Any], noise: dict[str, Any],
     return {'x': nx, 'v': nv, 'F_s': savgol_filter(nF, w, o), 'Fdot': savgol_filter(nF, w, o, deriv=1, delta=dt)}
 
 
-
-
 DIRECTION_WINDOW_S = 0.061
-"""Window [s] of the second, wide Savitzky-Golay derivative of x that must agree on the
-direction of motion (cubic): its noise is ~ (61/21)^1.5 = 5x lower than the 21 ms derivative's."""
+"""Window [s] of the second, wide Savitzky-Golay derivative of x that must also exceed its own
+noise band (cubic): its noise is ~ (61/21)^1.5 = 5x lower than the 21 ms derivative's."""
 
 
 def direction_known(sig: Any, info: dict[str, Any], nzs: dict[str, np.ndarray],
@@ -96,9 +94,9 @@ def direction_known(sig: Any, info: dict[str, Any], nzs: dict[str, np.ndarray],
     if w < n:
         vw = savgol_filter(sig.x, w, SG_ORDER, deriv=1, delta=dt)
         band_w = sigmas * float(np.std(savgol_filter(nzs['x'], w, SG_ORDER, deriv=1, delta=dt)))
-        # magnitude only: a sign test would drop the first ~10 ms after each reversal, where
-        # the wide window still averages the other direction -- and with them the lost motion
-        # of a dead band (measured: its probe's gap went from 4 to 2 standard errors)
+        # magnitude only: a sign-agreement test would also drop the first ~10 ms after each
+        # reversal, where the wide window still averages the other direction -- where a dead
+        # band's lost motion sits
         keep &= np.abs(vw) >= band_w
         keep[:w // 2] = False
         keep[n - w // 2:] = False

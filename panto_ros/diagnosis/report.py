@@ -120,8 +120,9 @@ def damper_report(d: Mapping[str, Any]) -> str:
                              'orifice (its shape is not fitted)',
                'sharp_knee': 'compression slower than 3 v_t of a relief knee sharper than the '
                              'rate noise resolves (not fitted)'}
+        unfit = 'a baseline parameter the training samples did not exercise, left nominal'
         L += ['', 'Not judged, reported apart: ' + '; '.join(
-            f"{k} ({why.get(k, 'a baseline parameter the training samples did not exercise, left at its nominal value')}): "
+            f"{k} ({why.get(k, unfit)}): "
             f"{q['samples']} samples, RMS {q['rms_N']:.3g} N vs floor {q['floor_rms_N']:.3g} N "
             f"(excess {100 * q['excess']:.0f} %)" for k, q in aside.items()) + '.']
     L += ['', 'Correlation of the residual with: ' + ', '.join(
