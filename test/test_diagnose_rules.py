@@ -116,3 +116,22 @@ def test_direction_known_keeps_motion_and_drops_a_bench_at_rest():
     assert np.sum(keep & rest) == 0
     fast = moving & (np.abs(v_true) > 0.01)
     assert np.mean(keep[fast]) > 0.99
+
+
+def test_the_exponent_and_covering_forms_hand_over_like_the_project_law():
+    # at n_e -> 1 and w_cov -> 0 a form is the project's simplified law (panto_ros.model's
+    # simplified_force, another implementation): no jump at the zone entry for a fit to see
+    from panto_ros.diagnosis import forms
+    from panto_ros.model.params import load_params
+    law = forms.Law('simplified', load_params(), 2)
+    x = np.linspace(law.z0 - 2e-3, law.z0 + 2e-3, 801)
+    v = np.full_like(x, 0.06)
+    vals = {'C0': 9500.0, 'F_const': 480.0, 'bcd_level': 1.0, 'v_t': 0.02}
+    nominal = law.force('tanh', vals, x, v)
+    near_one = law.force('tanh', {**vals, 'n_e': 1.0 + 1e-9}, x, v)
+    assert np.max(np.abs(near_one - nominal)) < 1e-4 * np.max(np.abs(nominal))
+    # the covering form's hand-over follows its own first orifice: at the full width d1 it
+    # spans the same stroke as the project's circular covering, and it is continuous
+    cov = law.force('tanh', {**vals, 'w_cov': law.bl.table.d1}, x, v)
+    assert np.max(np.abs(np.diff(cov))) < 0.05 * np.max(np.abs(cov))
+    assert np.max(np.abs(np.diff(near_one))) < 0.05 * np.max(np.abs(near_one))

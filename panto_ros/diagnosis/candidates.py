@@ -71,13 +71,12 @@ C_S_GRID = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5)
 N_E_GRID = (0.85, 0.93, 1.07, 1.15)
 """Global starts of the extension exponent off 1 (chosen to span 0.85-1.15, the exponents the
 independent benchmark generator draws; the fit is bounded by forms.N_E_BOUNDS, not by this
-grid; the fit of the exponent form also starts at 1,
-:func:`panto_ros.diagnosis.damper.diagnose_damper`): at exactly n_e = 1 the form *is* the
-project's law (:meth:`panto_ros.diagnosis.forms.Law.force`), which blends from a-b into b-c-d
-over the first orifice's d1, at any other n_e it hands over at z0 at once; a fit started at 1
-sees that jump in its finite-difference step, not the exponent, and stays at its start
-(measured on an effect-free record with n_e 1.12 and strokes into b-c-d, seed 603 of the
-velocity-squared test's setting: held-out drop exactly 0, then a gas spring took the misfit)."""
+grid; the fit of the exponent form also starts at 1 and keeps the better,
+:func:`panto_ros.diagnosis.damper.diagnose_damper`): the objective has more than one minimum
+(measured: from the grid alone, dev seed 2026 #52 and #116 ended in others, where friction
+then lost to a gas preload; from 1 alone, seed 603 of the velocity-squared test's setting
+stayed at 1 -- then while the form still handed over at z0 at once, since
+:meth:`panto_ros.diagnosis.forms.Law.hand_over` is the project's, continuous at 1)."""
 GAP_GRID = (0.0, 5e-5, 1e-4, 2e-4, 4e-4, 8e-4, 1.6e-3)
 """Global starts of the dead band probe's total gap [m], doubling from 0.05 to 1.6 mm (chosen
 to bracket a worn rod-eye bush's play of tenths of a millimetre and the benchmark
@@ -326,8 +325,9 @@ POST_PARAMS = ('m_f', 'tau_s')
 
 def analytic_jacobian(m: Model, D: Data, names: Sequence[str]) -> bool:
     """True if :func:`jacobian` gives d predict / d ``names`` of ``m``: the output-error
-    spring on the baseline forms (no exponent or covering form: their tables switch at
-    n_e = 1 and w_cov = 0; no v_t tied to F_const / C0) and every name a parameter of the
+    spring on the baseline forms (no exponent or covering form: they stay on finite
+    differences, the sensitivities being checked against them on the compression families
+    only; no v_t tied to F_const / C0) and every name a parameter of the
     simulation (:data:`panto_ros.diagnosis.series.SENS`) or applied after it."""
     from panto_ros.diagnosis import series
     if not ('series_compliance' in m.effects and output_error(m, D)) or m.n_free or m.cover:

@@ -85,6 +85,29 @@ class Law:
             A = A + np.clip((b + 0.5 * w - x) / w, 0.0, 1.0) * self.A1
         return self.k11 * (1.0 + self.A_f2 / (A * A))
 
+    def hand_over(self, x: np.ndarray, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """(A(x), B(x)) of the extension law ``F = A f_ab + bcd_level B xdot^2``: ``A = 1 - s``,
+        ``B = s K_bcd(x, w)``, with s the covered share of the first rod orifice -- the a-b law
+        hands over to the orifice law as that orifice is covered, in every form (the project's
+        covering for w <= 0, :func:`panto_ros.model.damper.zone_weight`; the linear one of width
+        w otherwise).  One hand-over for all forms: at n_e = 1 and w -> 0 a form *is* the
+        project's law, so a fit crosses 1 without a jump.  Samples ahead of the first orifice's
+        edge take A = 1, B = 0 without the orifice geometry (most of a record)."""
+        x = np.asarray(x, dtype=float)
+        b0 = float(self.bl.bounds[0])
+        edge = self.edge if w <= 0.0 else b0 - 0.5 * w
+        A, B = np.ones(x.shape), np.zeros(x.shape)
+        inz = x >= edge
+        if np.any(inz):
+            xz = x[inz]
+            if w <= 0.0:
+                from panto_ros.model.damper import _zone
+                sh, K = _zone(xz, self.bl.table)
+            else:
+                sh, K = np.clip((xz - b0 + 0.5 * w) / w, 0.0, 1.0), self.K_bcd(xz, w)
+            A[inz], B[inz] = 1.0 - sh, sh * K
+        return A, B
+
     def project_force(self, theta: tuple[float, ...], x: np.ndarray, v: np.ndarray,
                       visc: float | np.ndarray = 1.0) -> np.ndarray:
         """:meth:`BaseLaw.force` of the project, evaluated apart on the samples ahead of the
@@ -126,8 +149,8 @@ class Law:
         else:
             ve = np.maximum(v, 0.0)
             f_ab = C * ve if n_e == 1.0 else C * self.v_r * (ve / self.v_r) ** n_e
-            f_bcd = bcd * self.K_bcd(x, w_cov) * ve * ve
-            f_ext = np.where(x < self.z0, f_ab, f_bcd)
+            A, B = self.hand_over(x, w_cov)
+            f_ext = A * f_ab + bcd * B * ve * ve
         if family == 'nominal':
             f_c = f_proj
         else:

@@ -392,8 +392,8 @@ def simulate(*args: Any) -> np.ndarray:
 class Tables:
     """The law's position dependence as tables over the stroke: extension force
     ``A(x) C v_r (v / v_r)^n_e + bcd_level B(x) v^2`` (``A = 1 - w``, ``B = w k11 (1 + A_f^2 /
-    A(x)^2)`` of the project's law, Eq. 42 with its covering; or the ``covering`` / ``exponent``
-    forms' hand-over at z0, :meth:`panto_ros.diagnosis.forms.Law.force`)."""
+    A(x)^2)``: :meth:`panto_ros.diagnosis.forms.Law.hand_over`, the project's covering or the
+    ``covering`` form's width w_cov)."""
 
     def __init__(self, law: Any, x: np.ndarray) -> None:
         self.law = law
@@ -401,20 +401,12 @@ class Tables:
         hi = float(np.max(x)) + GRID_MARGIN
         self.g0 = lo
         self.grid = lo + GRID_STEP * np.arange(int(math.ceil((hi - lo) / GRID_STEP)) + 2)
-        self._cache: dict[tuple[bool, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
-    def get(self, project: bool, w_cov: float) -> tuple[np.ndarray, np.ndarray]:
-        key = (project, 0.0 if project else float(w_cov))
+    def get(self, w_cov: float) -> tuple[np.ndarray, np.ndarray]:
+        key = max(float(w_cov), 0.0)
         if key not in self._cache:
-            from panto_ros.model.damper import _zone
-            law, g = self.law, self.grid
-            if project:
-                w, Ku = _zone(g, law.bl.table)
-                A, B = 1.0 - w, w * Ku
-            else:
-                ab = g < law.z0
-                A = ab.astype(float)
-                B = np.where(ab, 0.0, law.K_bcd(g, w_cov))
+            A, B = self.law.hand_over(self.grid, key)
             A = np.array(A, dtype=float)
             B = np.array(B, dtype=float)
             A.setflags(write=False)         # keyed by identity in SimCache: never changed
@@ -487,8 +479,7 @@ def arguments(law: Any, tables: Tables, family: str, vals: dict[str, float], n_f
     c_s = max(float(p['c_s']), 1e-12)
     n_e = float(p.get('n_e', 1.0)) if n_free else 1.0
     w_cov = float(p.get('w_cov', 0.0)) if cover else 0.0
-    project = n_e == 1.0 and w_cov <= 0.0
-    At, Bt = tables.get(project, w_cov)
+    At, Bt = tables.get(w_cov)
     kind, v_t = compression_of(law, family, p)
     F_fr = float(p['F_fric']) if 'coulomb_friction' in effects else 0.0
     v_eps = float(p.get('v_eps', 1e-3))
