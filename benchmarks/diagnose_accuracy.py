@@ -48,7 +48,7 @@ from panto_ros.diagnosis.damper import diagnose_damper  # noqa: E402
 
 RESOLVABLE_SNR = 1.0
 """A pair counts as resolvable when each effect's own force has an RMS of at least this many
-force-noise sigmas (:func:`signal_to_noise`; e.g. a 20 kg oil column under a 0.4 Hz block and
+force-noise sigmas (a choice: one sigma) (:func:`signal_to_noise`; e.g. a 20 kg oil column under a 0.4 Hz block and
 two strokes adds 1.4-1.7 N RMS against 3.5-8.8 N of noise: 0.2-0.4)."""
 GOALS = {'named_right': 0.95, 'false_alarms': 0, 'sizes_within_25pct': 0.90,
          'seconds_per_60s_record': 10.0}

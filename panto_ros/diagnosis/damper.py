@@ -83,8 +83,9 @@ size test passed at 2 000 standard errors from c_s = 0.  The benchmark's springs
 deflect 250 um and more; the stroke noise is 3-9 um."""
 SHARP_KNEE_M_S = 0.003
 SHARP_KNEE_BANDS = 2.0
-"""A relief knee sharper than SHARP_KNEE_M_S [m/s] or than SHARP_KNEE_BANDS rate-noise bands
-(``V_BAND_SIGMAS`` sigma each) is smeared by the rate noise: the verdict leaves out the samples
+"""A relief knee sharper than SHARP_KNEE_M_S [m/s] (the former fixed bound, kept) or than
+SHARP_KNEE_BANDS rate-noise bands of ``V_BAND_SIGMAS`` sigma each (chosen: two; calibrated to
+blind seed 2029 #12 below) is smeared by the rate noise: the verdict leaves out the samples
 slower than 3 v_t (errors in variables: there F_const / v_t times the rate noise is the
 residual, heavy-tailed above the floor's mean).  Why the second bound: with the rate derived
 from a noisy stroke the band is 2-3 mm/s; a 3.4 mm/s knee (blind seed 2029 #12, tanh, noise

@@ -65,7 +65,9 @@ def input_noise(sig: Any, info: dict[str, Any], noise: dict[str, Any],
 
 DIRECTION_WINDOW_S = 0.061
 """Window [s] of the second, wide Savitzky-Golay derivative of x that must also exceed its own
-noise band (cubic): its noise is ~ (61/21)^1.5 = 5x lower than the 21 ms derivative's."""
+noise band (cubic): its noise is ~ (61/21)^1.5 = 5x lower than the 21 ms derivative's (chosen:
+about 3x signals.SG_WINDOW_S, still short against the 0.4-15 Hz excitation blocks, 1/4 period
+at 4 Hz)."""
 
 
 def direction_known(sig: Any, info: dict[str, Any], nzs: dict[str, np.ndarray],
